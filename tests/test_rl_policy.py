@@ -52,6 +52,34 @@ def test_saved_policy_acts_exactly_like_the_trained_one(toy_run: tuple[Trainer, 
         assert a1 == a2
 
 
+def test_decision_threshold_moves_the_deterministic_policy(
+        toy_run: tuple[Trainer, Path]) -> None:
+    """LOCALIZE exactly where P(localize) exceeds the threshold, so a higher threshold
+    localizes less; the threshold a checkpoint was selected with is the one it acts with."""
+    trainer, run = toy_run
+    policy = trainer.greedy_policy
+    obs = np.tile(observations(), (4, 1))
+    state = policy.initial_state(len(obs))
+    p, _ = policy.probabilities(obs, state)
+    counts = []
+    for t in np.quantile(p, [0.25, 0.5, 0.75]):  # the untrained actor's P is near 0.15
+        moved = type(policy)(policy.actor, policy.features, policy.net, t)
+        actions, _ = moved.predict(obs, moved.initial_state(len(obs)), deterministic=True)
+        assert np.array_equal(actions, (p > t).astype(np.int64))
+        counts.append(int(actions.sum()))
+    assert counts[0] > counts[1] > counts[2]
+    with pytest.raises(ValueError, match="threshold"):
+        type(policy)(policy.actor, policy.features, policy.net, 1.0)
+    data = torch.load(run / "final.pt", weights_only=True)
+    data["meta"]["threshold"] = 0.7
+    torch.save(data, run / "moved.pt")
+    assert load_policy(run / "moved.pt")[0].threshold == 0.7
+    data["meta"]["threshold"] = 1.5
+    torch.save(data, run / "broken.pt")
+    with pytest.raises(UwlocError, match="threshold"):
+        load_policy(run / "broken.pt")
+
+
 def test_planner_from_a_checkpoint_path_keeps_its_recurrent_state(
         toy_run: tuple[Trainer, Path]) -> None:
     _, run = toy_run

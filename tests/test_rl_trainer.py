@@ -162,21 +162,39 @@ def test_final_selection_re_evaluates_the_pool_and_ships_the_pooled_choice() -> 
 def test_run_ends_with_a_pooled_selection(tmp_path: Path) -> None:
     trainer = train(tmp_path, **{"train.steps": 1500, "train.eval_every_steps": 300,
                                  "constraint.c_hat": 0.95})
+    tc = trainer.config.train
     rows = list(csv.DictReader(open(tmp_path / "selection.csv")))
-    assert 1 <= len(rows) <= trainer.config.train.final_candidates
-    assert all(float(r["episodes"]) == 20 + 40 for r in rows)  # eval + final episodes
+    first = [r for r in rows if r["stage"] == "final"]
+    confirmed = [r for r in rows if r["stage"] == "confirm"]
+    assert len(first) + len(confirmed) == len(rows)
+    assert {float(r["episodes"]) for r in first} == {40}  # the final seeds, not the screening's
+    assert {float(r["episodes"]) for r in confirmed} == {40 + 40}  # and the fresh ones
+    assert len(first) == len(trainer.pool.items) * len(tc.final_thresholds)
+    assert {float(r["threshold"]) for r in first} == set(tc.final_thresholds)
+    assert len(confirmed) == min(tc.confirm_candidates, len(first))
     chosen = [r for r in rows if r["chosen"] == "True"]
-    assert len(chosen) == 1 and float(chosen[0]["eval"]) == trainer.best.eval
+    assert len(chosen) == 1 and chosen[0] in confirmed
+    assert float(chosen[0]["eval"]) == trainer.best.eval
     best = checkpoint.load(tmp_path / "best.pt")
     pool = {c.eval: c for c in trainer.pool.items}
     shipped = pool[trainer.best.eval].actor
     assert all(torch.equal(best["actor"][k], shipped[k]) for k in shipped)
+    policy, _, meta = checkpoint.load_policy(tmp_path / "best.pt")
+    assert policy.threshold == meta["threshold"] == float(chosen[0]["threshold"])
     # the selection rule may change on resume: the pool is chosen from again, nothing retrains
     again = train(tmp_path, resume=True, **{"train.steps": 1500, "train.eval_every_steps": 300,
                                             "constraint.c_hat": 0.95, "train.final_margin": 0.9})
     assert again.counters.updates == trainer.counters.updates
     assert json.loads((tmp_path / "config.json").read_text())["train"]["final_margin"] == 0.9
-    rows = list(csv.DictReader(open(tmp_path / "selection.csv")))
+    rows = [r for r in csv.DictReader(open(tmp_path / "selection.csv"))
+            if r["stage"] == "confirm"]
     rates = [float(r["failure_rate"]) for r in rows]
     chosen = [float(r["failure_rate"]) for r in rows if r["chosen"] == "True"]
     assert chosen == [min(rates)] or chosen[0] <= 0.05  # infeasible for all: the safest
+    # a different rule on resume: decision thresholds and the shortlist may change too
+    train(tmp_path, resume=True, **{"train.steps": 1500, "train.eval_every_steps": 300,
+                                    "constraint.c_hat": 0.95, "train.final_thresholds": [0.5],
+                                    "train.confirm_candidates": 0})
+    rows = list(csv.DictReader(open(tmp_path / "selection.csv")))
+    assert {r["threshold"] for r in rows} == {"0.5"} and len(rows) == len(trainer.pool.items)
+    assert sum(r["chosen"] == "True" for r in rows) == 1

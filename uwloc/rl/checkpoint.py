@@ -79,7 +79,8 @@ def policy_payload(data: dict[str, Any], path: str | Path) -> dict[str, Any]:
 
 
 def load_policy(path: str | Path) -> tuple[RecurrentPolicy, RunConfig, dict[str, Any]]:
-    """A ready-to-act policy (greedy by default) from a policy or trainer checkpoint."""
+    """A ready-to-act policy (greedy by default, at the decision threshold it was selected
+    with) from a policy or trainer checkpoint."""
     part = policy_payload(load(path), path)
     config = run_config_from_dict(part["config"], f"{path}: config")
     actor = RecurrentNet(config.features.dim, config.net, config.net.actor_layers, heads=1)
@@ -89,4 +90,8 @@ def load_policy(path: str | Path) -> tuple[RecurrentPolicy, RunConfig, dict[str,
         raise UwlocError(f"{path}: actor weights do not match its config "
                          f"({str(exc).splitlines()[0]})") from None
     actor.eval()
-    return RecurrentPolicy(actor, config.features, config.net), config, dict(part["meta"])
+    meta = dict(part["meta"])
+    threshold = float(meta.get("threshold", 0.5))  # the decision rule it was selected with
+    if not 0.0 < threshold < 1.0:
+        raise UwlocError(f"{path}: decision threshold {threshold!r} is not in (0, 1)")
+    return RecurrentPolicy(actor, config.features, config.net, threshold), config, meta

@@ -113,7 +113,7 @@ def _act(policies: list[RecurrentPolicy], states: list[PolicyState], obs: np.nda
     for j, p in enumerate(policies):
         prob, states[j] = p.probabilities(obs, states[j])
         probs.append(prob)
-    actions = choose(probs[0], probs[-1], greedy, rng)
+    actions = choose(probs[0], probs[-1], greedy, rng, policies[-1].threshold)
     for j in range(len(policies)):
         states[j] = RecurrentPolicy.commit(obs, actions, states[j])
     return actions

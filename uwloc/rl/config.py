@@ -16,7 +16,8 @@ from uwloc.errors import UwlocError
 
 Algo = Literal["riskrl", "baserl"]
 # what a resumed run may change: the budget and the final selection, never the trajectory
-RESUMABLE = ("train.steps", "train.minutes", "train.final_episodes", "train.final_margin")
+RESUMABLE = ("train.steps", "train.minutes", "train.final_episodes", "train.final_margin",
+             "train.final_thresholds", "train.confirm_candidates", "train.confirm_episodes")
 ConstraintMode = Literal["cost_critic", "shaped", "none"]
 DualSource = Literal["greedy", "all"]
 CostTarget = Literal["policy", "greedy", "mixed"]
@@ -173,8 +174,14 @@ class TrainConfig:
     checkpoint_every_steps: int = 50_000
     select_margin: float = 0.03  # best = fewest localizations with eval failure <= c_hat - this
     final_candidates: int = 8  # re-evaluated at the end of a run (0: keep the running best)
-    final_episodes: int = 400  # more held-out episodes for each of them
+    final_episodes: int = 400  # held-out episodes scoring each of them (not the screening's)
     final_margin: float = 0.02  # the final choice: pooled failure <= c_hat - this (~1 s.e.)
+    # decision thresholds on P(localize) at which every candidate is scored: each places it
+    # elsewhere on its own trade-off curve (0.5: the likeliest action; below: safer, which is
+    # the way a pool admitted on lucky screenings needs to move; docs/rl.md)
+    final_thresholds: tuple[float, ...] = (0.4, 0.45, 0.5)
+    confirm_candidates: int = 3  # the best (candidate, threshold) points, played again
+    confirm_episodes: int = 500  # on this many fresh held-out episodes before the choice
     torch_threads: int = 1
 
     def __post_init__(self) -> None:
@@ -196,6 +203,20 @@ class TrainConfig:
             _check(getattr(self, name) >= 0, f"train.{name}", getattr(self, name), ">= 0")
         _check(isinstance(self.final_candidates, int) and self.final_candidates >= 0,
                "train.final_candidates", self.final_candidates, "an integer >= 0")
+        _check(len(self.final_thresholds) > 0 and all(0 < t < 1 for t in self.final_thresholds)
+               and len(set(self.final_thresholds)) == len(self.final_thresholds),
+               "train.final_thresholds", self.final_thresholds,
+               "a non-empty list of distinct values in (0, 1)")
+        for name in ("confirm_candidates", "confirm_episodes"):
+            value = getattr(self, name)
+            _check(isinstance(value, int) and value >= 0, f"train.{name}", value,
+                   "an integer >= 0")
+
+    @property
+    def final_eval_episodes(self) -> int:
+        """Episodes the final selection plays (the time a minutes budget keeps back)."""
+        return (self.final_candidates * len(self.final_thresholds) * self.final_episodes
+                + self.confirm_candidates * self.confirm_episodes)
 
 
 @dataclass(frozen=True)

@@ -41,12 +41,21 @@ def init_actor_bias(actor: RecurrentNet, localize_prob: float) -> None:
 
 
 class RecurrentPolicy:
-    """An actor network plus the feature bookkeeping it was trained with."""
+    """An actor network plus the feature bookkeeping it was trained with.
 
-    def __init__(self, actor: RecurrentNet, features: FeatureConfig, net: NetConfig) -> None:
+    ``threshold`` is the deterministic policy's decision rule: LOCALIZE when P(localize)
+    exceeds it. 0.5 is the most likely action; the final selection may move it to place a
+    policy on its own trade-off curve (``docs/rl.md``).
+    """
+
+    def __init__(self, actor: RecurrentNet, features: FeatureConfig, net: NetConfig,
+                 threshold: float = 0.5) -> None:
+        if not 0.0 < threshold < 1.0:
+            raise ValueError(f"decision threshold {threshold!r} must be in (0, 1)")
         self.actor = actor
         self.features = features
         self.net = net
+        self.threshold = float(threshold)
 
     def initial_state(self, n: int = 1) -> PolicyState:
         h = torch.zeros(1, n, self.net.lstm_hidden)
@@ -78,7 +87,7 @@ class RecurrentPolicy:
                 state = self.reset_state(state, starts)
         p, state = self.probabilities(obs, state)
         greedy = np.broadcast_to(np.asarray(deterministic, dtype=bool), (n,))
-        actions = choose(p, p, greedy, rng)
+        actions = choose(p, p, greedy, rng, self.threshold)
         return actions, self.commit(obs, actions, state)
 
     @staticmethod
@@ -98,10 +107,11 @@ class RecurrentPolicy:
 
 
 def choose(p_sample: np.ndarray, p_greedy: np.ndarray, greedy: np.ndarray,
-           rng: np.random.Generator | None) -> np.ndarray:
-    """LOCALIZE where greedy and ``p_greedy`` > 0.5, or with probability ``p_sample`` where
-    not greedy (one uniform draw per episode, and none when all are greedy)."""
-    actions = (p_greedy > 0.5).astype(np.int64)
+           rng: np.random.Generator | None, threshold: float = 0.5) -> np.ndarray:
+    """LOCALIZE where greedy and ``p_greedy`` > ``threshold``, or with probability
+    ``p_sample`` where not greedy (one uniform draw per episode, and none when all are
+    greedy)."""
+    actions = (p_greedy > threshold).astype(np.int64)
     if not greedy.all():
         if rng is None:
             raise ValueError("stochastic actions need an rng")

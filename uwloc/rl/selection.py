@@ -2,17 +2,19 @@
 
 Every periodic evaluation (100 held-out episodes: a screening, the failure rate is +-0.1 but the
 localizations are +-0.4) that meets the budget offers its greedy actor to a small pool that
-keeps the ones with the fewest localizations. At the end of a run the pool is evaluated again
-on a second, larger held-out set (400 episodes), and the choice is made on the pooled episodes:
-among candidates whose pooled failure rate is within ``c_hat - margin``, the fewest
+keeps the ones with the fewest localizations. At the end of a run every candidate is scored
+afresh on a second held-out set (400 episodes) at a few decision thresholds (each moves it along
+its own trade-off curve, so one point lands nearer the budget); the best points within the
+budget are played once more on a third, fresh set, and the choice is made on those pooled
+episodes: among points whose failure rate is within ``c_hat - margin``, the fewest
 localizations; if none is, the lowest failure rate. Picking the minimum of noisy estimates
-favours candidates that were lucky; the re-evaluation is what shrinks that bias
-(``docs/rl.md``).
+favours points that were lucky; scoring each stage on episodes that played no part in the
+stage before is what shrinks that bias (``docs/rl.md``).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import torch
 
@@ -31,6 +33,7 @@ class Candidate:
     localizations: float  # mean over the episodes
     actor: dict[str, torch.Tensor]
     lam: float | None = None  # the Lagrange multiplier when the actor was screened
+    threshold: float = 0.5  # LOCALIZE when P(localize) exceeds it (0.5: the likeliest action)
 
     @property
     def failure_rate(self) -> float:
@@ -40,8 +43,13 @@ class Candidate:
         n = self.episodes + more.episodes
         fails = self.failures + round(more.failure_rate * more.episodes)
         locs = (self.localizations * self.episodes + more.localizations * more.episodes) / n
-        return Candidate(self.eval, self.env_steps, self.wall_time, n, fails, locs, self.actor,
-                         self.lam)
+        return replace(self, episodes=n, failures=fails, localizations=locs)
+
+    def at_threshold(self, threshold: float, result: EvalResult) -> Candidate:
+        """The same actor with another decision threshold, scored only by ``result``."""
+        return replace(self, threshold=threshold, episodes=result.episodes,
+                       failures=round(result.failure_rate * result.episodes),
+                       localizations=result.localizations)
 
     def summary(self) -> dict[str, float | int]:
         low, high = wilson_interval(self.failures, self.episodes)
@@ -50,12 +58,19 @@ class Candidate:
                 "failure_high": high}
 
 
+def ranked(candidates: list[Candidate], threshold: float) -> list[Candidate]:
+    """Feasible (failure rate <= threshold) first, by fewest localizations; then the rest,
+    safest first."""
+    feasible = sorted((c for c in candidates if c.failure_rate <= threshold),
+                      key=lambda c: (c.localizations, c.failure_rate))
+    rest = sorted((c for c in candidates if c.failure_rate > threshold),
+                  key=lambda c: (c.failure_rate, c.localizations))
+    return feasible + rest
+
+
 def choose(candidates: list[Candidate], threshold: float) -> Candidate:
     """Feasible (failure rate <= threshold) first, then fewest localizations; else safest."""
-    feasible = [c for c in candidates if c.failure_rate <= threshold]
-    if feasible:
-        return min(feasible, key=lambda c: (c.localizations, c.failure_rate))
-    return min(candidates, key=lambda c: (c.failure_rate, c.localizations))
+    return ranked(candidates, threshold)[0]
 
 
 class CandidatePool:

@@ -39,7 +39,7 @@ from uwloc.rl.metrics import CsvSink, MetricsSink
 from uwloc.rl.policy import RecurrentPolicy
 from uwloc.rl.replay import Episode, EpisodeReplay
 from uwloc.rl.sac import DiscreteSAC, Multiplier, NonFiniteError
-from uwloc.rl.selection import Candidate, CandidatePool, choose
+from uwloc.rl.selection import Candidate, CandidatePool, choose, ranked
 
 SEED_LOW, SEED_HIGH = 1_000_000, 2**31 - 1  # training episode seeds: never 0..999_999
 MAX_NONFINITE = 5  # consecutive skipped updates before the run stops
@@ -102,6 +102,8 @@ class Trainer:
         self.eval_seeds = list(range(tc.eval_seed, tc.eval_seed + tc.eval_episodes))
         first = tc.eval_seed + tc.eval_episodes
         self.final_seeds = list(range(first, first + tc.final_episodes))
+        first += tc.final_episodes
+        self.confirm_seeds = list(range(first, first + tc.confirm_episodes))
         self.pool = CandidatePool(tc.final_candidates if config.constraint.enabled else 0,
                                   config.constraint.c_hat)
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -270,29 +272,44 @@ class Trainer:
         return better
 
     def _final_selection(self) -> Candidate:
-        """Re-evaluate the pool on the final seeds; ship the choice on the pooled episodes."""
-        cfg = self.config
+        """Score every pool candidate at every decision threshold on the final seeds, play
+        the shortlist again on fresh ones, and ship the choice on the pooled episodes. No
+        point is scored on the screening episodes that admitted it to the pool."""
+        cfg, tc = self.config, self.config.train
+        c_hat, limit = cfg.constraint.c_hat, cfg.constraint.c_hat - tc.final_margin
         scratch = copy.deepcopy(self.agent.greedy_actor)
-        policy = RecurrentPolicy(scratch, self.features, cfg.net)
-        pooled = []
+        points = []
         for cand in self.pool.items:
             scratch.load_state_dict(cand.actor)
-            more = evaluate(self.envs, policy, self.final_seeds, cfg.train.max_episode_steps)
-            pooled.append(cand.pooled(more))
-        chosen = choose(pooled, cfg.constraint.c_hat - cfg.train.final_margin)
-        rows = [{**c.summary(), "chosen": c is chosen} for c in pooled]
+            for t in tc.final_thresholds:
+                policy = RecurrentPolicy(scratch, self.features, cfg.net, t)
+                result = evaluate(self.envs, policy, self.final_seeds, tc.max_episode_steps)
+                points.append(cand.at_threshold(t, result))
+        # within the budget itself: the margin is kept by the choice, made on more episodes
+        shortlist = ranked(points, c_hat)[:tc.confirm_candidates]
+        confirmed = {}
+        for point in shortlist:
+            scratch.load_state_dict(point.actor)
+            policy = RecurrentPolicy(scratch, self.features, cfg.net, point.threshold)
+            more = evaluate(self.envs, policy, self.confirm_seeds, tc.max_episode_steps)
+            confirmed[id(point)] = point.pooled(more)
+        chosen = choose(list(confirmed.values()) or points, limit)
+        rows = [{**c.summary(), "stage": "final", "shortlisted": id(c) in confirmed,
+                 "chosen": c is chosen} for c in points]
+        rows += [{**c.summary(), "stage": "confirm", "shortlisted": True,
+                  "chosen": c is chosen} for c in confirmed.values()]
         with open(self.run_dir / "selection.csv", "w", newline="") as fh:
             writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
         meta = {"env_steps": chosen.env_steps, "wall_time": chosen.wall_time,
-                "lambda": chosen.lam, "eval": chosen.summary(),
-                "selection": "pooled re-evaluation of the pool (selection.csv)"}
+                "lambda": chosen.lam, "threshold": chosen.threshold, "eval": chosen.summary(),
+                "selection": "the pool scored at each decision threshold on the final seeds, "
+                             "the shortlist confirmed on fresh seeds (selection.csv)"}
         checkpoint.save(self.run_dir / "best.pt", "policy", {
             "config": to_dict(cfg), "actor": chosen.actor, "meta": meta})
-        self.best = Best(chosen.eval, chosen.failure_rate <= cfg.constraint.c_hat
-                         - cfg.train.final_margin, chosen.failure_rate, chosen.localizations,
-                         -chosen.localizations, chosen.env_steps)
+        self.best = Best(chosen.eval, chosen.failure_rate <= limit, chosen.failure_rate,
+                         chosen.localizations, -chosen.localizations, chosen.env_steps)
         return chosen
 
     def _last_eval(self) -> dict[str, float]:
@@ -354,7 +371,7 @@ class Trainer:
         tc = self.config.train
         if tc.steps is not None and self.counters.env_steps >= tc.steps:
             return True
-        reserve = self.counters.eval_seconds * tc.final_episodes * self.pool.size
+        reserve = self.counters.eval_seconds * tc.final_eval_episodes if self.pool.size else 0.0
         return tc.minutes is not None and time.perf_counter() - start >= tc.minutes * 60 - reserve
 
     def _bar(self) -> tqdm:
