@@ -1,7 +1,7 @@
 """RiskRL's acceptance benchmark (issue 3): fresh-seed evaluation against every baseline.
 
 Evaluates RiskRL, BaseRL, (M2x,L), (M3x,L) and a fine threshold-planner sweep on the same
-fresh seeds (default 0..199; training used seeds >= 1,000,000 and selection 100,000..100,199),
+fresh seeds (default 0..199; training used seeds >= 1,000,000 and selection 100,000..100,999),
 then checks the bar: RiskRL's failure rate <= c_hat, fewer localizations than every static
 planner meeting c_hat, and no more than the best threshold planner meeting it. Also prints the
 decision latency of the RL policies on one core and the training curves (failure rate and
@@ -40,9 +40,9 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--run", action="append", default=None, metavar="DIR",
                    help="training run (or shipped policy) directories whose evals.csv give "
                    "the wall-clock curves (default: the shipped riskrl_train, baserl_train)")
-    p.add_argument("--select-seeds", default="100000:500", metavar="FIRST:N",
+    p.add_argument("--select-seeds", default="100100:900", metavar="FIRST:N",
                    help="held-out seeds on which a threshold is also chosen the way training "
-                   "chooses RiskRL's policy (the pooled selection seeds; '' skips)")
+                   "chooses RiskRL's policy (the final selection's seeds; '' skips)")
     p.add_argument("--select-margin", type=float, default=0.02,
                    help="that choice keeps failure <= c_hat - margin (train.final_margin)")
     p.add_argument("--json", default=None, metavar="PATH", help="also write all figures here")
