@@ -198,3 +198,14 @@ def test_run_ends_with_a_pooled_selection(tmp_path: Path) -> None:
     rows = list(csv.DictReader(open(tmp_path / "selection.csv")))
     assert {r["threshold"] for r in rows} == {"0.5"} and len(rows) == len(trainer.pool.items)
     assert sum(r["chosen"] == "True" for r in rows) == 1
+
+
+def test_minutes_budget_keeps_back_the_final_selection_of_the_pool_as_it_stands() -> None:
+    from uwloc.rl.config import TrainConfig
+
+    tc = TrainConfig()  # 8 candidates, 3 thresholds, 400 episodes; 3 confirmed on 500 more
+    assert tc.final_eval_episodes(0) == 0  # BaseRL, or nothing within the budget yet
+    assert tc.final_eval_episodes(1) == 3 * 400 + 3 * 500
+    assert tc.final_eval_episodes(8) == tc.final_eval_episodes(20) == 8 * 3 * 400 + 3 * 500
+    with pytest.raises(UwlocError, match="final_thresholds"):
+        TrainConfig(final_thresholds=(0.5, 0.5))

@@ -212,11 +212,12 @@ class TrainConfig:
             _check(isinstance(value, int) and value >= 0, f"train.{name}", value,
                    "an integer >= 0")
 
-    @property
-    def final_eval_episodes(self) -> int:
-        """Episodes the final selection plays (the time a minutes budget keeps back)."""
-        return (self.final_candidates * len(self.final_thresholds) * self.final_episodes
-                + self.confirm_candidates * self.confirm_episodes)
+    def final_eval_episodes(self, candidates: int) -> int:
+        """Episodes the final selection plays for a pool of ``candidates`` (the time a
+        minutes budget keeps back)."""
+        points = min(candidates, self.final_candidates) * len(self.final_thresholds)
+        return (points * self.final_episodes
+                + min(points, self.confirm_candidates) * self.confirm_episodes)
 
 
 @dataclass(frozen=True)

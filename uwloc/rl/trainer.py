@@ -371,9 +371,10 @@ class Trainer:
         tc = self.config.train
         if tc.steps is not None and self.counters.env_steps >= tc.steps:
             return True
-        # the closing screening and the final selection, at the last screening's pace per
-        # episode plus 15 % (its episodes ran a little faster than the selection's, measured)
-        episodes = tc.eval_episodes + (tc.final_eval_episodes if self.pool.size else 0)
+        # the closing screening and the final selection of the pool as it stands (a long run
+        # fills it early), at the last screening's pace per episode plus 15 % (its episodes
+        # ran a little faster than the selection's, measured)
+        episodes = tc.eval_episodes + tc.final_eval_episodes(len(self.pool.items))
         reserve = 1.15 * self.counters.eval_seconds * episodes
         return tc.minutes is not None and time.perf_counter() - start >= tc.minutes * 60 - reserve
 
