@@ -201,16 +201,14 @@ class TrainConfig:
                    "an integer >= 1")
         for name in ("select_margin", "final_margin"):
             _check(getattr(self, name) >= 0, f"train.{name}", getattr(self, name), ">= 0")
-        _check(isinstance(self.final_candidates, int) and self.final_candidates >= 0,
-               "train.final_candidates", self.final_candidates, "an integer >= 0")
+        for name in ("final_candidates", "confirm_candidates", "confirm_episodes"):
+            value = getattr(self, name)
+            _check(isinstance(value, int) and value >= 0, f"train.{name}", value,
+                   "an integer >= 0")
         _check(len(self.final_thresholds) > 0 and all(0 < t < 1 for t in self.final_thresholds)
                and len(set(self.final_thresholds)) == len(self.final_thresholds),
                "train.final_thresholds", self.final_thresholds,
                "a non-empty list of distinct values in (0, 1)")
-        for name in ("confirm_candidates", "confirm_episodes"):
-            value = getattr(self, name)
-            _check(isinstance(value, int) and value >= 0, f"train.{name}", value,
-                   "an integer >= 0")
 
     def final_eval_episodes(self, candidates: int) -> int:
         """Episodes the final selection plays for a pool of ``candidates`` (the time a

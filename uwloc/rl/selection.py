@@ -47,9 +47,8 @@ class Candidate:
 
     def at_threshold(self, threshold: float, result: EvalResult) -> Candidate:
         """The same actor with another decision threshold, scored only by ``result``."""
-        return replace(self, threshold=threshold, episodes=result.episodes,
-                       failures=round(result.failure_rate * result.episodes),
-                       localizations=result.localizations)
+        unscored = replace(self, threshold=threshold, episodes=0, failures=0, localizations=0.0)
+        return unscored.pooled(result)
 
     def summary(self) -> dict[str, float | int]:
         low, high = wilson_interval(self.failures, self.episodes)

@@ -287,17 +287,18 @@ class Trainer:
                 points.append(cand.at_threshold(t, result))
         # within the budget itself: the margin is kept by the choice, made on more episodes
         shortlist = ranked(points, c_hat)[:tc.confirm_candidates]
-        confirmed = {}
+        confirmed = []
         for point in shortlist:
             scratch.load_state_dict(point.actor)
             policy = RecurrentPolicy(scratch, self.features, cfg.net, point.threshold)
             more = evaluate(self.envs, policy, self.confirm_seeds, tc.max_episode_steps)
-            confirmed[id(point)] = point.pooled(more)
-        chosen = choose(list(confirmed.values()) or points, limit)
-        rows = [{**c.summary(), "stage": "final", "shortlisted": id(c) in confirmed,
-                 "chosen": c is chosen} for c in points]
+            confirmed.append(point.pooled(more))
+        chosen = choose(confirmed or points, limit)
+        rows = [{**c.summary(), "stage": "final",
+                 "shortlisted": any(c is s for s in shortlist), "chosen": c is chosen}
+                for c in points]
         rows += [{**c.summary(), "stage": "confirm", "shortlisted": True,
-                  "chosen": c is chosen} for c in confirmed.values()]
+                  "chosen": c is chosen} for c in confirmed]
         with open(self.run_dir / "selection.csv", "w", newline="") as fh:
             writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
             writer.writeheader()
