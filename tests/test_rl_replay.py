@@ -9,7 +9,13 @@ import torch
 from uwloc.errors import UwlocError
 from uwloc.rl.config import ConstraintConfig, NetConfig, SACConfig
 from uwloc.rl.replay import Batch, Episode, EpisodeReplay
-from uwloc.rl.sac import DiscreteSAC, Multiplier, n_step_targets, steps_to_deviation
+from uwloc.rl.sac import (
+    DiscreteSAC,
+    Multiplier,
+    n_step_targets,
+    policy_or_greedy_targets,
+    steps_to_deviation,
+)
 
 F = 4
 
@@ -26,12 +32,13 @@ def episode(rng: np.random.Generator, length: int, failed: bool = False,
 
 
 def small_agent(mode: str = "cost_critic", n_step: int = 1,
-                cost_target: str = "policy") -> DiscreteSAC:
+                cost_target: str = "policy", reward_target: str = "policy") -> DiscreteSAC:
     torch.manual_seed(0)
     net = NetConfig(obs_embed=8, action_embed=4, lstm_hidden=8, actor_layers=(16,),
                     critic_layers=(16,))
-    return DiscreteSAC(F, net, SACConfig(n_step=n_step, cost_target=cost_target),  # type: ignore[arg-type]
-                       ConstraintConfig(mode=mode))
+    sac = SACConfig(n_step=n_step, cost_target=cost_target,  # type: ignore[arg-type]
+                    reward_target=reward_target)  # type: ignore[arg-type]
+    return DiscreteSAC(F, net, sac, ConstraintConfig(mode=mode))
 
 
 def test_gather_pads_and_masks() -> None:
@@ -78,12 +85,13 @@ def _garbage_padding(b: Batch) -> Batch:
                  torch.where(pad, 1.0, b.costs), b.terminal, b.mask)
 
 
-@pytest.mark.parametrize("mode,n_step,cost_target", [
-    ("cost_critic", 1, "policy"), ("cost_critic", 1, "greedy"), ("cost_critic", 8, "mixed"),
-    ("shaped", 3, "policy"),
-    ("none", 2, "policy")])
-def test_padding_never_leaks_into_losses_or_gradients(mode: str, n_step: int,
-                                                      cost_target: str) -> None:
+@pytest.mark.parametrize("mode,n_step,cost_target,reward_target", [
+    ("cost_critic", 1, "policy", "policy"), ("cost_critic", 1, "greedy", "policy"),
+    ("cost_critic", 8, "mixed", "policy"), ("cost_critic", 4, "mixed", "mixed"),
+    ("shaped", 3, "policy", "greedy"),
+    ("none", 2, "policy", "policy")])
+def test_padding_never_leaks_into_losses_or_gradients(mode: str, n_step: int, cost_target: str,
+                                                      reward_target: str) -> None:
     rng = np.random.default_rng(2)
     replay = EpisodeReplay(4, 30, F)
     for n, failed in ((4, True), (9, False), (15, False)):
@@ -93,7 +101,7 @@ def test_padding_never_leaks_into_losses_or_gradients(mode: str, n_step: int,
     assert not torch.equal(clean.rewards, dirty.rewards)
     results = []
     for b in (clean, dirty):
-        agent = small_agent(mode, n_step, cost_target)
+        agent = small_agent(mode, n_step, cost_target, reward_target)
         losses = agent.losses(b, Multiplier(lam=3.0, threshold=5.0))
         total = sum(losses.named().values())
         total.backward()  # type: ignore[union-attr]
@@ -153,3 +161,23 @@ def test_targets_cut_at_deviations_match_a_loop_over_time(n: int) -> None:
         ref = naive_targets(r[i].numpy(), v[i].numpy(), float(v_term[i]), L,
                             bool(terminated[i]), 1.0, n, deviates[i].numpy())
         assert np.allclose(y[i, :L].numpy(), ref, atol=1e-5)
+
+
+def test_mixed_targets_are_the_mean_of_the_sampling_and_greedy_targets() -> None:
+    """``policy`` bootstraps the soft values, ``greedy`` the values of the greedy actions with
+    sums cut at deviations, ``mixed`` regresses on their mean (reward and failure critics)."""
+    torch.manual_seed(4)
+    lengths, terminated = torch.tensor([7, 5]), torch.tensor([False, True])
+    r, soft, q = torch.rand(2, 7), torch.rand(2, 8), torch.rand(2, 8, 2)
+    greedy = torch.randint(0, 2, (2, 8))
+    cap = steps_to_deviation(torch.rand(2, 7) < 0.3)
+    v_term = torch.tensor([0.5, -2.0])
+    args = (r, soft, q, greedy, cap, v_term, lengths, terminated, 0.9, 4)
+    y_pol, y_greedy, y_mixed = (policy_or_greedy_targets(k, *args)
+                                for k in ("policy", "greedy", "mixed"))
+    assert torch.allclose(y_pol, n_step_targets(r, soft, v_term, lengths, terminated, 0.9, 4))
+    hard = q.gather(-1, greedy[..., None]).squeeze(-1)
+    assert torch.allclose(y_greedy,
+                          n_step_targets(r, hard, v_term, lengths, terminated, 0.9, 4, cap))
+    assert not torch.allclose(y_pol, y_greedy)
+    assert torch.allclose(y_mixed, (y_pol + y_greedy) / 2)

@@ -20,7 +20,7 @@ RESUMABLE = ("train.steps", "train.minutes", "train.final_episodes", "train.fina
              "train.final_thresholds", "train.confirm_candidates", "train.confirm_episodes")
 ConstraintMode = Literal["cost_critic", "shaped", "none"]
 DualSource = Literal["greedy", "all"]
-CostTarget = Literal["policy", "greedy", "mixed"]
+ValueTarget = Literal["policy", "greedy", "mixed"]
 
 
 def _check(cond: bool, where: str, value: Any, must: str) -> None:
@@ -87,7 +87,10 @@ class SACConfig:
     # whose failure probability the failure critic learns: the sampling policy ("policy") or
     # the greedy one that is evaluated and shipped ("greedy": greedy bootstrap values, n-step
     # sums cut where the taken action was not the greedy one; "mixed": the mean of the two)
-    cost_target: CostTarget = "mixed"  # measured: docs/rl.md
+    cost_target: ValueTarget = "mixed"  # measured: docs/rl.md
+    # whose value the reward critic learns, the same three ways (soft values of the sampling
+    # policy, hard values of the greedy one, or the mean)
+    reward_target: ValueTarget = "policy"
 
     def __post_init__(self) -> None:
         _check(self.lr > 0, "sac.lr", self.lr, "positive")
@@ -104,8 +107,9 @@ class SACConfig:
                "positive or null")
         _check(self.policy_tau is None or 0 < self.policy_tau <= 1, "sac.policy_tau",
                self.policy_tau, "in (0, 1] or null")
-        _check(self.cost_target in ("policy", "greedy", "mixed"), "sac.cost_target",
-               self.cost_target, "'policy', 'greedy' or 'mixed'")
+        for name in ("cost_target", "reward_target"):
+            _check(getattr(self, name) in ("policy", "greedy", "mixed"), f"sac.{name}",
+                   getattr(self, name), "'policy', 'greedy' or 'mixed'")
         for name in ("n_step", "cost_n_step"):
             value = getattr(self, name)
             _check(isinstance(value, int) and value >= 1, f"sac.{name}", value,

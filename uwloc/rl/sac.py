@@ -84,6 +84,27 @@ def steps_to_deviation(deviates: torch.Tensor) -> torch.Tensor:
     return first - steps
 
 
+def policy_or_greedy_targets(kind: str, rewards: torch.Tensor, soft_values: torch.Tensor,
+                            q_next: torch.Tensor, greedy: torch.Tensor | None,
+                            cap: torch.Tensor | None, terminal_values: torch.Tensor,
+                            lengths: torch.Tensor, terminated: torch.Tensor, gamma: float,
+                            n: int) -> torch.Tensor:
+    """Targets for the value of the sampling policy (``"policy"``: bootstrap ``soft_values``
+    (B, T + 1)), of the greedy policy that ships (``"greedy"``: bootstrap ``q_next`` (B, T + 1,
+    2) at the ``greedy`` actions, n-step sums cut at ``cap``), or the mean of the two
+    (``"mixed"``)."""
+    targets = []
+    if kind in ("policy", "mixed"):
+        targets.append(n_step_targets(rewards, soft_values, terminal_values, lengths,
+                                      terminated, gamma, n))
+    if kind in ("greedy", "mixed"):
+        assert greedy is not None and cap is not None
+        values = q_next.gather(-1, greedy[..., None]).squeeze(-1)
+        targets.append(n_step_targets(rewards, values, terminal_values, lengths, terminated,
+                                      gamma, n, cap))
+    return sum(targets) / len(targets)
+
+
 @dataclass
 class Losses:
     critic: torch.Tensor
@@ -154,11 +175,16 @@ class DiscreteSAC:
         logits = self.actor(feats, prev)[0][0]  # (B, T + 1, 2)
         logp = F.log_softmax(logits, dim=-1)
         pi = logp.exp()
+        greedy = cap = None
+        if {sac.reward_target, sac.cost_target} != {"policy"}:
+            greedy = logits.detach().argmax(-1)  # (B, T + 1): the actions of the shipped policy
+            cap = steps_to_deviation((batch.actions != greedy[:, :-1]) & (mask > 0))
         with torch.no_grad():
             q_next = self.critic_target(feats, prev)[0].min(0).values
             v_all = (pi * (q_next - alpha * logp)).sum(-1)  # (B, T + 1)
             rewards, v_term = self._reward_terms(batch, failed, mult)
-            y = n_step_targets(rewards, v_all, v_term, lengths, terminated, sac.gamma, sac.n_step)
+            y = policy_or_greedy_targets(sac.reward_target, rewards, v_all, q_next, greedy, cap,
+                                         v_term, lengths, terminated, sac.gamma, sac.n_step)
 
         q = self.critic(feats[:, :-1], prev[:, :-1])[0]  # (2, B, T, 2)
         a = batch.actions[None, :, :, None].expand(2, -1, -1, 1)
@@ -174,18 +200,9 @@ class DiscreteSAC:
             with torch.no_grad():
                 qc_next = self.cost_target(feats, prev)[0][0]
                 zero = torch.zeros_like(qc_next[:, 0, 0])
-                targets = []
-                if sac.cost_target in ("policy", "mixed"):  # P(fail) of the sampling policy
-                    vc_all = (pi * qc_next).sum(-1)
-                    targets.append(n_step_targets(batch.costs, vc_all, zero, lengths,
-                                                  terminated, 1.0, sac.cost_n_step))
-                if sac.cost_target in ("greedy", "mixed"):  # of the greedy policy that ships
-                    greedy = logits.detach().argmax(-1)  # (B, T + 1)
-                    vc_all = qc_next.gather(-1, greedy[..., None]).squeeze(-1)
-                    cap = steps_to_deviation((batch.actions != greedy[:, :-1]) & (mask > 0))
-                    targets.append(n_step_targets(batch.costs, vc_all, zero, lengths,
-                                                  terminated, 1.0, sac.cost_n_step, cap))
-                yc = (sum(targets) / len(targets)).clamp(0.0, 1.0)
+                yc = policy_or_greedy_targets(
+                    sac.cost_target, batch.costs, (pi * qc_next).sum(-1), qc_next, greedy, cap,
+                    zero, lengths, terminated, 1.0, sac.cost_n_step).clamp(0.0, 1.0)
             qc = self.cost(feats[:, :-1], prev[:, :-1])[0][0]
             qc_taken = qc.gather(-1, batch.actions[..., None]).squeeze(-1)
             cost_loss = masked_mean((qc_taken - yc) ** 2, mask)
