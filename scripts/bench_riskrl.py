@@ -55,7 +55,30 @@ def evaluate(env: LocalizeEnv, spec: str, seeds: range) -> dict[str, object]:
     s = summarize(results)
     fails = round(s["failure_rate"] * s["episodes"])
     low, high = wilson_interval(fails, s["episodes"])
-    return {"planner": spec, **s, "failure_low": low, "failure_high": high}
+    per_episode = {"failed": [bool(r.failure) for r in results],
+                   "localizations": [r.localizations for r in results]}
+    return {"planner": spec, **s, "failure_low": low, "failure_high": high,
+            "per_episode": per_episode}
+
+
+def bootstrap_gap(risk: dict[str, object], tps: list[dict[str, object]], c_hat: float,
+                  replicates: int = 4000, seed: int = 0) -> dict[str, float]:
+    """RiskRL's mean localizations minus the best threshold planner's within ``c_hat``, with
+    the threshold chosen again inside every bootstrap resample of the episodes (the sweep's
+    own choice is part of what is uncertain). Paired: one resample serves every planner."""
+    def arrays(rows: list[dict[str, object]], key: str) -> np.ndarray:
+        return np.array([r["per_episode"][key] for r in rows], dtype=float)  # type: ignore[index]
+    loc, fail = arrays([risk, *tps], "localizations"), arrays([risk, *tps], "failed")
+    n = loc.shape[1]
+    idx = np.random.default_rng(seed).integers(0, n, size=(replicates, n))
+    mean_loc, mean_fail = loc[:, idx].mean(-1), fail[:, idx].mean(-1)  # (planners, replicates)
+    tp_loc = np.where(mean_fail[1:] <= c_hat, mean_loc[1:], np.inf).min(0)
+    ok = np.isfinite(tp_loc)
+    gap = mean_loc[0][ok] - tp_loc[ok]
+    low, high = np.percentile(gap, [2.5, 97.5])
+    return {"low": float(low), "high": float(high),
+            "riskrl_not_more": float(np.mean(gap <= 0)),
+            "riskrl_feasible": float(np.mean(mean_fail[0] <= c_hat))}
 
 
 def thresholds(text: str) -> list[float]:
@@ -128,6 +151,14 @@ def main() -> None:
             print(f"  chose {fair}; on the benchmark seeds: failure {r['failure_rate']:.3f}, "
                   f"localizations {r['mean_localizations']:.2f} (RiskRL: "
                   f"{risk['failure_rate']:.3f}, {risk['mean_localizations']:.2f})")
+    if best_tp is not None:
+        gap = bootstrap_gap(risk, [rows[k] for k in tps], c)
+        print(f"\nRiskRL minus the best threshold within c_hat, localizations: "
+              f"{risk['mean_localizations'] - best_tp['mean_localizations']:+.2f} "
+              f"[{gap['low']:+.2f}, {gap['high']:+.2f}] (paired bootstrap of the episodes, "
+              f"threshold chosen again in each resample); RiskRL no higher in "
+              f"{gap['riskrl_not_more']:.0%} of resamples, within c_hat in "
+              f"{gap['riskrl_feasible']:.0%}")
     print("\nthreshold sweep (planner, failure, localizations):")
     print("  " + ", ".join(f"{k[3:]}: {rows[k]['failure_rate']:.3f}/"
                            f"{rows[k]['mean_localizations']:.2f}" for k in tps))
