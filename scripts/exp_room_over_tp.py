@@ -7,7 +7,8 @@ whether something other than the learned actor would lie further below it:
 - ``critics``: acting on a run's final critics, LOCALIZE when the advantage of
   ``Q_r - lambda Q_c`` exceeds delta, next to the final actor at a few thresholds;
 - ``rules``: hand-made rules with memory ("``p_hat`` > a, or n moves since the last fix", "or
-  the ``p_hat`` summed since the last fix > b").
+  the ``p_hat`` summed since the last fix > b") or with the distance to the goal (another
+  threshold within a few steps of it).
 
 Each point is printed with its distance to the TP frontier (a quadratic fit of the sweep on the
 same seeds, cached by ``exp_frontier.py``; negative: fewer localizations than TP at that risk).
@@ -133,6 +134,25 @@ def networks(path: Path) -> tuple[RunConfig, dict[str, Any]]:
     return run_config_from_dict(data["config"], str(path)), data
 
 
+class GoalRule:
+    """TP with another threshold ``near`` once ``d_hat`` is within ``steps`` of the goal (a
+    fix near the end protects fewer moves); never twice in a row."""
+
+    def __init__(self, far: float, near: float, steps: float) -> None:
+        self.far, self.near, self.steps = far, near, steps
+        self.name = f"p>{far:g}, p>{near:g} within {steps:g} steps of the goal"
+        self.last = MOVE
+
+    def reset(self, seed: int | None = None) -> None:
+        self.last = MOVE
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
+        threshold = self.near if obs[1] <= self.steps else self.far
+        action = LOCALIZE if obs[0] > threshold and self.last != LOCALIZE else MOVE
+        self.last = action
+        return action
+
+
 def network(config: RunConfig, weights: dict[str, torch.Tensor], actor: bool) -> RecurrentNet:
     """An actor or critic from its weights; the number of output heads is read off them."""
     layers = config.net.actor_layers if actor else config.net.critic_layers
@@ -160,6 +180,8 @@ def main() -> None:
         env = LocalizeEnv(map=args.map)
         rules = [MemoryRule(a, k=k) for a in (0.045, 0.06, 0.08) for k in (10, 13, 16, 20)]
         rules += [MemoryRule(a, b=b) for a in (0.045, 0.06, 0.08) for b in (0.15, 0.25, 0.5)]
+        rules += [GoalRule(far, near, d) for far in (0.034, 0.03)
+                  for near, d in ((0.06, 5), (0.1, 5), (0.06, 10), (0.1, 10), (0.02, 10))]
         for rule in rules:
             s = summarize(run_episodes(env, rule, seeds, progress=False))
             show(rule.name, s["failure_rate"], s["mean_localizations"])
