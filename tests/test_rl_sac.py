@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from uwloc.errors import UwlocError
 from uwloc.rl.config import ConstraintConfig, NetConfig, SACConfig
 from uwloc.rl.lagrange import DualVariable
 from uwloc.rl.replay import EpisodeReplay
@@ -124,3 +125,9 @@ def test_trainer_feeds_lambda_from_greedy_episodes_only(tmp_path) -> None:  # ty
     trainer.train()
     greedy_episodes = trainer.counters.episodes // trainer.config.train.n_envs
     assert len(trainer.dual.episodes) == min(greedy_episodes, trainer.config.constraint.window)
+
+
+@pytest.mark.parametrize("field", ["reward_target", "cost_target"])
+def test_unknown_critic_targets_are_refused_by_name(field: str) -> None:
+    with pytest.raises(UwlocError, match=f"sac.{field} = 'soft'"):
+        SACConfig(**{field: "soft"})  # type: ignore[arg-type]
