@@ -31,6 +31,7 @@ from exp_frontier import sweep
 
 from uwloc.eval.rollout import run_episodes, summarize
 from uwloc.planners.base import LOCALIZE, MOVE
+from uwloc.planners.heuristics import Threshold
 from uwloc.rl.checkpoint import load
 from uwloc.rl.config import RunConfig, run_config_from_dict
 from uwloc.rl.evaluate import evaluate
@@ -134,23 +135,18 @@ def networks(path: Path) -> tuple[RunConfig, dict[str, Any]]:
     return run_config_from_dict(data["config"], str(path)), data
 
 
-class GoalRule:
+class GoalRule(Threshold):
     """TP with another threshold ``near`` once ``d_hat`` is within ``steps`` of the goal (a
-    fix near the end protects fewer moves); never twice in a row."""
+    fix near the end protects fewer moves)."""
 
     def __init__(self, far: float, near: float, steps: float) -> None:
+        super().__init__(far)
         self.far, self.near, self.steps = far, near, steps
         self.name = f"p>{far:g}, p>{near:g} within {steps:g} steps of the goal"
-        self.last = MOVE
-
-    def reset(self, seed: int | None = None) -> None:
-        self.last = MOVE
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
-        threshold = self.near if obs[1] <= self.steps else self.far
-        action = LOCALIZE if obs[0] > threshold and self.last != LOCALIZE else MOVE
-        self.last = action
-        return action
+        self.threshold = self.near if obs[1] <= self.steps else self.far
+        return super().act(obs, info)
 
 
 def network(config: RunConfig, weights: dict[str, torch.Tensor], actor: bool) -> RecurrentNet:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from uwloc.config import from_dict
 from uwloc.errors import UwlocError
@@ -108,7 +108,7 @@ class SACConfig:
         _check(self.policy_tau is None or 0 < self.policy_tau <= 1, "sac.policy_tau",
                self.policy_tau, "in (0, 1] or null")
         for name in ("cost_target", "reward_target"):
-            _check(getattr(self, name) in ("policy", "greedy", "mixed"), f"sac.{name}",
+            _check(getattr(self, name) in get_args(ValueTarget), f"sac.{name}",
                    getattr(self, name), "'policy', 'greedy' or 'mixed'")
         for name in ("n_step", "cost_n_step"):
             value = getattr(self, name)

@@ -176,7 +176,8 @@ class DiscreteSAC:
         logp = F.log_softmax(logits, dim=-1)
         pi = logp.exp()
         greedy = cap = None
-        if {sac.reward_target, sac.cost_target} != {"policy"}:
+        targets = {sac.reward_target, *([sac.cost_target] if self.cost is not None else [])}
+        if targets != {"policy"}:  # some critic learns the greedy policy's values
             greedy = logits.detach().argmax(-1)  # (B, T + 1): the actions of the shipped policy
             cap = steps_to_deviation((batch.actions != greedy[:, :-1]) & (mask > 0))
         with torch.no_grad():
