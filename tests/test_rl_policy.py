@@ -181,3 +181,25 @@ def test_population_trains_members_in_parallel_and_keeps_the_best(tmp_path: Path
     assert len(chosen) == 1
     assert (out / "best.pt").read_bytes() == (out / f"seed{chosen[0]}" / "best.pt").read_bytes()
     assert main(args) == 2  # not empty: refuses to mix runs
+
+
+def test_fourier_features_of_d_hat_single_out_places_and_old_configs_keep_their_inputs() -> None:
+    from uwloc.config import to_dict
+    from uwloc.rl.config import FeatureConfig, riskrl_config, run_config_from_dict
+    from uwloc.rl.features import FeatureTracker
+
+    cfg = FeatureConfig(d_periods=(4.0, 16.0))
+    assert cfg.dim == 8
+    obs = np.array([[0.02, 7.0], [0.02, 11.0], [0.02, 15.0]], dtype=np.float32)
+    f = FeatureTracker(cfg, 3).features(obs)
+    assert f.shape == (3, 8) and f.dtype == np.float32
+    np.testing.assert_allclose(f[0, :4], FeatureTracker(FeatureConfig(), 1).features(obs[:1])[0])
+    # period 4: 7, 11 and 15 steps share a phase; period 16 tells 7 from 15
+    np.testing.assert_allclose(f[0, 4:6], f[1, 4:6], atol=1e-5)
+    np.testing.assert_allclose(f[0, 4:6], f[2, 4:6], atol=1e-5)
+    assert np.abs(f[0, 6:] - f[2, 6:]).max() > 0.5
+    with pytest.raises(UwlocError, match=r"features\.d_periods"):
+        FeatureConfig(d_periods=(4.0, 0.0))
+    saved = to_dict(riskrl_config())  # a config saved before the option existed
+    del saved["features"]["d_periods"]
+    assert run_config_from_dict(saved).features.dim == 4

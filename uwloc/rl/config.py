@@ -36,15 +36,20 @@ class FeatureConfig:
     d_scale: float = 100.0  # d_hat is in steps, up to ~150 on harbours
     history: bool = True  # add moves since the last fix and the risk summed since then
     since_scale: float = 20.0
+    # sin/cos of d_hat at these periods (steps): lets the networks resolve where along the
+    # route they are, which is where the best fixes are (docs/rl.md); () = d_hat alone
+    d_periods: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("p_scale", "d_scale", "since_scale"):
             value = getattr(self, name)
             _check(value > 0, f"features.{name}", value, "positive")
+        _check(all(float(x) > 0 for x in self.d_periods), "features.d_periods",
+               self.d_periods, "positive periods")
 
     @property
     def dim(self) -> int:
-        return 4 if self.history else 2
+        return (4 if self.history else 2) + 2 * len(self.d_periods)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,8 @@ With ``history`` on it adds two counters the agent can keep itself from what it 
 done (moves since its last fix, and the ``p_hat`` summed over those moves). The LSTM could learn
 them from the previous-action input; handing them over spares it learning to count, and they
 matter here because the filter's ``p_hat`` underestimates the risk more the longer ago the last
-fix was (``docs/rl.md``).
+fix was (``docs/rl.md``). ``d_periods`` adds a Fourier encoding of ``d_hat``, so that a
+network can single out places along the route.
 """
 
 from __future__ import annotations
@@ -36,11 +37,13 @@ class FeatureTracker:
         obs = np.asarray(obs, dtype=np.float32).reshape(-1, 2)
         p = obs[:, 0] * cfg.p_scale
         d = obs[:, 1] / cfg.d_scale
-        if not cfg.history:
-            return np.stack([p, d], axis=1)
-        since = self.since / cfg.since_scale
-        risk = (self.risk + obs[:, 0]) * cfg.p_scale
-        return np.stack([p, d, since, risk], axis=1)
+        cols = [p, d]
+        if cfg.history:
+            cols += [self.since / cfg.since_scale, (self.risk + obs[:, 0]) * cfg.p_scale]
+        for period in cfg.d_periods:
+            phase = obs[:, 1] * np.float32(2 * np.pi / period)
+            cols += [np.sin(phase), np.cos(phase)]
+        return np.stack(cols, axis=1).astype(np.float32, copy=False)
 
     def observe_action(self, obs: np.ndarray, actions: np.ndarray) -> None:
         """Account for ``actions`` (n,) taken after seeing ``obs`` (n, 2)."""
