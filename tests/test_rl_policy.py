@@ -193,7 +193,8 @@ def test_fourier_features_of_d_hat_single_out_places_and_old_configs_keep_their_
     obs = np.array([[0.02, 7.0], [0.02, 11.0], [0.02, 15.0]], dtype=np.float32)
     f = FeatureTracker(cfg, 3).features(obs)
     assert f.shape == (3, 8) and f.dtype == np.float32
-    np.testing.assert_allclose(f[0, :4], FeatureTracker(FeatureConfig(), 1).features(obs[:1])[0])
+    plain = FeatureTracker(FeatureConfig(d_periods=()), 1).features(obs[:1])[0]
+    np.testing.assert_allclose(f[0, :4], plain)
     # period 4: 7, 11 and 15 steps share a phase; period 16 tells 7 from 15
     np.testing.assert_allclose(f[0, 4:6], f[1, 4:6], atol=1e-5)
     np.testing.assert_allclose(f[0, 4:6], f[2, 4:6], atol=1e-5)

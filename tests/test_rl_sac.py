@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from uwloc.errors import UwlocError
-from uwloc.rl.config import ConstraintConfig, NetConfig, SACConfig
+from uwloc.rl.config import ConstraintConfig, FeatureConfig, NetConfig, SACConfig
 from uwloc.rl.lagrange import DualVariable
 from uwloc.rl.replay import EpisodeReplay
 from uwloc.rl.sac import DiscreteSAC, Multiplier, NonFiniteError
@@ -38,7 +38,7 @@ def corridor_replay(episodes: int = 40) -> EpisodeReplay:
 
 def agent_with(ratio: float, localize_prob: float = 0.5, lr: float = 3e-3) -> DiscreteSAC:
     torch.manual_seed(1)
-    return DiscreteSAC(4, NET, SACConfig(lr=lr, target_entropy_ratio=ratio),
+    return DiscreteSAC(FeatureConfig().dim, NET, SACConfig(lr=lr, target_entropy_ratio=ratio),
                        ConstraintConfig(), init_localize_prob=localize_prob)
 
 

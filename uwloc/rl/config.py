@@ -38,7 +38,7 @@ class FeatureConfig:
     since_scale: float = 20.0
     # sin/cos of d_hat at these periods (steps): lets the networks resolve where along the
     # route they are, which is where the best fixes are (docs/rl.md); () = d_hat alone
-    d_periods: tuple[float, ...] = ()
+    d_periods: tuple[float, ...] = (4.0, 8.0, 16.0, 32.0, 64.0)
 
     def __post_init__(self) -> None:
         for name in ("p_scale", "d_scale", "since_scale"):
@@ -276,4 +276,8 @@ def preset(algo: str) -> RunConfig:
 
 
 def run_config_from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
+    """A saved config; one saved before ``features.d_periods`` existed used ``d_hat`` alone."""
+    features = data.get("features")
+    if isinstance(features, dict) and "d_periods" not in features:
+        data = {**data, "features": {**features, "d_periods": []}}
     return from_dict(RunConfig, data, where)
