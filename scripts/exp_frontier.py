@@ -32,13 +32,18 @@ def parse_args() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", type=Path,
                    help="run directories (a population's members seed*/ are each one run)")
+    add_sweep_args(p)
+    return p.parse_args()
+
+
+def add_sweep_args(p: argparse.ArgumentParser) -> None:
+    """The threshold sweep's options, shared by the scripts that measure against it."""
     p.add_argument("--map", default="train")
     p.add_argument("--seeds", default="100100:400", metavar="FIRST:N",
-                   help="the held-out seeds of the selection's first stage (train.final_*)")
+                   help="held-out seeds (default: the selection's first stage, train.final_*)")
     p.add_argument("--tp", default="0.020:0.050:0.001", help="threshold sweep LOW:HIGH:STEP")
     p.add_argument("--cache", type=Path, default=Path("runs/frontier_tp.json"),
                    help="the sweep's results, reused when map, seeds and thresholds match")
-    return p.parse_args()
 
 
 def sweep(args: argparse.Namespace) -> list[tuple[float, float]]:
@@ -55,6 +60,13 @@ def sweep(args: argparse.Namespace) -> list[tuple[float, float]]:
         args.cache.parent.mkdir(parents=True, exist_ok=True)
         args.cache.write_text(json.dumps(cached, indent=1))
     return [(float(f), float(x)) for f, x in cached[key]]
+
+
+def frontier(args: argparse.Namespace) -> tuple[np.poly1d, float, float]:
+    """The sweep's quadratic fit of localizations against failure, and its failure range."""
+    points = np.array(sweep(args))
+    fit = np.poly1d(np.polyfit(points[:, 0], points[:, 1], 2))
+    return fit, float(points[:, 0].min()), float(points[:, 0].max())
 
 
 def members(paths: list[Path]) -> list[Path]:
@@ -79,9 +91,7 @@ def candidates(run: Path, episodes: int) -> list[dict[str, float]]:
 
 def main() -> None:
     args = parse_args()
-    points = np.array(sweep(args))
-    fit = np.poly1d(np.polyfit(points[:, 0], points[:, 1], 2))
-    low, high = points[:, 0].min(), points[:, 0].max()
+    fit, low, high = frontier(args)
     print(f"threshold frontier on {args.map}, seeds {args.seeds}: failure {low:.3f}..{high:.3f}"
           f"; at 0.38: {fit(0.38):.2f}, at 0.40: {fit(0.40):.2f} localizations")
     n = int(args.seeds.split(":")[1])

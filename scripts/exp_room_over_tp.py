@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from exp_frontier import sweep
+from exp_frontier import add_sweep_args, frontier
 
 from uwloc.eval.rollout import run_episodes, summarize
 from uwloc.planners.base import LOCALIZE, MOVE
@@ -44,10 +44,7 @@ def parse_args() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("mode", choices=("ensemble", "critics", "rules"))
     p.add_argument("checkpoints", nargs="*", type=Path, help="trainer checkpoints (last.pt)")
-    p.add_argument("--map", default="train")
-    p.add_argument("--seeds", default="100100:400", metavar="FIRST:N")
-    p.add_argument("--tp", default="0.020:0.050:0.001", help="threshold sweep LOW:HIGH:STEP")
-    p.add_argument("--cache", type=Path, default=Path("runs/frontier_tp.json"))
+    add_sweep_args(p)
     p.add_argument("--thresholds", default="0.4,0.45,0.5,0.55",
                    help="decision thresholds of the ensemble and of the final actor")
     p.add_argument("--deltas", default="-0.2,0,0.2", help="advantage offsets of the critics")
@@ -161,16 +158,14 @@ def network(config: RunConfig, weights: dict[str, torch.Tensor], actor: bool) ->
 def main() -> None:
     args = parse_args()
     torch.set_num_threads(1)
-    points = np.array(sweep(args))
-    frontier = np.poly1d(np.polyfit(points[:, 0], points[:, 1], 2))
+    fit, low, high = frontier(args)
     first, n = (int(x) for x in args.seeds.split(":"))
     seeds = list(range(first, first + n))
-    low, high = points[:, 0].min(), points[:, 0].max()
 
     def show(name: str, failure: float, loc: float) -> None:
         note = "" if low <= failure <= high else "  (outside the sweep: extrapolated)"
         print(f"{name}: failure {failure:.3f}, localizations {loc:.2f}, "
-              f"distance {loc - frontier(failure):+.2f}{note}", flush=True)
+              f"distance {loc - fit(failure):+.2f}{note}", flush=True)
 
     if args.mode == "rules":
         env = LocalizeEnv(map=args.map)

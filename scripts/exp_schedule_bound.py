@@ -22,11 +22,10 @@ import math
 import random
 import time
 from collections.abc import Callable, Hashable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-from exp_frontier import sweep
+from exp_frontier import add_sweep_args, frontier
 from tqdm import tqdm
 
 from uwloc.eval.rollout import run_episodes, summarize
@@ -39,10 +38,7 @@ DONE = -1  # bin index of a rollout that has ended (goal or failure) by a step
 
 def parse_args() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--map", default="train")
-    p.add_argument("--seeds", default="100100:400", metavar="FIRST:N")
-    p.add_argument("--tp", default="0.020:0.050:0.001", help="threshold sweep LOW:HIGH:STEP")
-    p.add_argument("--cache", type=Path, default=Path("runs/frontier_tp.json"))
+    add_sweep_args(p)
     p.add_argument("--lambdas", default="10,14,18,22,26,30",
                    help="prices of a failure, in localizations")
     p.add_argument("--by", choices=("position", "d_hat"), default="position",
@@ -212,8 +208,7 @@ class Schedule:
 
 def main() -> None:
     args = parse_args()
-    points = np.array(sweep(args))
-    frontier = np.poly1d(np.polyfit(points[:, 0], points[:, 1], 2))
+    fit, _, _ = frontier(args)
     first, n = (int(x) for x in args.seeds.split(":"))
     env = LocalizeEnv(map=args.map)
     if not env.belief.fix.exact:
@@ -245,7 +240,7 @@ def main() -> None:
         f, loc = s["failure_rate"], s["mean_localizations"]
         print(f"lambda {lam:g}: model {f_model:.3f} / {l_model:.2f}, simulated {f_sim:.3f} / "
               f"{l_sim:.2f}; env failure {f:.3f}, "
-              f"localizations {loc:.2f}, distance to TP {loc - frontier(f):+.2f}", flush=True)
+              f"localizations {loc:.2f}, distance to TP {loc - fit(f):+.2f}", flush=True)
 
 
 if __name__ == "__main__":
