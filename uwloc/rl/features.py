@@ -24,6 +24,8 @@ class FeatureTracker:
 
     def __init__(self, config: FeatureConfig, n: int = 1) -> None:
         self.config = config
+        # angular frequencies of the d_hat encoding, one vectorised sin/cos per call
+        self._omega = np.array([2 * np.pi / p for p in config.d_periods], dtype=np.float32)
         self.since = np.zeros(n, dtype=np.float32)
         self.risk = np.zeros(n, dtype=np.float32)
 
@@ -40,10 +42,12 @@ class FeatureTracker:
         cols = [p, d]
         if cfg.history:
             cols += [self.since / cfg.since_scale, (self.risk + obs[:, 0]) * cfg.p_scale]
-        for period in cfg.d_periods:
-            phase = obs[:, 1] * np.float32(2 * np.pi / period)
-            cols += [np.sin(phase), np.cos(phase)]
-        return np.stack(cols, axis=1).astype(np.float32, copy=False)
+        base = np.stack(cols, axis=1).astype(np.float32, copy=False)
+        if not len(self._omega):
+            return base
+        phase = obs[:, 1:2] * self._omega  # (n, periods): sin, cos per period, interleaved
+        trig = np.stack([np.sin(phase), np.cos(phase)], axis=2).reshape(len(obs), -1)
+        return np.concatenate([base, trig], axis=1)
 
     def observe_action(self, obs: np.ndarray, actions: np.ndarray) -> None:
         """Account for ``actions`` (n,) taken after seeing ``obs`` (n, 2)."""
