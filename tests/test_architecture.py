@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parent.parent / "uwloc"
-SHARED = {"uwloc.errors", "uwloc.config", "uwloc.cache"}
+SHARED = {"uwloc.errors", "uwloc.config", "uwloc.cache", "uwloc.atomic", "uwloc.stats"}
 
 
 def _imports(path: Path) -> set[str]:
