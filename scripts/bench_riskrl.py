@@ -22,10 +22,10 @@ import numpy as np
 from tqdm import tqdm
 
 from uwloc.eval.rollout import run_episodes, summarize
-from uwloc.eval.stats import wilson_interval
 from uwloc.planners.base import make_planner
 from uwloc.planners.rl_policy import POLICIES_DIR
 from uwloc.sim.env import LocalizeEnv
+from uwloc.stats import wilson_interval
 
 
 def parse_args() -> argparse.Namespace:

@@ -14,7 +14,7 @@ from uwloc.errors import UwlocError
 from uwloc.eval import worker
 from uwloc.eval.evaluate import evaluate
 from uwloc.eval.plan import EvalPlan, Setting, chunked, grid_plan
-from uwloc.eval.stats import check_constraint, upper_bound, wilson_interval
+from uwloc.stats import check_constraint, upper_bound, wilson_interval
 
 TRAIN = Setting("train", {"map": "train", "n_particles": 50})
 OUTCOME = ("seed", "success", "failure", "timeout", "localizations", "steps", "episode_return",
@@ -78,8 +78,7 @@ def test_a_reused_env_gives_the_same_episode_as_a_fresh_one() -> None:
     # workers keep envs across tasks: episode order must not matter
     tasks = small_plan(["m2xl"], episodes=3).tasks()
     forward = worker.run_chunk(tasks)
-    worker._ENVS.clear()
-    worker._PLANNERS.clear()
+    worker._SETTINGS.clear()
     backward = worker.run_chunk(tasks[::-1])[::-1]
     assert outcomes(forward) == outcomes(backward)
 

@@ -1,7 +1,8 @@
-"""Where expensive derived artefacts (compiled scenes, collision fields) are cached on disk.
+"""Where expensive derived artefacts are cached: on disk (compiled scenes, collision fields)
+and in memory (:class:`Memo`).
 
 Caches are keyed by a hash of everything they derive from, so a stale entry is never read.
-Writes go to a temporary name and are renamed, so a crash never leaves a half-written entry.
+Entries are written with :mod:`uwloc.atomic`, so a crash never leaves a half-written one.
 """
 
 from __future__ import annotations
@@ -9,8 +10,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 CACHE_VERSION = "1"
 
@@ -29,9 +32,34 @@ def cache_key(**parts: Any) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file and an atomic rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V")
+
+
+class Memo(Generic[K, V]):
+    """A small in-memory cache that keeps the ``size`` most recently used entries.
+
+    For artefacts keyed by a content hash (map assets, converted Rerun chunks, worker envs)
+    whose arguments are not hashable themselves, so ``functools.lru_cache`` cannot key them.
+    """
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._items: OrderedDict[K, V] = OrderedDict()
+
+    def get(self, key: K, build: Callable[[], V]) -> V:
+        """The entry of ``key``, built by ``build()`` the first time (evicting the oldest)."""
+        if key in self._items:
+            self._items.move_to_end(key)
+            return self._items[key]
+        value = build()
+        self._items[key] = value
+        while len(self._items) > self.size:
+            self._items.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        self._items.clear()
+
+    def __len__(self) -> int:
+        return len(self._items)

@@ -16,6 +16,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from uwloc.atomic import atomic_write_text
 from uwloc.errors import UwlocError
 from uwloc.eval.backends import import_ray, run_chunks
 from uwloc.eval.metrics import (
@@ -27,7 +28,7 @@ from uwloc.eval.metrics import (
     episode_row,
 )
 from uwloc.eval.plan import EvalPlan, chunked
-from uwloc.eval.store import ResultStore, csv_text, write_atomic
+from uwloc.eval.store import ResultStore, csv_text
 from uwloc.eval.table import TABLE_NOTE, markdown_table
 
 
@@ -150,13 +151,13 @@ def _write_outputs(plan: EvalPlan, out: Path, flat: list[dict[str, Any]],
                    aggregates: list[dict[str, Any]], table: str, plots: bool) -> list[Path]:
     episodes = [episode_row(r) for r in flat]
     doc = {"plan": plan.describe(), "aggregates": aggregates, "episodes": episodes}
-    write_atomic(out / "results.json", json.dumps(doc, indent=1, default=str) + "\n")
+    atomic_write_text(out / "results.json", json.dumps(doc, indent=1, default=str) + "\n")
     columns = ["row", *EPISODE_COLUMNS, *AGGREGATE_EXTRA]
     csv_rows = [{"row": "episode", **e} for e in episodes]
     csv_rows += [{"row": "aggregate", **aggregate_csv_row(a), **aggregate_extra(a)}
                  for a in aggregates]
-    write_atomic(out / "results.csv", csv_text(csv_rows, columns))
-    write_atomic(out / "results.md", f"{table}\n\n{TABLE_NOTE}\n")
+    atomic_write_text(out / "results.csv", csv_text(csv_rows, columns))
+    atomic_write_text(out / "results.md", f"{table}\n\n{TABLE_NOTE}\n")
     files = [out / "results.json", out / "results.csv", out / "results.md"]
     if plots:
         from uwloc.eval.plots import comparison_plots

@@ -16,12 +16,12 @@ from typing import Any
 
 import numpy as np
 
+from uwloc.atomic import atomic_write_text
 from uwloc.errors import UwlocError
 from uwloc.eval.evaluate import EvalReport, evaluate
 from uwloc.eval.plan import DEFAULT_C_HAT, Cell, EvalPlan, Setting, grid_plan
 from uwloc.eval.plots import heatmap_plot, sweep_plot
 from uwloc.eval.recording import slug
-from uwloc.eval.store import write_atomic
 
 MAPS = ("train", "chesapeake", "st_thomas")
 TRANSITION_LEVELS = (0.9, 0.8, 0.7, 0.6, 0.5)  # forward probability (paper: 0.9 down to 0.5)
@@ -62,7 +62,7 @@ def _write_table(report: EvalReport, title: str, note: str = "") -> Path:
     if note:
         text += f"\n{note}\n"
     path = report.out / "results.md"
-    write_atomic(path, text)
+    atomic_write_text(path, text)
     return path
 
 
@@ -127,7 +127,7 @@ def heatmaps(planners: list[str], opts: RunOptions, runs: int = 250,
                             "goal": setting.env["goal"],
                             "cells": [[int(r), int(c), int(visits[r, c]), int(locs[r, c])]
                                       for r, c in zip(*np.nonzero(visits), strict=True)]})
-    write_atomic(report.out / "heatmaps.json", json.dumps(summary) + "\n")
+    atomic_write_text(report.out / "heatmaps.json", json.dumps(summary) + "\n")
     report.files.append(report.out / "heatmaps.json")
     _write_table(report, f"Localization heatmaps: one predefined path per map, {runs} runs")
     return report
@@ -241,7 +241,8 @@ def train_policy(c_hat: float, run_dir: Path, train_args: list[str], map_name: s
     if code != 0:
         raise UwlocError(f"`uwloc {shlex.join(argv)}` failed with exit status {code}")
     policy = _trained_policy(c_hat, best, final)
-    write_atomic(marker, json.dumps({"c_hat": c_hat, "policy": str(policy), "argv": argv}) + "\n")
+    marker_doc = {"c_hat": c_hat, "policy": str(policy), "argv": argv}
+    atomic_write_text(marker, json.dumps(marker_doc) + "\n")
     return policy
 
 

@@ -13,8 +13,8 @@ import numpy as np
 
 from uwloc.eval.plan import Cell
 from uwloc.eval.rollout import summarize
-from uwloc.eval.stats import check_constraint, wilson_interval
 from uwloc.planners.episode import EpisodeResult
+from uwloc.stats import check_constraint, wilson_interval
 
 _RESULT_FIELDS = tuple(f.name for f in fields(EpisodeResult))
 # per-episode columns of results.csv; an aggregate row holds their means in the same columns

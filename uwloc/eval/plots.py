@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from uwloc.eval.store import write_atomic
+from uwloc.atomic import atomic_write_bytes
 
 
 def _pyplot() -> Any:
@@ -26,7 +26,7 @@ def _save(fig: Any, path: Path) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
     _pyplot().close(fig)
-    write_atomic(path, buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue())
     return path
 
 

@@ -13,10 +13,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from uwloc.atomic import atomic_write_text
 from uwloc.errors import UwlocError
 from uwloc.eval import experiments as ex
 from uwloc.eval.evaluate import EvalReport, usable_planners
-from uwloc.eval.store import write_atomic
 
 # the threshold the heuristics reference uses (train: 7.6 localizations, failure 0.205)
 HEURISTICS = ("m2xl", "m3xl", "tp:0.02")
@@ -91,7 +91,7 @@ def reproduce(budget_name: str, opts: ex.RunOptions, train_args: list[str] | Non
         files = ", ".join(str(p.relative_to(opts.out)) for p in report.files)
         lines += [f"## {name}", "", f"{report.ran} episodes in {wall:.0f} s. Files: {files}", "",
                   report.table, ""]
-    write_atomic(opts.out / "README.md", "\n".join(lines) + "\n")
+    atomic_write_text(opts.out / "README.md", "\n".join(lines) + "\n")
     print(f"\nsummary: {opts.out / 'README.md'}; {len(steps) - failed} of {len(steps)} ran")
     return failed
 

@@ -3,8 +3,7 @@
 ``episodes.jsonl`` gets one line per finished episode, flushed at once, so an interrupted run
 keeps what it finished and ``--resume`` runs only the rest. ``plan.json`` records what the
 folder is for; resuming with a different plan is refused rather than mixing two experiments.
-Summary files (results.json, results.csv, results.md) are written to a temporary name and
-renamed, so a crash never leaves half a table.
+Summary files are written with :mod:`uwloc.atomic`, so a crash never leaves half a table.
 """
 
 from __future__ import annotations
@@ -16,23 +15,12 @@ import os
 from pathlib import Path
 from typing import Any
 
+from uwloc.atomic import atomic_write_text
 from uwloc.errors import UwlocError
 from uwloc.eval.plan import EvalPlan
 
 EPISODES = "episodes.jsonl"
 PLAN = "plan.json"
-
-
-def write_atomic(path: Path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    mode = "wb" if isinstance(data, bytes) else "w"
-    with open(tmp, mode) as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def csv_text(rows: list[dict[str, Any]], columns: list[str]) -> str:
@@ -83,7 +71,7 @@ class ResultStore:
         elif have_rows:
             self.episodes_path.unlink()
         self.out.mkdir(parents=True, exist_ok=True)
-        write_atomic(self.out / PLAN, json.dumps(description, indent=2, default=str) + "\n")
+        atomic_write_text(self.out / PLAN, json.dumps(description, indent=2, default=str) + "\n")
         return done
 
     def _read_rows(self) -> list[dict[str, Any]]:

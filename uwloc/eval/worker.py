@@ -9,46 +9,43 @@ milliseconds. Reuse is safe because ``env.reset(seed)`` reseeds every noise stre
 from __future__ import annotations
 
 import sys
-from collections import OrderedDict
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
+from uwloc.cache import Memo
 from uwloc.eval.plan import Setting, Task
 from uwloc.planners.base import LOCALIZE, Planner, make_planner
 from uwloc.planners.episode import run_episode
 from uwloc.sim.env import LocalizeEnv
 
-MAX_ENVS = 8  # a sweep has a handful of settings; more than this is evicted oldest first
-_ENVS: OrderedDict[str, LocalizeEnv] = OrderedDict()
-_PLANNERS: dict[tuple[str, str], Planner] = {}
 LATENCY_DECIMALS = 5  # 10 ns: keeps rows small without hiding sub-microsecond planners
 _in_pool = False  # set in pool processes, which must not each start a thread per core
 
 
-def _env(task: Task) -> tuple[str, LocalizeEnv]:
+@dataclass
+class _Setting:
+    """One env configuration and the planners built on it (evicted together)."""
+
+    env: LocalizeEnv
+    planners: dict[str, Planner] = field(default_factory=dict)
+
+    def planner(self, spec: str) -> Planner:
+        if spec not in self.planners:
+            self.planners[spec] = make_planner(spec, env_config=self.env.config, env=self.env)
+            if "torch" in sys.modules and _in_pool:
+                sys.modules["torch"].set_num_threads(1)  # one core per worker process
+        return self.planners[spec]
+
+
+# a sweep has a handful of settings; more than this are evicted least recently used first
+_SETTINGS: Memo[str, _Setting] = Memo(8)
+
+
+def _setting(task: Task) -> _Setting:
     key = Setting(task.setting, task.env).env_key
-    env = _ENVS.get(key)
-    if env is None:
-        env = LocalizeEnv(**task.env)
-        _ENVS[key] = env
-        while len(_ENVS) > MAX_ENVS:
-            old, _ = _ENVS.popitem(last=False)
-            for pk in [k for k in _PLANNERS if k[1] == old]:
-                del _PLANNERS[pk]
-    _ENVS.move_to_end(key)
-    return key, env
-
-
-def _planner(spec: str, env_key: str, env: LocalizeEnv) -> Planner:
-    planner = _PLANNERS.get((spec, env_key))
-    if planner is None:
-        planner = make_planner(spec, env_config=env.config, env=env)
-        _PLANNERS[(spec, env_key)] = planner
-        if "torch" in sys.modules and _in_pool:
-            sys.modules["torch"].set_num_threads(1)  # one core per worker process
-    return planner
+    return _SETTINGS.get(key, lambda: _Setting(LocalizeEnv(**task.env)))
 
 
 def init_pool_worker() -> None:
@@ -83,8 +80,8 @@ class CellCounter:
 
 def run_task(task: Task) -> dict[str, Any]:
     """One episode as a flat JSON-ready row (``decision_ms`` kept for latency percentiles)."""
-    env_key, env = _env(task)
-    planner = _planner(task.planner, env_key, env)
+    setting = _setting(task)
+    env, planner = setting.env, setting.planner(task.planner)
     counter = CellCounter(env) if task.collect_cells else None
     result = run_episode(env, planner, task.seed,
                          on_step=counter.on_step if counter else None,

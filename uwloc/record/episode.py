@@ -11,7 +11,6 @@ within 2x of an unrecorded episode. Entity paths: :mod:`uwloc.record.entities`.
 
 from __future__ import annotations
 
-import uuid
 from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -23,6 +22,8 @@ import rerun as rr
 from rerun import ComponentColumn
 from rerun.chunk import Chunk
 
+from uwloc.atomic import atomic_path
+from uwloc.cache import Memo
 from uwloc.planners.base import Planner
 from uwloc.planners.episode import EpisodeResult, run_episode
 from uwloc.record import columns as C
@@ -74,27 +75,22 @@ def write_episode(trace: EpisodeTrace, env: LocalizeEnv, path: str | Path, name:
 
     Written to a temporary name and renamed, so ``path`` is always a complete recording.
     """
-    out = Path(path)
-    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:8]}.tmp")
-    rec = streams.open_file(E.EPISODE_APP, tmp,
-                            episode_blueprint(env.map.size_m, env.map.seabed_depth))
-    try:
-        if name:
-            rec.send_recording_name(name)
-        rec.send_property("episode", rr.AnyValues(
-            **(properties or {}), outcome=trace.outcome, steps=trace.n - 1,
-            localizations=len(trace.fixes)))
-        chunks = _static_chunks(env, trace)
-        _step_chunks(chunks, env, trace)
-        rec.send_chunks(chunks)
-    finally:
-        streams.close(rec)
-        del rec
-        streams.sweep()
-    # Renaming over an existing file makes ext4 flush the new data first (auto_da_alloc), a
-    # few ms; removing the old file first avoids that and still never leaves a partial file.
-    out.unlink(missing_ok=True)
-    tmp.replace(out)
+    with atomic_path(path, suffix=".rrd") as tmp:
+        rec = streams.open_file(E.EPISODE_APP, tmp,
+                                episode_blueprint(env.map.size_m, env.map.seabed_depth))
+        try:
+            if name:
+                rec.send_recording_name(name)
+            rec.send_property("episode", rr.AnyValues(
+                **(properties or {}), outcome=trace.outcome, steps=trace.n - 1,
+                localizations=len(trace.fixes)))
+            chunks = _static_chunks(env, trace)
+            _step_chunks(chunks, env, trace)
+            rec.send_chunks(chunks)
+        finally:
+            streams.close(rec)
+            del rec
+            streams.sweep()
 
 
 # ---------------------------------------------------------------------- static
@@ -135,10 +131,12 @@ def _map_static(env: LocalizeEnv) -> list[tuple[str, list[ComponentColumn]]]:
 
     Re-converting the rock mesh for every file would cost more than a short episode.
     """
+    key = f"{env.assets.scene.key}:{env.config.vehicle}"
+    return _MAP_STATIC.get(key, lambda: _convert_map_static(env))
+
+
+def _convert_map_static(env: LocalizeEnv) -> list[tuple[str, list[ComponentColumn]]]:
     gmap, vehicle = env.map, env.config.vehicle
-    key = f"{env.assets.scene.key}:{vehicle}"
-    if key in _MAP_STATIC:
-        return _MAP_STATIC[key]
     width, height = gmap.size_m
     rocks, hull = rock_mesh(env.assets.scene), hull_mesh(vehicle)
     seabed, surface = quad(width, height, gmap.seabed_depth), quad(width, height, 0.0)
@@ -173,11 +171,7 @@ def _map_static(env: LocalizeEnv) -> list[tuple[str, list[ComponentColumn]]]:
         (E.SURFACING, style.SURFACING, LINE_RADIUS),
     ):
         items.append((path, rr.LineStrips3D.from_fields(colors=color, radii=radius)))
-    converted = [(path, _static_columns(archetype)) for path, archetype in items]
-    _MAP_STATIC[key] = converted
-    while len(_MAP_STATIC) > _MEMORY_SIZE:
-        _MAP_STATIC.pop(next(iter(_MAP_STATIC)))
-    return converted
+    return [(path, _static_columns(archetype)) for path, archetype in items]
 
 
 # ---------------------------------------------------------------------- per step
@@ -348,8 +342,7 @@ def _temporal(chunks: list[Chunk], path: str, index: list[rr.TimeColumn],
     chunks.append(Chunk.from_columns(path, index, columns))
 
 
-_MAP_STATIC: dict[str, list[tuple[str, list[ComponentColumn]]]] = {}
-_MEMORY_SIZE = 8
+_MAP_STATIC: Memo[str, list[tuple[str, list[ComponentColumn]]]] = Memo(8)
 
 
 def _prefixes(n: int) -> np.ndarray:

@@ -8,7 +8,6 @@ or needs a display.
 
 from __future__ import annotations
 
-import uuid
 from pathlib import Path
 
 from matplotlib.axes import Axes
@@ -17,6 +16,7 @@ from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
+from uwloc.atomic import atomic_path
 from uwloc.planners.base import Planner
 from uwloc.planners.episode import EpisodeResult, run_episode
 from uwloc.record import style
@@ -48,15 +48,13 @@ def episode_title(result: EpisodeResult) -> str:
 def save_episode_figure(trace: EpisodeTrace, env: LocalizeEnv, path: str | Path,
                         title: str = "") -> None:
     """Write the picture of a recorded trace (temporary name, then renamed)."""
-    out = Path(path)
     width, height = env.map.size_m
     fig = Figure(figsize=(FIGURE_WIDTH_IN, FIGURE_WIDTH_IN * height / width + 1.2),
                  layout="constrained")
     FigureCanvasAgg(fig)
     draw_episode(fig.add_subplot(), trace, env, title)
-    tmp = out.with_name(f".{out.stem}.{uuid.uuid4().hex[:8]}.tmp.png")
-    fig.savefig(tmp, dpi=DPI)
-    tmp.replace(out)
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=DPI)
 
 
 def draw_episode(ax: Axes, trace: EpisodeTrace, env: LocalizeEnv, title: str = "") -> None:

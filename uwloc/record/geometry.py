@@ -11,11 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from uwloc.cache import Memo
 from uwloc.sim.scene import HULL_RGBA, LAND_RGBA, ROCK_RGBA, Scene, VehicleConfig
 
 ELLIPSE_SIGMA = 2.0  # the covariance ellipse drawn is the 2-sigma contour (86 % in 2-D)
 ELLIPSE_POINTS = 48
-_MEMORY_SIZE = 8
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,7 @@ class TriangleMesh:
     colors: np.ndarray  # (V, 4) uint8
 
 
-_ROCK_MESHES: dict[str, TriangleMesh] = {}
+_ROCK_MESHES: Memo[str, TriangleMesh] = Memo(8)
 
 
 def rgba8(rgba: tuple[float, ...]) -> np.ndarray:
@@ -71,16 +71,11 @@ def batched_mesh(parts: list[tuple[trimesh.Trimesh, np.ndarray, bool]]) -> Trian
 def rock_mesh(scene: Scene) -> TriangleMesh:
     """All rocks of a scene as one mesh: boulders rock-coloured and smooth, land blocks
     land-coloured and flat."""
-    key = scene.key
-    if key not in _ROCK_MESHES:
-        _ROCK_MESHES[key] = batched_mesh([
-            (r.mesh, rgba8(ROCK_RGBA), False) if r.kind == "boulder"
-            else (r.mesh, rgba8(LAND_RGBA), True)
-            for r in scene.rocks
-        ])
-        while len(_ROCK_MESHES) > _MEMORY_SIZE:
-            _ROCK_MESHES.pop(next(iter(_ROCK_MESHES)))
-    return _ROCK_MESHES[key]
+    return _ROCK_MESHES.get(scene.key, lambda: batched_mesh([
+        (r.mesh, rgba8(ROCK_RGBA), False) if r.kind == "boulder"
+        else (r.mesh, rgba8(LAND_RGBA), True)
+        for r in scene.rocks
+    ]))
 
 
 def hull_mesh(vehicle: VehicleConfig) -> TriangleMesh:

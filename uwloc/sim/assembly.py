@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from uwloc.cache import atomic_write_bytes, cache_dir, cache_key
+from uwloc.atomic import atomic_write_bytes
+from uwloc.cache import Memo, cache_dir, cache_key
 from uwloc.estimation.field import CollisionField
 from uwloc.sim.maps import GridMap, load_map
 from uwloc.sim.navigation import NavigatorConfig, RoutePlanner
@@ -21,8 +22,6 @@ from uwloc.sim.scene import Scene, VehicleConfig, load_scene
 
 FIELD_PAD_CELLS = 3.0
 FIELD_CAP_CELLS = 2.0
-_MEMORY: dict[str, MapAssets] = {}
-_MEMORY_SIZE = 8
 
 
 @dataclass(frozen=True)
@@ -71,13 +70,16 @@ def load_assets(map_ref: str | GridMap, vehicle: VehicleConfig | None = None,
     key = cache_key(grid=gmap.text, source=gmap.source, cell=gmap.cell_size,
                     depths=(gmap.cruise_depth, gmap.seabed_depth), seed=gmap.rock_seed,
                     vehicle=vehicle, geometry=geometry)
-    if key not in _MEMORY:
-        scene = load_scene(gmap, vehicle, geometry.rock_style)
-        col = load_field(scene, geometry.field_resolution)
-        centers = gmap.cell_centers(np.argwhere(np.ones(gmap.shape, dtype=bool)))
-        clearance = col.distance(centers).reshape(gmap.shape)
-        planner = RoutePlanner(gmap, clearance, geometry.navigator)
-        _MEMORY[key] = MapAssets(gmap, scene, col, planner)
-        while len(_MEMORY) > _MEMORY_SIZE:
-            _MEMORY.pop(next(iter(_MEMORY)))
-    return _MEMORY[key]
+    return _MEMORY.get(key, lambda: _build_assets(gmap, vehicle, geometry))
+
+
+def _build_assets(gmap: GridMap, vehicle: VehicleConfig, geometry: GeometryConfig) -> MapAssets:
+    scene = load_scene(gmap, vehicle, geometry.rock_style)
+    col = load_field(scene, geometry.field_resolution)
+    centers = gmap.cell_centers(np.argwhere(np.ones(gmap.shape, dtype=bool)))
+    clearance = col.distance(centers).reshape(gmap.shape)
+    planner = RoutePlanner(gmap, clearance, geometry.navigator)
+    return MapAssets(gmap, scene, col, planner)
+
+
+_MEMORY: Memo[str, MapAssets] = Memo(8)

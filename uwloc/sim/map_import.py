@@ -17,15 +17,14 @@ A map screenshot becomes a grid in four steps, each a small pure function:
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
 
+from uwloc.atomic import atomic_write_text
 from uwloc.errors import UwlocError
 from uwloc.sim.maps import GridMap, format_map, parse_map
 
@@ -268,13 +267,9 @@ def write_map(imported: ImportedMap, out: str | Path) -> GridMap:
     path = Path(out)
     if not path.parent.is_dir():
         raise UwlocError(f"cannot write {path}: folder {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(imported.text)
-        os.replace(tmp, path)
+        atomic_write_text(path, imported.text)
     except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
         raise UwlocError(f"cannot write {path}: {exc}") from None
     return replace(imported.map, source=str(path))
 

@@ -16,7 +16,8 @@ import mujoco
 import numpy as np
 import trimesh
 
-from uwloc.cache import atomic_write_bytes, cache_dir, cache_key
+from uwloc.atomic import atomic_path, atomic_write_bytes
+from uwloc.cache import cache_dir, cache_key
 from uwloc.errors import UwlocError
 from uwloc.sim.maps import GridMap
 from uwloc.sim.rocks import Rock, RockStyle, build_rocks, convex_section
@@ -105,9 +106,8 @@ def load_scene(gmap: GridMap, vehicle: VehicleConfig | None = None,
         **{f"f{i}": r.mesh.faces for i, r in enumerate(rocks)},
     )
     atomic_write_bytes(meshes, buf.getvalue())
-    tmp = mjb.with_name(f".{mjb.name}.tmp")
-    mujoco.mj_saveModel(model, str(tmp), None)
-    tmp.replace(mjb)
+    with atomic_path(mjb, suffix=".mjb") as tmp:
+        mujoco.mj_saveModel(model, str(tmp), None)
     return Scene(gmap, model, rocks, vehicle, style)
 
 
