@@ -5,8 +5,7 @@ wall time scales with local workers. Target: at most 5 minutes on 2 cores.
     python scripts/bench_eval.py --workers 1,2,4 --episodes 50
 
 Prints one line per worker count (wall time, episodes/s, env steps/s, speed-up) and checks
-that every worker count produced the same episodes. RL planners that are not shipped yet are
-replaced by heuristics (named in the output), which makes the figure a lower bound.
+that every worker count produced the same episodes.
 """
 
 from __future__ import annotations
@@ -16,12 +15,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from uwloc.eval.evaluate import evaluate, usable_planners
+from uwloc.eval.evaluate import evaluate
 from uwloc.eval.experiments import MAPS, map_setting
 from uwloc.eval.plan import grid_plan
 
 WANTED = ("riskrl", "baserl", "m2xl", "m3xl", "tp:0.02")
-STAND_INS = ("static:4", "tp:0.05")
 
 
 def main() -> None:
@@ -29,15 +27,10 @@ def main() -> None:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--workers", default="1,2", help="worker counts to time")
-    p.add_argument("--planners", default=None, help=f"default: {','.join(WANTED)}")
+    p.add_argument("--planners", default=",".join(WANTED), help="comma-separated planner specs")
     p.add_argument("--particles", type=int, default=100)
     args = p.parse_args()
-    planners = (args.planners.split(",") if args.planners
-                else usable_planners(WANTED, {"map": "train", "n_particles": args.particles}))
-    for stand_in in STAND_INS:
-        if len(planners) < len(WANTED) and args.planners is None:
-            planners.append(stand_in)
-            print(f"note: stand-in planner {stand_in} for a missing RL policy")
+    planners = args.planners.split(",")
     settings = [map_setting(m, n_particles=args.particles) for m in MAPS]
     plan = grid_plan(planners, settings, args.episodes)
     n = len(plan.tasks())

@@ -4,8 +4,8 @@ path per map, 250 runs per planner (the paper's heatmap figure, Section V-C).
     python scripts/exp_heatmaps.py --planners riskrl,baserl --episodes 250
 """
 
+from uwloc.commands import script_args as sa
 from uwloc.eval import experiments
-from uwloc.eval import script_args as sa
 
 if __name__ == "__main__":
     parser = sa.experiment_parser(__doc__, "results/paper/heatmaps", 250,
@@ -15,4 +15,4 @@ if __name__ == "__main__":
     args = parser.parse_args()
     sa.script_main(lambda: sa.show(experiments.heatmaps(
         sa.planners(args), sa.options(args), args.episodes, path_seed=args.path_seed,
-        seed=args.seed, c_hat=args.c_hat, n_particles=args.particles)))
+        seed=args.seed, c_hat=args.c_hat, **sa.env(args))))

@@ -5,12 +5,12 @@ paper's claim that RiskRL needs no exact noise model.
     python scripts/exp_model_mismatch.py --planners riskrl,m3xl --episodes 100
 """
 
+from uwloc.commands import script_args as sa
 from uwloc.eval import experiments
-from uwloc.eval import script_args as sa
 
 if __name__ == "__main__":
     args = sa.experiment_parser(__doc__, "results/paper/model_mismatch", 100,
                                 planners="riskrl,m3xl").parse_args()
     sa.script_main(lambda: sa.show(experiments.model_mismatch(
         sa.planners(args), sa.options(args), args.episodes, seed=args.seed, c_hat=args.c_hat,
-        n_particles=args.particles)))
+        **sa.env(args))))

@@ -10,8 +10,8 @@ alike at each level:
     python scripts/exp_noise_sweep.py --kind observation --planners riskrl --episodes 100
 """
 
+from uwloc.commands import script_args as sa
 from uwloc.eval import experiments
-from uwloc.eval import script_args as sa
 
 if __name__ == "__main__":
     parser = sa.experiment_parser(__doc__, "results/paper/KIND_noise", 100, planners="riskrl")
@@ -23,4 +23,4 @@ if __name__ == "__main__":
     levels = tuple(float(v) for v in args.levels.split(",")) if args.levels else None
     sa.script_main(lambda: sa.show(experiments.noise_sweep(
         args.kind, sa.planners(args), sa.options(args), args.episodes, levels, seed=args.seed,
-        c_hat=args.c_hat, n_particles=args.particles)))
+        c_hat=args.c_hat, **sa.env(args))))

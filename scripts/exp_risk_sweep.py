@@ -8,9 +8,9 @@
 
 import shlex
 
+from uwloc.commands import script_args as sa
 from uwloc.errors import UwlocError
 from uwloc.eval import experiments
-from uwloc.eval import script_args as sa
 
 
 def checkpoints(text: str | None) -> dict[float, str]:
@@ -36,4 +36,4 @@ if __name__ == "__main__":
     sa.script_main(lambda: sa.show(experiments.risk_sweep(
         sa.options(args), args.episodes, tuple(float(v) for v in args.levels.split(",")),
         checkpoints(args.checkpoints), shlex.split(args.train_args), seed=args.seed,
-        n_particles=args.particles)))
+        **sa.env(args))))

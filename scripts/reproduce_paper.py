@@ -13,9 +13,9 @@ import shlex
 import sys
 from pathlib import Path
 
+from uwloc.commands.script_args import script_main
 from uwloc.eval import reproduce
 from uwloc.eval.experiments import RunOptions
-from uwloc.eval.script_args import script_main
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)

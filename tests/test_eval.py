@@ -45,20 +45,26 @@ def test_planners_that_act_alike_get_identical_episodes(tmp_path: Path) -> None:
 
 def test_aggregates_equal_means_of_episode_rows(tmp_path: Path) -> None:
     evaluate(small_plan(["m2xl", "tp:0.05"], episodes=8), tmp_path, progress=False, plots=False)
-    with open(tmp_path / "results.csv") as fh:
-        rows = list(csv.DictReader(fh))
-    episodes = [r for r in rows if r["row"] == "episode"]
-    aggregates = [r for r in rows if r["row"] == "aggregate"]
+    with open(tmp_path / "episodes.csv") as fh:
+        episodes = list(csv.DictReader(fh))
+    with open(tmp_path / "aggregates.csv") as fh:
+        aggregates = list(csv.DictReader(fh))
     assert len(episodes) == 16 and len(aggregates) == 2
     doc = json.loads((tmp_path / "results.json").read_text())
     for agg in aggregates:
         mine = [r for r in episodes if r["spec"] == agg["spec"]]
-        for col in ("success", "failed", "timeout", "localizations", "steps"):
-            assert float(agg[col]) == pytest.approx(np.mean([float(r[col]) for r in mine]))
+        for ep_col, agg_col in (("success", "success_rate"), ("failed", "failure_rate"),
+                                ("timeout", "timeout_rate"), ("localizations",
+                                                              "mean_localizations"),
+                                ("steps", "mean_steps")):
+            assert float(agg[agg_col]) == pytest.approx(
+                np.mean([float(r[ep_col]) for r in mine]))
         locs = [float(r["localizations"]) for r in mine]
         assert float(agg["std_localizations"]) == pytest.approx(np.std(locs))
         full = next(a for a in doc["aggregates"] if a["spec"] == agg["spec"])
-        assert full["success_rate"] == pytest.approx(float(agg["success"]))
+        assert full["success_rate"] == pytest.approx(float(agg["success_rate"]))
+        assert [float(agg["success_lo"]), float(agg["success_hi"])] == pytest.approx(
+            full["success_ci95"])
         lo, hi = full["success_ci95"]
         assert lo <= full["success_rate"] <= hi
 

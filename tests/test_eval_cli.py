@@ -21,8 +21,8 @@ def test_eval_writes_table_results_and_plots(tmp_path: Path,
                  "--record-episodes", "none"]) == 0
     printed = capsys.readouterr().out
     assert "| train" in printed and "tp:0.05" in printed and str(out) in printed
-    for name in ("episodes.jsonl", "plan.json", "results.json", "results.csv", "results.md",
-                 "localizations.png", "success.png"):
+    for name in ("episodes.jsonl", "plan.json", "results.json", "episodes.csv", "aggregates.csv",
+                 "results.md", "localizations.png", "success.png"):
         assert (out / name).stat().st_size > 0, name
     doc = json.loads((out / "results.json").read_text())
     assert [a["spec"] for a in doc["aggregates"]] == ["m2xl", "tp:0.05"]

@@ -31,6 +31,8 @@ def test_noise_settings_change_the_world_and_optionally_not_the_filter() -> None
     assert obs.assumed_fix.kind == "exact"
     with pytest.raises(UwlocError, match="transition or observation"):
         ex.noise_setting("sonar", 0.5)
+    with pytest.raises(UwlocError, match="clashes"):  # an --env override the sweep would drop
+        ex.noise_setting("transition", 0.6, world_motion={"forward_prob": 0.9})
 
 
 def test_transition_sweep_writes_a_figure_and_noise_hurts(tmp_path: Path) -> None:
@@ -73,7 +75,6 @@ def test_risk_sweep_trains_through_the_cli_and_judges_each_policy_by_its_budget(
         (out / "best.pt").write_bytes(b"")
         return 0
 
-    monkeypatch.setattr("importlib.util.find_spec", lambda name: object())
     monkeypatch.setattr("uwloc.cli.main", fake_main)
     # the fake checkpoints are evaluated as a heuristic, so the sweep runs without torch
     from uwloc.planners import base
@@ -98,10 +99,3 @@ def test_risk_sweep_trains_through_the_cli_and_judges_each_policy_by_its_budget(
     ex.risk_sweep(ex.RunOptions(tmp_path / "again", progress=False), episodes=1,
                   levels=(0.1,), runs_dir=tmp_path / "runs", **ENV)
     assert len(calls) == 2
-
-
-def test_risk_sweep_without_the_training_command_says_so(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr("importlib.util.find_spec", lambda name: None)
-    with pytest.raises(UwlocError, match="uwloc train"):
-        ex.risk_sweep(opts(tmp_path), episodes=1, levels=(0.2,))

@@ -24,13 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
-        try:
-            module = importlib.import_module(f"uwloc.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"uwloc.commands.{name}":
-                continue  # not built yet
-            raise
-        module.add_parser(sub)
+        importlib.import_module(f"uwloc.commands.{name}").add_parser(sub)
     return parser
 
 

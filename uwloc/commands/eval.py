@@ -1,9 +1,7 @@
 """``uwloc eval``: planners x maps x paired seeds, with a table, plots and recordings.
 
 With no arguments it is the README's first command: the shipped RiskRL and BaseRL policies and
-the heuristics on the three maps, a modest episode count, one recording. Planners that are
-named explicitly must exist; default ones that are missing (RL policies not shipped yet) are
-skipped with a note.
+the heuristics on the three maps, a modest episode count, one recording.
 """
 
 from __future__ import annotations
@@ -13,7 +11,7 @@ import os
 import time
 from pathlib import Path
 
-from uwloc.commands.common import env_kwargs
+from uwloc.commands.common import add_env_args, env_kwargs
 from uwloc.errors import UwlocError
 
 DEFAULT_PLANNERS = ("riskrl", "baserl", "m2xl", "m3xl", "tp:0.02")
@@ -25,13 +23,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval", help="compare planners on maps (paired seeds, table, plots, recordings)",
         description="Evaluate planners on maps with the same episode seeds for every planner; "
-        "writes episodes.jsonl (as episodes finish), results.json, results.csv, results.md and "
-        "PNG bar charts to --out.")
-    p.add_argument("--planners", default=None,
+        "writes episodes.jsonl (as episodes finish), results.json, episodes.csv, aggregates.csv, "
+        "results.md and PNG bar charts to --out.")
+    p.add_argument("--planners", default=",".join(DEFAULT_PLANNERS),
                    help=f"comma-separated specs: names ({', '.join(DEFAULT_PLANNERS)}, never, "
                    "always, static:K, ccpomcp[:k=v]), heuristic parameters (tp:0.05) or "
-                   f"checkpoint paths (default: {','.join(DEFAULT_PLANNERS)}; missing RL "
-                   "policies are then skipped)")
+                   f"checkpoint paths (default: {','.join(DEFAULT_PLANNERS)})")
     p.add_argument("--maps", default=",".join(DEFAULT_MAPS),
                    help="comma-separated map names or map files")
     p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
@@ -39,11 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of episode 0 (then seed+1, ...)")
     p.add_argument("--c-hat", type=float, default=0.4,
                    help="failure budget the risk-constraint column is judged against")
-    p.add_argument("--particles", type=int, default=100, help="particles in the filter")
-    p.add_argument("--max-steps", type=int, default=None, help="step limit per episode")
-    p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
-                   help="env config override, repeatable "
-                   "(e.g. --env world_motion.forward_prob=0.7)")
+    add_env_args(p, with_map=False)
     p.add_argument("--out", default=None,
                    help="output folder (default: results/eval-YYYYmmdd-HHMMSS)")
     p.add_argument("--resume", action="store_true",
@@ -58,8 +51,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "local Ray instance")
     p.add_argument("--record-episodes", default=None, metavar="LIST",
                    help="episode indices to record as Rerun .rrd files under OUT/recordings, or "
-                   "'none' (default: episode 0 of the first planner on the first map, when "
-                   "recording is available)")
+                   "'none' (default: episode 0 of the first planner on the first map)")
     p.add_argument("--record-planners", default=None, metavar="LIST",
                    help="planners whose episodes are recorded, or 'all' (default: the first)")
     p.add_argument("--record-maps", default=None, metavar="LIST",
@@ -99,9 +91,9 @@ def _pick(text: str | None, choices: list[str], what: str) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uwloc.eval.evaluate import evaluate, usable_planners
+    from uwloc.eval.evaluate import evaluate
     from uwloc.eval.plan import Setting, grid_plan
-    from uwloc.eval.recording import parse_indices, record_cells, recorder
+    from uwloc.eval.recording import parse_indices, record_cells
     from uwloc.eval.table import TABLE_NOTE
     from uwloc.sim.maps import load_map
 
@@ -115,29 +107,15 @@ def run(args: argparse.Namespace) -> int:
     settings = []
     for name in maps:
         load_map(name)  # an unknown map fails here, before any work
-        ns = argparse.Namespace(map=name, particles=args.particles, max_steps=args.max_steps,
-                                env=args.env)
-        settings.append(Setting(Path(name).stem, env_kwargs(ns)))
-    if args.planners is None:
-        planners = usable_planners(DEFAULT_PLANNERS, settings[0].env)
-    else:
-        planners = _split(args.planners, "--planners")
+        settings.append(Setting(Path(name).stem, {"map": name, **env_kwargs(args)}))
+    planners = _split(args.planners, "--planners")
     plan = grid_plan(planners, settings, args.episodes, args.seed, args.c_hat,
                      meta={"command": "uwloc eval"})
 
-    auto_record = args.record_episodes is None
-    record_text = "0" if auto_record else args.record_episodes
+    record_text = "0" if args.record_episodes is None else args.record_episodes
     indices = [] if record_text.strip() == "none" else parse_indices(record_text, args.episodes)
     rec_planners = _pick(args.record_planners, planners, "--record-planners")
     rec_settings = _pick(args.record_maps, [s.name for s in settings], "--record-maps")
-    if indices:
-        try:
-            recorder()
-        except UwlocError as exc:
-            if not auto_record:
-                raise
-            print(f"note: no recording: {exc}")
-            indices = []
 
     out = Path(args.out or time.strftime("results/eval-%Y%m%d-%H%M%S"))
     report = evaluate(plan, out, workers=args.workers, backend=args.backend,

@@ -20,11 +20,10 @@ from uwloc.atomic import atomic_write_text
 from uwloc.errors import UwlocError
 from uwloc.eval.backends import import_ray, run_chunks
 from uwloc.eval.metrics import (
-    AGGREGATE_EXTRA,
+    AGGREGATE_COLUMNS,
     EPISODE_COLUMNS,
     aggregate,
-    aggregate_csv_row,
-    aggregate_extra,
+    aggregate_row,
     episode_row,
 )
 from uwloc.eval.plan import EvalPlan, chunked
@@ -44,12 +43,6 @@ class EvalReport:
     files: list[Path]
     ran: int  # episodes run now (the rest came from a resumed log)
     wall_s: float
-
-    def aggregate_for(self, setting: str, planner: str) -> dict[str, Any]:
-        for agg in self.aggregates:
-            if agg["setting"] == setting and agg["spec"] == planner:
-                return agg
-        raise KeyError((setting, planner))
 
 
 def check_plan(plan: EvalPlan) -> None:
@@ -73,30 +66,11 @@ def check_plan(plan: EvalPlan) -> None:
         make_planner(cell.planner, env_config=env.config, env=env)
 
 
-def usable_planners(specs: list[str] | tuple[str, ...], env: dict[str, Any]) -> list[str]:
-    """The planners that can be built here; the others are reported and dropped (for default
-    planner lists, where RL policies may not be shipped yet; named planners must exist)."""
-    from uwloc.planners.base import make_planner
-    from uwloc.sim.env import LocalizeEnv
-
-    probe = LocalizeEnv(**env)
-    ok = []
-    for spec in specs:
-        try:
-            make_planner(spec, env_config=probe.config, env=probe)
-        except UwlocError as exc:
-            print(f"note: skipping planner {spec}: {exc}")
-            continue
-        ok.append(spec)
-    if not ok:
-        raise UwlocError(f"none of the planners {', '.join(specs)} is available")
-    return ok
-
-
 def evaluate(plan: EvalPlan, out: str | Path, workers: int = 1, backend: str = "local",
              address: str | None = None, resume: bool = False, overwrite: bool = False,
              progress: bool = True, plots: bool = True, check: bool = True) -> EvalReport:
-    """Run what is missing from ``out``, then write results.{json,csv,md} and the plots."""
+    """Run what is missing from ``out``, then write results.json, episodes.csv,
+    aggregates.csv, results.md and the plots."""
     tic = time.perf_counter()
     if backend == "ray":
         import_ray()  # fail before any work if Ray is missing
@@ -152,13 +126,12 @@ def _write_outputs(plan: EvalPlan, out: Path, flat: list[dict[str, Any]],
     episodes = [episode_row(r) for r in flat]
     doc = {"plan": plan.describe(), "aggregates": aggregates, "episodes": episodes}
     atomic_write_text(out / "results.json", json.dumps(doc, indent=1, default=str) + "\n")
-    columns = ["row", *EPISODE_COLUMNS, *AGGREGATE_EXTRA]
-    csv_rows = [{"row": "episode", **e} for e in episodes]
-    csv_rows += [{"row": "aggregate", **aggregate_csv_row(a), **aggregate_extra(a)}
-                 for a in aggregates]
-    atomic_write_text(out / "results.csv", csv_text(csv_rows, columns))
+    atomic_write_text(out / "episodes.csv", csv_text(episodes, list(EPISODE_COLUMNS)))
+    atomic_write_text(out / "aggregates.csv", csv_text([aggregate_row(a) for a in aggregates],
+                                                       list(AGGREGATE_COLUMNS)))
     atomic_write_text(out / "results.md", f"{table}\n\n{TABLE_NOTE}\n")
-    files = [out / "results.json", out / "results.csv", out / "results.md"]
+    files = [out / name for name in ("results.json", "episodes.csv", "aggregates.csv",
+                                     "results.md")]
     if plots:
         from uwloc.eval.plots import comparison_plots
 

@@ -7,7 +7,6 @@ and BaseRL slot in where shipped, and heuristics stand in until then.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shlex
 from dataclasses import dataclass, replace
@@ -151,6 +150,9 @@ def noise_setting(kind: str, level: float, map_name: str = "train", mismatch: bo
         name = f"true_cell={level:g}"
     else:
         raise UwlocError(f"noise kind must be transition or observation, got {kind!r}")
+    clash = sorted(set(env) & set(noise))
+    if clash:
+        raise UwlocError(f"--env {clash[0]}.* clashes with the {kind} noise this sweep sets")
     suffix = ",filter=default" if mismatch else ""
     return Setting(f"{Path(map_name).stem}:{name}{suffix}", {"map": map_name, **env, **noise})
 
@@ -217,10 +219,7 @@ def model_mismatch(planners: list[str], opts: RunOptions, episodes: int = 100,
 # ---------------------------------------------------------------------------- risk sweep
 def train_policy(c_hat: float, run_dir: Path, train_args: list[str], map_name: str = "train",
                  seed: int = 0, particles: int | None = None) -> Path:
-    """Train one RiskRL policy with ``uwloc train`` (the RL issue's command); its best.pt."""
-    if importlib.util.find_spec("uwloc.commands.train") is None:
-        raise UwlocError("the risk sweep trains with `uwloc train`, which this checkout does "
-                         "not have yet; pass --checkpoints C=PATH,... to evaluate existing ones")
+    """Train one RiskRL policy with ``uwloc train``; its best.pt."""
     from uwloc.cli import main
 
     best, final = run_dir / "best.pt", run_dir / "final.pt"

@@ -17,7 +17,7 @@ from uwloc.planners.episode import EpisodeResult
 from uwloc.stats import check_constraint, wilson_interval
 
 _RESULT_FIELDS = tuple(f.name for f in fields(EpisodeResult))
-# per-episode columns of results.csv; an aggregate row holds their means in the same columns
+# the columns of episodes.csv (and of results.json's episodes): one row per episode
 EPISODE_COLUMNS = ("setting", "map", "spec", "planner", "episode", "seed", "success", "failed",
                    "failure", "timeout", "localizations", "steps", "episode_return", "sim_time",
                    "decision_ms_median", "decision_ms_max")
@@ -28,7 +28,7 @@ def to_result(row: dict[str, Any]) -> EpisodeResult:
 
 
 def episode_row(row: dict[str, Any]) -> dict[str, Any]:
-    """The flat per-episode record of results.csv / results.json (no latency list)."""
+    """The flat per-episode record of episodes.csv / results.json (no latency list)."""
     flat = {"setting": row["setting"], "spec": row["spec"], "episode": row["episode"],
             "failed": int(bool(row["failure"])), **to_result(row).row()}
     for key in ("success", "timeout"):
@@ -64,33 +64,16 @@ def aggregate(cell: Cell, rows: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def aggregate_csv_row(agg: dict[str, Any]) -> dict[str, Any]:
-    """An aggregate in results.csv's episode columns (means), so both kinds share one file."""
-    return {
-        "setting": agg["setting"], "map": agg["map"], "spec": agg["spec"],
-        "planner": agg["planner"], "episode": "", "seed": "",
-        "success": agg["success_rate"], "failed": agg["failure_rate"], "failure": "",
-        "timeout": agg["timeout_rate"], "localizations": agg["mean_localizations"],
-        "steps": agg["mean_steps"], "episode_return": agg["mean_return"],
-        "sim_time": agg["mean_sim_time"], "decision_ms_median": agg["decision_ms_median"],
-        "decision_ms_max": "",
-    }
+# the columns of aggregates.csv: one row per planner and setting, intervals split in two
+AGGREGATE_COLUMNS = ("setting", "map", "spec", "planner", "episodes", "success_rate",
+                     "success_lo", "success_hi", "failure_rate", "failure_lo", "failure_hi",
+                     "timeout_rate", "mean_localizations", "std_localizations", "mean_steps",
+                     "mean_return", "mean_sim_time", "decision_ms_median", "decision_ms_p99",
+                     "c_hat", "constraint_verdict", "constraint_confidence", "failure_ucb95")
 
 
-AGGREGATE_EXTRA = ("episodes", "success_lo", "success_hi", "failure_lo", "failure_hi",
-                   "std_localizations", "decision_ms_p99", "c_hat", "constraint_verdict",
-                   "constraint_confidence", "failure_ucb95")
-
-
-def aggregate_extra(agg: dict[str, Any]) -> dict[str, Any]:
-    """Aggregate-only columns of results.csv (empty on episode rows)."""
-    return {
-        "episodes": agg["episodes"],
-        "success_lo": agg["success_ci95"][0], "success_hi": agg["success_ci95"][1],
-        "failure_lo": agg["failure_ci95"][0], "failure_hi": agg["failure_ci95"][1],
-        "std_localizations": agg["std_localizations"],
-        "decision_ms_p99": agg["decision_ms_p99"], "c_hat": agg["c_hat"],
-        "constraint_verdict": agg["constraint_verdict"],
-        "constraint_confidence": agg["constraint_confidence"],
-        "failure_ucb95": agg["failure_ucb95"],
-    }
+def aggregate_row(agg: dict[str, Any]) -> dict[str, Any]:
+    """The flat record of one aggregate in aggregates.csv."""
+    flat = {**agg, "success_lo": agg["success_ci95"][0], "success_hi": agg["success_ci95"][1],
+            "failure_lo": agg["failure_ci95"][0], "failure_hi": agg["failure_ci95"][1]}
+    return {k: flat[k] for k in AGGREGATE_COLUMNS}

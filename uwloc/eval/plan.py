@@ -108,9 +108,6 @@ class EvalPlan:
     def planners(self) -> list[str]:
         return list(dict.fromkeys(c.planner for c in self.cells))
 
-    def seeds(self) -> list[int]:
-        return [self.seed + i for i in range(self.episodes)]
-
     def tasks(self) -> list[Task]:
         return [Task(c.setting.name, c.setting.env, c.planner, i, self.seed + i, c.collect_cells)
                 for c in self.cells for i in range(self.episodes)]

@@ -1,30 +1,17 @@
 """Rerun recordings of chosen evaluation episodes (the same seeds, so the same episodes).
 
-Recording is optional and lives in ``uwloc.record``; it is imported only when asked for, and
-its absence is a clear error rather than an ImportError deep in a run.
+``uwloc.record`` (and Rerun with it) is imported only when a recording is asked for.
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from uwloc.errors import UwlocError
 from uwloc.eval.plan import Cell, EvalPlan
 
 RECORDINGS = "recordings"
-
-
-def recorder() -> Callable[..., Any]:
-    """``uwloc.record.episode.record_episode``, or a UwlocError saying why it is missing."""
-    try:
-        from uwloc.record.episode import record_episode
-    except ImportError as exc:
-        raise UwlocError(f"episode recordings need uwloc.record.episode, which is not "
-                         f"available here ({exc})") from None
-    return record_episode
 
 
 def parse_indices(text: str, episodes: int, where: str = "--record-episodes") -> list[int]:
@@ -54,8 +41,8 @@ def record_cells(plan: EvalPlan, cells: list[Cell], indices: list[int], out: str
     """One ``.rrd`` per (cell, episode index) under ``out/recordings``."""
     if not cells or not indices:
         return []
-    record_episode = recorder()
     from uwloc.planners.base import make_planner
+    from uwloc.record.episode import record_episode
     from uwloc.sim.env import LocalizeEnv
 
     folder = Path(out) / RECORDINGS

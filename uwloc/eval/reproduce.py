@@ -2,7 +2,7 @@
 
 ``quick`` is a smoke test (minutes on 2 cores); ``full`` is the paper's budget (100 episodes
 per cell, 250 heatmap runs, a 20-minute training run per risk level). An experiment that
-cannot run (no RL training command yet) or fails is reported and the others still run.
+that cannot run or fails is reported and the others still run.
 """
 
 from __future__ import annotations
@@ -16,12 +16,11 @@ from pathlib import Path
 from uwloc.atomic import atomic_write_text
 from uwloc.errors import UwlocError
 from uwloc.eval import experiments as ex
-from uwloc.eval.evaluate import EvalReport, usable_planners
+from uwloc.eval.evaluate import EvalReport
 
 # the threshold the heuristics reference uses (train: 7.6 localizations, failure 0.205)
 HEURISTICS = ("m2xl", "m3xl", "tp:0.02")
 RL = ("riskrl", "baserl")
-STAND_IN = ("m3xl", "tp:0.02")  # for RiskRL-only experiments while no policy is shipped
 
 
 @dataclass(frozen=True)
@@ -46,17 +45,14 @@ def reproduce(budget_name: str, opts: ex.RunOptions, train_args: list[str] | Non
     budget = BUDGETS[budget_name]
     n = budget.episodes
     env = {"n_particles": particles}
-    rl = _usable(list(RL), particles)
-    risk_planners = ["riskrl"] if "riskrl" in rl else list(STAND_IN)
-    if "riskrl" not in rl:
-        print(f"note: no RiskRL policy here; the RiskRL experiments use {', '.join(STAND_IN)}")
+    rl, risk_planners = list(RL), ["riskrl"]
 
     def sub(name: str) -> ex.RunOptions:
         return replace(opts, out=opts.out / name)
 
     steps: list[tuple[str, Callable[[], EvalReport]]] = [
         ("baselines", lambda: ex.baselines([*rl, *HEURISTICS], sub("baselines"), n, **env)),
-        ("heatmaps", lambda: ex.heatmaps(rl or list(STAND_IN), sub("heatmaps"),
+        ("heatmaps", lambda: ex.heatmaps(rl, sub("heatmaps"),
                                          budget.heatmap_runs, **env)),
         ("transition_noise", lambda: ex.noise_sweep("transition", risk_planners,
                                                     sub("transition_noise"), n, **env)),
@@ -94,13 +90,6 @@ def reproduce(budget_name: str, opts: ex.RunOptions, train_args: list[str] | Non
     atomic_write_text(opts.out / "README.md", "\n".join(lines) + "\n")
     print(f"\nsummary: {opts.out / 'README.md'}; {len(steps) - failed} of {len(steps)} ran")
     return failed
-
-
-def _usable(specs: list[str], particles: int) -> list[str]:
-    try:
-        return usable_planners(specs, {"map": "train", "n_particles": particles})
-    except UwlocError:
-        return []
 
 
 def default_out(budget_name: str) -> Path:

@@ -104,10 +104,6 @@ class EpisodeTrace:
         """A per-step scalar as float (n,): p_hat, d_hat, reward, localizations, action, lambda."""
         return np.asarray(self._scalars[name], dtype=float)
 
-    @property
-    def has_lambda(self) -> bool:
-        return bool(np.isfinite(self.series("lambda")).any())
-
     # ------------------------------------------------------------------ internals
     def _clear(self) -> None:
         self.steps: list[int] = []

@@ -10,7 +10,9 @@ import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+from uwloc.commands.common import add_env_args, env_kwargs
 from uwloc.errors import UwlocError
 from uwloc.eval.evaluate import EvalReport
 from uwloc.eval.experiments import RunOptions
@@ -22,14 +24,12 @@ def experiment_parser(description: str, out: str, episodes: int,
                       ) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=description)
     if planners is not None:
-        p.add_argument("--planners", default=None,
-                       help=f"comma-separated planner specs (default: {planners}; those not "
-                       "available here, such as RL policies not yet shipped, are skipped)")
-        p.set_defaults(default_planners=planners)
+        p.add_argument("--planners", default=planners,
+                       help=f"comma-separated planner specs (default: {planners})")
     p.add_argument("--episodes", type=int, default=episodes, help="episodes per cell")
     p.add_argument("--seed", type=int, default=0, help="seed of episode 0")
     p.add_argument("--c-hat", type=float, default=DEFAULT_C_HAT, help="failure budget")
-    p.add_argument("--particles", type=int, default=100)
+    add_env_args(p, with_map=False)
     p.add_argument("--out", default=out, help="output folder")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--backend", choices=("local", "ray"), default="local")
@@ -46,14 +46,14 @@ def options(args: argparse.Namespace, sub: str | None = None) -> RunOptions:
                       args.overwrite, not args.quiet)
 
 
-def planners(args: argparse.Namespace, map_name: str = "train") -> list[str]:
-    """Named planners as given; the default list filtered to what is available."""
-    from uwloc.eval.evaluate import usable_planners
+def planners(args: argparse.Namespace) -> list[str]:
+    """The planner specs of ``--planners``."""
+    return [p.strip() for p in args.planners.split(",") if p.strip()]
 
-    if args.planners is not None:
-        return [p.strip() for p in args.planners.split(",") if p.strip()]
-    return usable_planners(args.default_planners.split(","),
-                           {"map": map_name, "n_particles": args.particles})
+
+def env(args: argparse.Namespace) -> dict[str, Any]:
+    """Env keyword configuration of ``--particles``, ``--max-steps`` and ``--env``."""
+    return env_kwargs(args)
 
 
 def show(report: EvalReport) -> None:
