@@ -24,7 +24,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
 lint: $(STAMP)
-	$(BIN)/ruff check uwloc tests scripts
+	$(BIN)/ruff check uwloc tests scripts research
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_env.py

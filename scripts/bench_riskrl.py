@@ -21,11 +21,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from uwloc.eval.rollout import run_episodes, summarize
-from uwloc.planners.base import make_planner
+from uwloc.eval.rollout import evaluate_spec, threshold_range
 from uwloc.planners.rl_policy import POLICIES_DIR
 from uwloc.sim.env import LocalizeEnv
-from uwloc.stats import wilson_interval
 
 
 def parse_args() -> argparse.Namespace:
@@ -49,18 +47,6 @@ def parse_args() -> argparse.Namespace:
     return p.parse_args()
 
 
-def evaluate(env: LocalizeEnv, spec: str, seeds: range) -> dict[str, object]:
-    planner = make_planner(spec, env_config=env.config, env=env)
-    results = run_episodes(env, planner, seeds, progress=False)
-    s = summarize(results)
-    fails = round(s["failure_rate"] * s["episodes"])
-    low, high = wilson_interval(fails, s["episodes"])
-    per_episode = {"failed": [bool(r.failure) for r in results],
-                   "localizations": [r.localizations for r in results]}
-    return {"planner": spec, **s, "failure_low": low, "failure_high": high,
-            "per_episode": per_episode}
-
-
 def bootstrap_gap(risk: dict[str, object], tps: list[dict[str, object]], c_hat: float,
                   replicates: int = 4000, seed: int = 0) -> dict[str, float]:
     """RiskRL's mean localizations minus the best threshold planner's within ``c_hat``, with
@@ -81,11 +67,6 @@ def bootstrap_gap(risk: dict[str, object], tps: list[dict[str, object]], c_hat: 
             "riskrl_feasible": float(np.mean(mean_fail[0] <= c_hat))}
 
 
-def thresholds(text: str) -> list[float]:
-    low, high, step = (float(x) for x in text.split(":"))
-    return [round(t, 6) for t in np.arange(low, high + step / 2, step)]
-
-
 def table(rows: list[dict[str, object]], c_hat: float) -> str:
     out = ["| planner | success | failure [95 % CI] | localizations | meets c_hat |",
            "|---|---|---|---|---|"]
@@ -104,7 +85,7 @@ def tp_chosen_like_riskrl(env: LocalizeEnv, tps: list[str], text: str, limit: fl
     threshold with the benchmark's own episodes; this one never sees them."""
     first, n = (int(x) for x in text.split(":"))
     held_out = range(first, first + n)
-    rows = {spec: evaluate(env, spec, held_out)
+    rows = {spec: evaluate_spec(env, spec, held_out)
             for spec in tqdm(tps, desc="thresholds on held-out seeds", unit="planner")}
     ok = [k for k in tps if rows[k]["failure_rate"] <= limit]
     best = min(ok, default=None, key=lambda k: (rows[k]["mean_localizations"],
@@ -122,10 +103,10 @@ def main() -> None:
     env = LocalizeEnv(map=args.map)
     seeds = range(args.seed, args.seed + args.episodes)
     rl = [s for s in (args.riskrl, args.baserl) if s]
-    tps = [f"tp:{t:g}" for t in thresholds(args.tp)]
+    tps = [f"tp:{t:g}" for t in threshold_range(args.tp)]
     rows = {}
     for spec in tqdm([*rl, "m2xl", "m3xl", *tps], desc="planners", unit="planner"):
-        rows[spec] = evaluate(env, spec, seeds)
+        rows[spec] = evaluate_spec(env, spec, seeds)
     c = args.risk
     meets = {k: r for k, r in rows.items() if r["failure_rate"] <= c}
     best_tp = min((rows[k] for k in tps if k in meets), default=None,

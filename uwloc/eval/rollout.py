@@ -1,6 +1,7 @@
 """Many episodes of one planner, and the summary metrics scripts rely on.
 
-Single episodes run through :func:`uwloc.planners.episode.run_episode`.
+Single episodes run through :func:`uwloc.planners.episode.run_episode`. ``evaluate_spec`` and
+``threshold_range`` are what the RiskRL benchmark and the research scripts measure with.
 """
 
 from __future__ import annotations
@@ -21,13 +22,16 @@ def run_episodes(env: LocalizeEnv, planner: Planner, seeds: Iterable[int],
     """Episodes for every seed, with a progress bar showing the running success rate."""
     seeds = list(seeds)
     results: list[EpisodeResult] = []
-    bar = tqdm(seeds, desc=desc or planner.name, disable=not progress, leave=False, unit="ep",
-                mininterval=0.5)
-    for seed in bar:
-        results.append(run_episode(env, planner, seed))
-        ok = sum(r.success for r in results) / len(results)
-        bar.set_postfix(success=f"{ok:.2f}",
-                        loc=f"{np.mean([r.localizations for r in results]):.1f}")
+    with tqdm(total=len(seeds), desc=desc or planner.name, disable=not progress, leave=False,
+              unit="ep", mininterval=0.5) as bar:
+        for seed in seeds:
+            results.append(run_episode(env, planner, seed))
+            ok = sum(r.success for r in results) / len(results)
+            # count and rates together, after the episode (iterating the bar counts one behind)
+            bar.set_postfix(success=f"{ok:.2f}",
+                            loc=f"{np.mean([r.localizations for r in results]):.1f}",
+                            refresh=False)
+            bar.update(1)
     return results
 
 
@@ -51,3 +55,26 @@ def summarize(results: list[EpisodeResult]) -> dict[str, Any]:
         "decision_ms_median": float(np.median(times)),
         "decision_ms_p99": float(np.percentile(times, 99)),
     }
+
+
+def evaluate_spec(env: LocalizeEnv, spec: str, seeds: Iterable[int]) -> dict[str, Any]:
+    """``summarize`` of a planner spec on ``seeds``, with the failure rate's Wilson interval
+    (``failure_low``, ``failure_high``) and the per-episode outcomes (for paired bootstraps)."""
+    from uwloc.planners.base import make_planner
+    from uwloc.stats import wilson_interval
+
+    planner = make_planner(spec, env_config=env.config, env=env)
+    results = run_episodes(env, planner, seeds, progress=False)
+    s = summarize(results)
+    fails = sum(bool(r.failure) for r in results)
+    low, high = wilson_interval(fails, s["episodes"])
+    per_episode = {"failed": [bool(r.failure) for r in results],
+                   "localizations": [r.localizations for r in results]}
+    return {"planner": spec, **s, "failure_low": low, "failure_high": high,
+            "per_episode": per_episode}
+
+
+def threshold_range(text: str) -> list[float]:
+    """``LOW:HIGH:STEP`` as the thresholds of a threshold-planner sweep, HIGH included."""
+    low, high, step = (float(x) for x in text.split(":"))
+    return [round(t, 6) for t in np.arange(low, high + step / 2, step)]

@@ -1,6 +1,6 @@
 """How much room a policy has over the threshold planner (TP) on held-out seeds, three ways.
 
-RiskRL's candidates lie close to TP's frontier (``scripts/exp_frontier.py``). This script asks
+RiskRL's candidates lie close to TP's frontier (``research/exp_frontier.py``). This script asks
 whether something other than the learned actor would lie further below it:
 
 - ``ensemble``: the mean P(localize) of every pool actor of one or more finished runs;
@@ -11,12 +11,12 @@ whether something other than the learned actor would lie further below it:
   threshold within a few steps of it).
 
 Each point is printed with its distance to the TP frontier (a quadratic fit of the sweep on the
-same seeds, cached by ``exp_frontier.py``; negative: fewer localizations than TP at that risk).
+same seeds, cached by ``tp_frontier.py``; negative: fewer localizations than TP at that risk).
 Results and their reading are in ``docs/rl.md``.
 
-    python scripts/exp_room_over_tp.py ensemble runs/riskrl_v4/seed*/last.pt
-    python scripts/exp_room_over_tp.py critics runs/riskrl_v4/seed1/last.pt
-    python scripts/exp_room_over_tp.py rules
+    python research/exp_room_over_tp.py ensemble runs/riskrl_v4/seed*/last.pt
+    python research/exp_room_over_tp.py critics runs/riskrl_v4/seed1/last.pt
+    python research/exp_room_over_tp.py rules
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from exp_frontier import add_sweep_args, frontier
+from tp_frontier import add_sweep_args, frontier
 
 from uwloc.eval.rollout import run_episodes, summarize
 from uwloc.planners.base import LOCALIZE, MOVE

@@ -9,23 +9,20 @@ seeds:
 a quadratic fit of localizations against failure rate through the sweep is the frontier, and a
 candidate's distance is its localizations minus the frontier's at its failure rate (negative:
 fewer localizations than any threshold at that risk). Learner variants are compared on the mean
-distance of their candidates (``docs/rl.md``). The sweep is cached in a JSON file.
+distance of their candidates (``docs/rl.md``). The sweep (``tp_frontier.py``) is cached in a
+JSON file.
 
-    python scripts/exp_frontier.py runs/riskrl_mixedc runs/exp_gamma99
+    python research/exp_frontier.py runs/riskrl_mixedc runs/exp_gamma99
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
-from bench_riskrl import evaluate, thresholds
-from tqdm import tqdm
-
-from uwloc.sim.env import LocalizeEnv
+from tp_frontier import add_sweep_args, frontier
 
 
 def parse_args() -> argparse.Namespace:
@@ -34,39 +31,6 @@ def parse_args() -> argparse.Namespace:
                    help="run directories (a population's members seed*/ are each one run)")
     add_sweep_args(p)
     return p.parse_args()
-
-
-def add_sweep_args(p: argparse.ArgumentParser) -> None:
-    """The threshold sweep's options, shared by the scripts that measure against it."""
-    p.add_argument("--map", default="train")
-    p.add_argument("--seeds", default="100100:400", metavar="FIRST:N",
-                   help="held-out seeds (default: the selection's first stage, train.final_*)")
-    p.add_argument("--tp", default="0.020:0.050:0.001", help="threshold sweep LOW:HIGH:STEP")
-    p.add_argument("--cache", type=Path, default=Path("runs/frontier_tp.json"),
-                   help="the sweep's results, reused when map, seeds and thresholds match")
-
-
-def sweep(args: argparse.Namespace) -> list[tuple[float, float]]:
-    """(failure rate, localizations) of every threshold on the held-out seeds."""
-    key = f"{args.map}|{args.seeds}|{args.tp}"
-    cached = json.loads(args.cache.read_text()) if args.cache.is_file() else {}
-    if key not in cached:
-        first, n = (int(x) for x in args.seeds.split(":"))
-        env = LocalizeEnv(map=args.map)
-        specs = [f"tp:{t:g}" for t in thresholds(args.tp)]
-        rows = [evaluate(env, s, range(first, first + n))
-                for s in tqdm(specs, desc="threshold sweep", unit="planner")]
-        cached[key] = [[r["failure_rate"], r["mean_localizations"]] for r in rows]
-        args.cache.parent.mkdir(parents=True, exist_ok=True)
-        args.cache.write_text(json.dumps(cached, indent=1))
-    return [(float(f), float(x)) for f, x in cached[key]]
-
-
-def frontier(args: argparse.Namespace) -> tuple[np.poly1d, float, float]:
-    """The sweep's quadratic fit of localizations against failure, and its failure range."""
-    points = np.array(sweep(args))
-    fit = np.poly1d(np.polyfit(points[:, 0], points[:, 1], 2))
-    return fit, float(points[:, 0].min()), float(points[:, 0].max())
 
 
 def members(paths: list[Path]) -> list[Path]:

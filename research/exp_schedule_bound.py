@@ -6,13 +6,13 @@ after a fix at ``x``, move ``k(x)`` times, then localize. This script finds the 
 dynamic programming over fix positions (binned), for the Lagrangian ``localizations + lambda *
 P(failure)``, with transitions sampled from CC-POMCP's generative model of the env; then it plays
 the schedule in the real env (MuJoCo and the particle filter) on held-out seeds and prints its
-distance to the threshold frontier there (``scripts/exp_frontier.py``'s cached sweep).
+distance to the threshold frontier there (``tp_frontier.py``'s cached sweep).
 
 That bounds what any policy of ``(p_hat, d_hat, previous action)`` can gain over the threshold
 planner: RiskRL sees less than the fix position. Results and their reading are in ``docs/rl.md``.
 
-    python scripts/exp_schedule_bound.py                 # lambda 10..30 on seeds 100,100..100,499
-    python scripts/exp_schedule_bound.py --lambdas 14,18 --rollouts 512
+    python research/exp_schedule_bound.py                 # lambda 10..30 on seeds 100,100..100,499
+    python research/exp_schedule_bound.py --lambdas 14,18 --rollouts 512
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from collections.abc import Callable, Hashable
 from typing import Any
 
 import numpy as np
-from exp_frontier import add_sweep_args, frontier
+from tp_frontier import add_sweep_args, frontier
 from tqdm import tqdm
 
 from uwloc.eval.rollout import run_episodes, summarize
