@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from readback import Recording  # tests/readback.py
 
 from uwloc.cli import main as cli
 from uwloc.errors import UwlocError
@@ -22,7 +23,6 @@ from uwloc.record import style
 from uwloc.record.episode import record_episode
 from uwloc.record.figures import plot_episode
 from uwloc.record.geometry import covariance_ellipses, weighted_covariance
-from uwloc.record.readback import Recording
 from uwloc.record.trace import EpisodeTrace
 from uwloc.record.training import TrainingRecorder
 

@@ -7,7 +7,6 @@ Submodules import rerun or matplotlib; import them directly:
 - :mod:`uwloc.record.episode`: ``record_episode(env, planner, seed, path)``, one ``.rrd`` each
 - :mod:`uwloc.record.training`: ``TrainingRecorder(path)`` for the trainer
 - :mod:`uwloc.record.figures`: ``plot_episode(env, planner, seed, path)``, a top-down PNG
-- :mod:`uwloc.record.readback`: reading an ``.rrd`` back into numpy arrays
 
 See ``docs/recording.md`` for what is logged where.
 """
