@@ -11,7 +11,7 @@ import os
 import time
 from pathlib import Path
 
-from uwloc.commands.common import add_env_args, env_kwargs
+from uwloc.commands.common import add_env_args, check_seed, check_writable, env_kwargs
 from uwloc.errors import UwlocError
 
 DEFAULT_PLANNERS = ("riskrl", "baserl", "m2xl", "m3xl", "tp:0.02")
@@ -103,6 +103,8 @@ def run(args: argparse.Namespace) -> int:
         raise UwlocError("--address is for --backend ray")
     if args.resume and args.out is None:
         raise UwlocError("--resume needs the --out folder of the run to complete")
+    check_seed(args.seed)
+    out = check_writable(args.out or time.strftime("results/eval-%Y%m%d-%H%M%S"), folder=True)
     maps = _split(args.maps, "--maps")
     settings = []
     for name in maps:
@@ -117,7 +119,6 @@ def run(args: argparse.Namespace) -> int:
     rec_planners = _pick(args.record_planners, planners, "--record-planners")
     rec_settings = _pick(args.record_maps, [s.name for s in settings], "--record-maps")
 
-    out = Path(args.out or time.strftime("results/eval-%Y%m%d-%H%M%S"))
     report = evaluate(plan, out, workers=args.workers, backend=args.backend,
                       address=args.address, resume=args.resume, overwrite=args.overwrite,
                       progress=not args.quiet, plots=not args.no_plots)

@@ -137,8 +137,10 @@ def _cell(cell: tuple[int, int] | None) -> str:
 def run_import(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from uwloc.commands.common import check_writable
     from uwloc.sim.map_import import ImportOptions, image_to_map, parse_colour, write_map
 
+    check_writable(args.out)
     water = None if args.water.strip().lower() == "auto" else parse_colour(args.water)
     opts = ImportOptions(
         water=water, tolerance=args.tolerance, label_px=args.label_px, cols=args.cols,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from uwloc.commands.common import check_writable
 from uwloc.commands.record import add_episode_args, episode_setup
 
 
@@ -29,7 +30,9 @@ def _no_action(p: argparse.ArgumentParser) -> int:
 
 def run_episode_plot(args: argparse.Namespace) -> int:
     from uwloc.record.figures import episode_title, plot_episode
+    from uwloc.record.files import output_path
 
+    output_path(check_writable(args.out), ".png", "--out")  # before the episode, not after
     env, planner = episode_setup(args)
     result = plot_episode(env, planner, args.seed, args.out)
     print(episode_title(result))

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from uwloc.commands.common import add_env_args, env_kwargs
+from uwloc.commands.common import add_env_args, check_seed, check_writable, env_kwargs
 
 
 def add_episode_args(p: argparse.ArgumentParser) -> None:
@@ -24,6 +24,7 @@ def episode_setup(args: argparse.Namespace) -> tuple[Any, Any]:
     from uwloc.planners.base import make_planner
     from uwloc.sim.env import LocalizeEnv
 
+    check_seed(args.seed)
     env = LocalizeEnv(**env_kwargs(args))
     return env, make_planner(args.planner, env_config=env.config, env=env)
 
@@ -47,8 +48,9 @@ def run(args: argparse.Namespace) -> int:
     from uwloc.record.files import output_path
     from uwloc.record.trace import EpisodeTrace
 
-    output_path(args.out, ".rrd", "--out")  # fail before the episode, not after
-    png = output_path(args.png, ".png", "--png") if args.png else None
+    # fail before the episode, not after
+    output_path(check_writable(args.out, "--out"), ".rrd", "--out")
+    png = output_path(check_writable(args.png, "--png"), ".png", "--png") if args.png else None
     env, planner = episode_setup(args)
     trace = EpisodeTrace(planner)
     result = record_episode(env, planner, args.seed, args.out, trace=trace)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from uwloc.commands.common import add_env_args, env_kwargs
+from uwloc.commands.common import add_env_args, check_seed, env_kwargs
 from uwloc.errors import UwlocError
 
 
@@ -28,6 +28,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise UwlocError(f"--episodes must be at least 1, got {args.episodes}")
+    check_seed(args.seed)
     kwargs = env_kwargs(args)
     env = LocalizeEnv(**kwargs)
     planner = make_planner(args.planner, env_config=env.config, env=env)

@@ -8,7 +8,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from uwloc.commands.common import add_env_args, env_kwargs
+from uwloc.commands.common import add_env_args, check_writable, env_kwargs
 from uwloc.config import apply_overrides, parse_override
 from uwloc.errors import UwlocError
 
@@ -115,6 +115,7 @@ def export_policy(run_dir: Path, dest: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_writable(args.out, folder=True)
     if args.population < 1:
         raise UwlocError(f"--population must be at least 1, got {args.population}")
     if args.population > 1:
