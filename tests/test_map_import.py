@@ -251,3 +251,50 @@ def test_st_thomas_matches_shipped_grid():
     assert np.array_equal(exact.rock, ref.rock)
     default = image_to_map(png, ImportOptions(**SHIPPED)).map
     assert (default.rock == ref.rock).mean() >= 0.99
+
+
+def _big_chart(path: Path, width: int, height: int) -> Path:
+    """A flat-colour chart: land with a channel and an island on whole 1/20ths of the image."""
+    from PIL import Image
+
+    img = np.empty((height, width, 3), dtype=np.uint8)
+    img[:] = LAND
+    img[height * 5 // 20: height * 14 // 20] = WATER
+    img[height * 8 // 20: height * 10 // 20, width * 6 // 20: width * 9 // 20] = LAND
+    Image.fromarray(img).save(path)
+    return path
+
+
+def test_a_large_image_is_read_at_the_resolution_of_the_grid(tmp_path, monkeypatch):
+    from uwloc.sim import map_import
+
+    png = _big_chart(tmp_path / "big.png", 1600, 1200)
+    full = image_to_map(read_image(png), ImportOptions(cols=20, label_px=0)).map
+    seen = []
+    real = map_import.water_mask
+    monkeypatch.setattr(map_import, "water_mask",
+                        lambda rgb, *a: seen.append(rgb.shape) or real(rgb, *a))
+    reduced = image_to_map(png, ImportOptions(cols=20, label_px=0)).map
+    assert seen == [(15 * map_import.LOAD_CELL_PX, 20 * map_import.LOAD_CELL_PX, 3)]
+    assert reduced.shape == full.shape == (15, 20)
+    assert np.array_equal(reduced.rock, full.rock)
+
+
+def test_an_image_beyond_pils_bomb_limit_imports_and_beyond_ours_is_one_line(
+        tmp_path, monkeypatch, capsys):
+    from PIL import Image
+
+    from uwloc.sim import map_import
+
+    png = _big_chart(tmp_path / "huge.png", 400, 300)
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 10_000)  # the image is a "bomb" to PIL
+    out = tmp_path / "huge.txt"
+    assert main(["maps", "import", str(png), "--cols", "20", "--out", str(out)]) == 0
+    assert load_map(out).shape == (15, 20)
+    assert Image.MAX_IMAGE_PIXELS == 10_000  # PIL's own limit is left as it was
+    monkeypatch.setattr(map_import, "MAX_IMAGE_PIXELS", 10_000)
+    capsys.readouterr()
+    assert main(["maps", "import", str(png), "--cols", "20", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "crop or scale" in err

@@ -13,13 +13,19 @@ A map screenshot becomes a grid in four steps, each a small pure function:
    pixels are water.
 4. ``image_to_map``: the above, an optional border of ``W`` walls (the outermost cells), and
    the map text through ``format_map``, parsed back so the result is a validated ``GridMap``.
+
+A file is read by ``load_image``, which resamples a large image to the grid's resolution on
+load, so a 20000 x 20000 screenshot costs what its 80-column grid needs after decoding.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -34,6 +40,11 @@ RGB = tuple[int, int, int]
 _BLUE_OVER_RED = 20
 # Automatic detection needs its colour on at least this fraction of the image.
 _MIN_WATER_SHARE = 0.01
+# A large image is resampled on load to this many pixels per cell (each way): plenty to tell
+# water from land, and memory bounded by the output grid, not by the image.
+LOAD_CELL_PX = 16
+# PIL refuses images above twice its limit as decompression bombs; ours allows 20000 x 20000.
+MAX_IMAGE_PIXELS = 1 << 29
 
 
 @dataclass(frozen=True)
@@ -107,18 +118,75 @@ def _check_rgb(value: tuple[int, ...], text: str) -> RGB:
 
 
 def read_image(path: str | Path) -> np.ndarray:
-    """RGB uint8 (H, W, 3); transparent pixels (alpha < 128) become black, never water."""
+    """RGB uint8 (H, W, 3) at full resolution; transparent pixels (alpha < 128) become black,
+    never water."""
+    with _open_image(path) as img:
+        return _rgb(img, Path(path))
+
+
+def load_image(path: str | Path, opts: ImportOptions) -> tuple[np.ndarray, ImportOptions]:
+    """The image at the resolution the grid needs, and ``opts`` restated for that resolution.
+
+    An image with more than ``LOAD_CELL_PX`` pixels per cell (either way, twice over) is
+    resampled to exactly ``LOAD_CELL_PX`` x ``LOAD_CELL_PX`` pixels per cell over the part the
+    grid covers, by nearest pixel, so flat map fills keep their exact colours; the label size is
+    scaled to the new pixels. Everything after decoding is then bounded by the output grid, and
+    JPEGs are also decoded at reduced size (``Image.draft``); other formats decode once at full
+    size in their own mode (1-4 bytes a pixel).
+    """
+    from PIL import Image
+
+    p = Path(path)
+    with _open_image(p) as img:
+        width, height = img.size
+        rows, cols, used_h, used_w = grid_shape(height, width, opts)
+        out_w, out_h = cols * LOAD_CELL_PX, rows * LOAD_CELL_PX
+        if used_w <= 2 * out_w and used_h <= 2 * out_h:
+            return _rgb(img, p), opts
+        try:
+            img.draft("RGB", (out_w, out_h))  # JPEG: decode at 1/2 .. 1/8 scale
+            sx, sy = img.size[0] / width, img.size[1] / height
+            small = img.resize((out_w, out_h), Image.Resampling.NEAREST,
+                               box=(0, 0, used_w * sx, used_h * sy))
+        except (OSError, ValueError) as exc:
+            raise UwlocError(f"{p}: not an image that can be read ({exc})") from None
+        scale = (out_w / used_w) * (out_h / used_h)
+        label_px = max(1, round(opts.label_px * scale)) if opts.label_px else 0
+        restated = replace(opts, cols=cols, rows=rows, cell_px=None, crop=False,
+                           label_px=label_px)
+        return _rgb(small, p), restated
+
+
+@contextmanager
+def _open_image(path: str | Path) -> Iterator[Any]:
+    """A PIL image, opened lazily (header only), with PIL's decompression-bomb limit raised to
+    ``MAX_IMAGE_PIXELS`` and any failure to open it as one UwlocError."""
     from PIL import Image, UnidentifiedImageError
 
     p = Path(path)
     if not p.is_file():
         raise UwlocError(f"image not found: {p}")
+    limit = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = max(limit or 0, MAX_IMAGE_PIXELS)
     try:
         with Image.open(p) as img:
-            img.load()
-            rgba = np.asarray(img.convert("RGBA"))
+            yield img
+    except UwlocError:
+        raise
+    except Image.DecompressionBombError:
+        raise UwlocError(f"{p}: more than {2 * MAX_IMAGE_PIXELS:,} pixels; crop or scale the "
+                         "image first") from None
     except (UnidentifiedImageError, OSError, ValueError) as exc:
         raise UwlocError(f"{p}: not an image that can be read ({exc})") from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = limit
+
+
+def _rgb(img: Any, path: Path) -> np.ndarray:
+    try:
+        rgba = np.asarray(img.convert("RGBA"))
+    except (OSError, ValueError) as exc:
+        raise UwlocError(f"{path}: not an image that can be read ({exc})") from None
     rgb = rgba[..., :3].copy()
     rgb[rgba[..., 3] < 128] = 0
     return rgb
@@ -218,7 +286,7 @@ def image_to_map(
     """A validated map from an image array (H, W, 3) or an image file."""
     if isinstance(image, (str, Path)):
         source = source or str(image)
-        rgb = read_image(image)
+        rgb, opts = load_image(image, opts)
     else:
         source = source or "<image>"
         rgb = _as_rgb(image, source)
