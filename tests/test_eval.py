@@ -169,3 +169,51 @@ def test_constraint_verdict_follows_the_evidence() -> None:
     # exact bound: 0 failures in 10 still allows 25.9 % at 95 % (the "rule of three" regime)
     assert upper_bound(0, 10) == pytest.approx(1 - 0.05 ** 0.1)
     assert check_constraint(0, 10, 0.2).verdict == "unclear"
+
+
+def _children(pid: int) -> set[int]:
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return {int(c) for c in path.read_text().split()} if path.exists() else set()
+
+
+def _alive(pid: int) -> bool:
+    """Running, not a zombie (an orphan's exit is reaped by whoever adopts it, or not at all)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads /proc (Linux)")
+def test_pool_workers_exit_when_eval_is_killed(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    argv = [sys.executable, "-m", "uwloc.cli", "eval", "--planners", "m3xl,m2xl", "--maps",
+            "train", "--episodes", "400", "--workers", "2", "--quiet", "--no-plots",
+            "--record-episodes", "none", "--out", str(tmp_path / "run")]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    children: set[int] = set()
+    try:
+        deadline = time.monotonic() + 60
+        while not (tmp_path / "run" / "episodes.jsonl").exists():  # workers are running
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        children = _children(proc.pid)
+        assert len(children) >= 2  # the two workers (and the resource tracker)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 10
+        while any(_alive(c) for c in children) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not [c for c in children if _alive(c)], "orphaned workers still running"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for child in children:  # never leave orphans behind, even when the test fails
+            if _alive(child):
+                os.kill(child, signal.SIGKILL)

@@ -8,7 +8,10 @@ milliseconds. Reuse is safe because ``env.reset(seed)`` reseeds every noise stre
 
 from __future__ import annotations
 
+import os
 import sys
+import threading
+import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -22,6 +25,7 @@ from uwloc.sim.env import LocalizeEnv
 
 LATENCY_DECIMALS = 5  # 10 ns: keeps rows small without hiding sub-microsecond planners
 _in_pool = False  # set in pool processes, which must not each start a thread per core
+PARENT_POLL_S = 0.5  # how often a pool process checks that the process that started it lives
 
 
 @dataclass
@@ -49,9 +53,20 @@ def _setting(task: Task) -> _Setting:
 
 
 def init_pool_worker() -> None:
-    """Initializer of pool processes: each is one core's worth of work."""
+    """Initializer of pool processes: each is one core's worth of work, and each exits when
+    the process that started it dies. A pool worker waits on a task queue whose write end it
+    holds itself, so after a kill -9 of ``uwloc eval`` it would otherwise wait forever."""
     global _in_pool
     _in_pool = True
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True,
+                     name="uwloc-exit-with-parent").start()
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Poll the parent pid: an orphan is re-parented (to init or a subreaper), so it changes."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 class CellCounter:
