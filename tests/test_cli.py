@@ -9,7 +9,7 @@ import pytest
 from uwloc.cli import main
 
 KEYS = {"success_rate", "failure_rate", "timeout_rate", "mean_localizations", "mean_steps",
-        "decision_ms_median", "decision_ms_p99", "episodes"}
+        "timing", "episodes"}
 
 
 def test_rollout_json_has_the_keys_scripts_depend_on(capsys):
@@ -18,6 +18,39 @@ def test_rollout_json_has_the_keys_scripts_depend_on(capsys):
     out = json.loads(capsys.readouterr().out)
     assert KEYS <= set(out) and out["episodes"] == 3
     assert abs(out["success_rate"] + out["failure_rate"] + out["timeout_rate"] - 1) < 1e-9
+    assert set(out["timing"]) == {"decision_ms_median", "decision_ms_p99"}
+
+
+def test_rollout_json_differs_between_runs_only_in_timing(capsys):
+    argv = ["rollout", "--planner", "tp:0.03", "--episodes", "3", "--seed", "4", "--json"]
+    runs = []
+    for _ in range(2):
+        assert main(argv) == 0
+        out = json.loads(capsys.readouterr().out)
+        out.pop("timing")
+        runs.append(out)
+    assert runs[0] == runs[1]
+    assert not [k for k in runs[0] if "_ms" in k]
+
+
+def test_the_rollout_progress_bar_counts_finished_episodes(monkeypatch):
+    from tqdm import tqdm
+
+    from uwloc.eval import rollout
+    from uwloc.planners.base import make_planner
+    from uwloc.sim.env import LocalizeEnv
+
+    seen = []
+
+    class Watched(tqdm):
+        def set_postfix(self, *args, **kwargs):
+            seen.append(self.n)  # the count beside the rates of the episodes finished so far
+            super().set_postfix(*args, **kwargs)
+
+    monkeypatch.setattr(rollout, "tqdm", Watched)
+    env = LocalizeEnv(map="train")
+    rollout.run_episodes(env, make_planner("m3xl", env_config=env.config), range(3))
+    assert seen == [1, 2, 3], "the bar shows one episode fewer than its rates cover"
 
 
 def test_rollout_plain_output_and_env_overrides(capsys):

@@ -1,4 +1,8 @@
-"""``uwloc rollout``: run one planner on one map and print its metrics."""
+"""``uwloc rollout``: run one planner on one map and print its metrics.
+
+``--json`` prints one object; everything in it but ``timing`` (measured decision latency) is
+the same for the same arguments and seed.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,8 @@ import json
 
 from uwloc.commands.common import add_env_args, check_seed, env_kwargs
 from uwloc.errors import UwlocError
+
+TIMING_KEYS = ("decision_ms_median", "decision_ms_p99")  # what --json keeps under "timing"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -17,7 +23,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_env_args(p)
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=0, help="first episode seed (then seed+1, ...)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (identical for the same seed, apart from the "
+                   "measured latencies under 'timing')")
     p.set_defaults(func=run)
 
 
@@ -36,7 +44,8 @@ def run(args: argparse.Namespace) -> int:
                            progress=not args.json)
     summary = summarize(results)
     if args.json:
-        print(json.dumps(summary))
+        timing = {key: summary.pop(key) for key in TIMING_KEYS}
+        print(json.dumps({**summary, "timing": timing}))
         return 0
     print(f"planner {planner.name} on {env.map.name}: {summary['episodes']} episodes")
     print(f"  success rate      {summary['success_rate']:.3f}")

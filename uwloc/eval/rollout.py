@@ -27,11 +27,10 @@ def run_episodes(env: LocalizeEnv, planner: Planner, seeds: Iterable[int],
         for seed in seeds:
             results.append(run_episode(env, planner, seed))
             ok = sum(r.success for r in results) / len(results)
-            # count and rates together, after the episode (iterating the bar counts one behind)
-            bar.set_postfix(success=f"{ok:.2f}",
-                            loc=f"{np.mean([r.localizations for r in results]):.1f}",
-                            refresh=False)
+            # counted when it finishes (iterating the bar counted one behind its rates)
             bar.update(1)
+            bar.set_postfix(success=f"{ok:.2f}",
+                            loc=f"{np.mean([r.localizations for r in results]):.1f}")
     return results
 
 
