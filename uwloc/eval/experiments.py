@@ -1,8 +1,8 @@
 """The paper's Section V experiments as functions; ``scripts/exp_*.py`` are thin wrappers.
 
 Each experiment builds an :class:`EvalPlan`, runs it with :func:`evaluate` (so it is parallel,
-resumable and written as it goes) and adds its own figure. Planners are parameters, so RiskRL
-and BaseRL slot in where shipped, and heuristics stand in until then.
+resumable and written as it goes) and adds its own figure. Planners are parameters: the shipped
+RiskRL and BaseRL policies, a trained checkpoint, or any heuristic.
 """
 
 from __future__ import annotations
