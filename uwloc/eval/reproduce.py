@@ -45,7 +45,7 @@ def reproduce(budget_name: str, opts: ex.RunOptions, train_args: list[str] | Non
     budget = BUDGETS[budget_name]
     n = budget.episodes
     env = {"n_particles": particles}
-    rl, risk_planners = list(RL), ["riskrl"]
+    rl, risk_planners = list(RL), ["riskrl"]  # the RiskRL-only experiments: the paper's Sec. V
 
     def sub(name: str) -> ex.RunOptions:
         return replace(opts, out=opts.out / name)
