@@ -44,7 +44,7 @@ def parse_args() -> argparse.Namespace:
                    help="held-out seeds on which a threshold is also chosen the way training "
                    "chooses RiskRL's policy (the final selection's seeds; '' skips)")
     p.add_argument("--select-margin", type=float, default=0.02,
-                   help="that choice keeps failure <= c_hat - margin (train.final_margin)")
+                   help="that choice keeps failure <= c_hat - margin (selection.margin)")
     p.add_argument("--json", default=None, metavar="PATH", help="also write all figures here")
     return p.parse_args()
 

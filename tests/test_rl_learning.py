@@ -28,7 +28,7 @@ def train(algo: str, run_dir: Path, **overrides: object) -> tuple[Trainer, float
         algo, **{"train.steps": BUDGET["train.steps"], **overrides})
     trainer = Trainer(cfg, lambda: Corridor(reward_fail=0.0), run_dir, progress=False)
     trainer.train()
-    result = evaluate([Corridor() for _ in range(8)], trainer.greedy_policy, range(400))
+    result = evaluate([Corridor() for _ in range(8)], trainer.policy, range(400))
     return trainer, result.failure_rate, result.localizations
 
 

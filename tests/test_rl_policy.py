@@ -21,7 +21,8 @@ SMALL = ["--set", "net.lstm_hidden=16", "--set", "net.actor_layers=[32]",
          "--set", "net.critic_layers=[32]", "--set", "train.n_envs=2",
          "--set", "train.greedy_envs=1", "--set", "train.warmup_episodes=2",
          "--set", "train.updates_per_round=1", "--set", "train.eval_episodes=4",
-         "--set", "train.eval_every_steps=100000", "--set", "train.buffer_episodes=50"]
+         "--set", "train.eval_every_steps=100000", "--set", "train.buffer_episodes=50",
+         "--set", "selection.final_episodes=4", "--set", "selection.confirm_episodes=4"]
 
 
 def observations(n: int = 40, seed: int = 0) -> np.ndarray:
@@ -42,12 +43,12 @@ def test_saved_policy_acts_exactly_like_the_trained_one(toy_run: tuple[Trainer, 
     loaded, config, meta = load_policy(run / "final.pt")
     assert config == trainer.config and meta["env_steps"] == trainer.counters.env_steps
     obs = observations()
-    s1, s2 = trainer.greedy_policy.initial_state(1), loaded.initial_state(1)
+    s1, s2 = trainer.policy.initial_state(1), loaded.initial_state(1)
     for o in obs:
-        p1, _ = trainer.greedy_policy.probabilities(o, s1)
+        p1, _ = trainer.policy.probabilities(o, s1)
         p2, _ = loaded.probabilities(o, s2)
         assert p1 == pytest.approx(p2, abs=0)
-        a1, s1 = trainer.greedy_policy.predict(o, s1, deterministic=True)
+        a1, s1 = trainer.policy.predict(o, s1, deterministic=True)
         a2, s2 = loaded.predict(o, s2, deterministic=True)
         assert a1 == a2
 
@@ -57,7 +58,7 @@ def test_decision_threshold_moves_the_deterministic_policy(
     """LOCALIZE exactly where P(localize) exceeds the threshold, so a higher threshold
     localizes less; the threshold a checkpoint was selected with is the one it acts with."""
     trainer, run = toy_run
-    policy = trainer.greedy_policy
+    policy = trainer.policy
     obs = np.tile(observations(), (4, 1))
     state = policy.initial_state(len(obs))
     p, _ = policy.probabilities(obs, state)
@@ -161,8 +162,9 @@ def test_train_command_runs_resumes_and_refuses_config_changes(
     assert main(["train", "--out", str(out), "--resume", "--steps", "120", "--quiet"]) == 0
     assert load_policy(out / "final.pt")[2]["env_steps"] >= 120
     assert main(["train", "--out", str(out), "--resume", "--set", "sac.lr=0.1"]) == 2
-    assert "may change, not sac.lr=0.1" in capsys.readouterr().err
+    assert "--set sac.lr 0.1 (the run has 0.0001)" in capsys.readouterr().err
     assert main(args) == 2  # the run directory is taken
+    assert "already holds a run" in capsys.readouterr().err
     export = tmp_path / "shipped"
     assert main(["train", "--out", str(out), "--resume", "--quiet", "--export",
                  str(export)]) == 0
@@ -173,7 +175,7 @@ def test_train_command_runs_resumes_and_refuses_config_changes(
 def test_population_trains_members_in_parallel_and_keeps_the_best(tmp_path: Path) -> None:
     out = tmp_path / "pop"
     args = ["train", "--algo", "riskrl", "--map", MAP, "--steps", "40", "--out", str(out),
-            "--population", "2", "--quiet", *SMALL, "--set", "train.final_episodes=4"]
+            "--population", "2", "--quiet", *SMALL]
     assert main(args) == 0
     rows = (out / "population.csv").read_text().splitlines()
     assert rows[0].startswith("seed,") and len(rows) == 3

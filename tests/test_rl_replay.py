@@ -9,13 +9,7 @@ import torch
 from uwloc.errors import UwlocError
 from uwloc.rl.config import ConstraintConfig, NetConfig, SACConfig
 from uwloc.rl.replay import Batch, Episode, EpisodeReplay
-from uwloc.rl.sac import (
-    DiscreteSAC,
-    Multiplier,
-    n_step_targets,
-    policy_or_greedy_targets,
-    steps_to_deviation,
-)
+from uwloc.rl.sac import DiscreteSAC, Multiplier, mixed_targets, n_step_targets, steps_to_deviation
 
 F = 4
 
@@ -31,14 +25,12 @@ def episode(rng: np.random.Generator, length: int, failed: bool = False,
                    terminated and not failed, False)
 
 
-def small_agent(mode: str = "cost_critic", n_step: int = 1,
-                cost_target: str = "policy", reward_target: str = "policy") -> DiscreteSAC:
+def small_agent(mode: str = "cost_critic", cost_n_step: int = 8) -> DiscreteSAC:
     torch.manual_seed(0)
     net = NetConfig(obs_embed=8, action_embed=4, lstm_hidden=8, actor_layers=(16,),
                     critic_layers=(16,))
-    sac = SACConfig(n_step=n_step, cost_target=cost_target,  # type: ignore[arg-type]
-                    reward_target=reward_target)  # type: ignore[arg-type]
-    return DiscreteSAC(F, net, sac, ConstraintConfig(mode=mode))
+    return DiscreteSAC(F, net, SACConfig(cost_n_step=cost_n_step),
+                       ConstraintConfig(mode=mode))  # type: ignore[arg-type]
 
 
 def test_gather_pads_and_masks() -> None:
@@ -85,13 +77,9 @@ def _garbage_padding(b: Batch) -> Batch:
                  torch.where(pad, 1.0, b.costs), b.terminal, b.mask)
 
 
-@pytest.mark.parametrize("mode,n_step,cost_target,reward_target", [
-    ("cost_critic", 1, "policy", "policy"), ("cost_critic", 1, "greedy", "policy"),
-    ("cost_critic", 8, "mixed", "policy"), ("cost_critic", 4, "mixed", "mixed"),
-    ("shaped", 3, "policy", "greedy"),
-    ("none", 2, "policy", "policy")])
-def test_padding_never_leaks_into_losses_or_gradients(mode: str, n_step: int, cost_target: str,
-                                                      reward_target: str) -> None:
+@pytest.mark.parametrize("mode,cost_n_step", [
+    ("cost_critic", 1), ("cost_critic", 8), ("shaped", 8), ("none", 8)])
+def test_padding_never_leaks_into_losses_or_gradients(mode: str, cost_n_step: int) -> None:
     rng = np.random.default_rng(2)
     replay = EpisodeReplay(4, 30, F)
     for n, failed in ((4, True), (9, False), (15, False)):
@@ -101,13 +89,13 @@ def test_padding_never_leaks_into_losses_or_gradients(mode: str, n_step: int, co
     assert not torch.equal(clean.rewards, dirty.rewards)
     results = []
     for b in (clean, dirty):
-        agent = small_agent(mode, n_step, cost_target, reward_target)
-        losses = agent.losses(b, Multiplier(lam=3.0, threshold=5.0))
-        total = sum(losses.named().values())
-        total.backward()  # type: ignore[union-attr]
+        agent = small_agent(mode, cost_n_step)
+        metrics = agent.update(b, Multiplier(lam=3.0, threshold=5.0))
+        # the gradients of the step just taken stay on the parameters until the next update
         grads = torch.cat([p.grad.flatten() for m in agent.modules().values()
                            for p in m.parameters() if p.grad is not None])
-        results.append(({k: v.item() for k, v in losses.named().items()}, grads))
+        assert len(grads) > 0
+        results.append((metrics, grads))
     (l_clean, g_clean), (l_dirty, g_dirty) = results
     assert l_clean == pytest.approx(l_dirty, rel=1e-6, abs=1e-7)
     assert torch.allclose(g_clean, g_dirty, atol=1e-6)
@@ -163,21 +151,21 @@ def test_targets_cut_at_deviations_match_a_loop_over_time(n: int) -> None:
         assert np.allclose(y[i, :L].numpy(), ref, atol=1e-5)
 
 
-def test_mixed_targets_are_the_mean_of_the_sampling_and_greedy_targets() -> None:
-    """``policy`` bootstraps the soft values, ``greedy`` the values of the greedy actions with
-    sums cut at deviations, ``mixed`` regresses on their mean (reward and failure critics)."""
+def test_failure_targets_are_the_mean_of_the_sampling_and_greedy_targets() -> None:
+    """The sampling policy's targets bootstrap ``E_pi Q_c``, the greedy policy's bootstrap
+    ``Q_c`` at the greedy actions with sums cut at deviations; the failure critic regresses
+    on their mean, clipped to a probability."""
     torch.manual_seed(4)
     lengths, terminated = torch.tensor([7, 5]), torch.tensor([False, True])
-    r, soft, q = torch.rand(2, 7), torch.rand(2, 8), torch.rand(2, 8, 2)
+    costs = (torch.rand(2, 7) < 0.2).float()
+    q, pi = torch.rand(2, 8, 2), torch.softmax(torch.randn(2, 8, 2), -1)
     greedy = torch.randint(0, 2, (2, 8))
     cap = steps_to_deviation(torch.rand(2, 7) < 0.3)
-    v_term = torch.tensor([0.5, -2.0])
-    args = (r, soft, q, greedy, cap, v_term, lengths, terminated, 0.9, 4)
-    y_pol, y_greedy, y_mixed = (policy_or_greedy_targets(k, *args)
-                                for k in ("policy", "greedy", "mixed"))
-    assert torch.allclose(y_pol, n_step_targets(r, soft, v_term, lengths, terminated, 0.9, 4))
+    zero = torch.zeros(2)
+    y = mixed_targets(costs, q, pi, greedy, cap, lengths, terminated, 4)
+    sampling = n_step_targets(costs, (pi * q).sum(-1), zero, lengths, terminated, 1.0, 4)
     hard = q.gather(-1, greedy[..., None]).squeeze(-1)
-    assert torch.allclose(y_greedy,
-                          n_step_targets(r, hard, v_term, lengths, terminated, 0.9, 4, cap))
-    assert not torch.allclose(y_pol, y_greedy)
-    assert torch.allclose(y_mixed, (y_pol + y_greedy) / 2)
+    cut = n_step_targets(costs, hard, zero, lengths, terminated, 1.0, 4, cap)
+    assert not torch.allclose(sampling, cut)
+    assert torch.allclose(y, ((sampling + cut) / 2).clamp(0, 1))
+    assert float(y.min()) >= 0.0 and float(y.max()) <= 1.0

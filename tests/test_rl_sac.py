@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -26,7 +27,8 @@ def corridor_replay(episodes: int = 40) -> EpisodeReplay:
 
     torch.manual_seed(0)
     cfg = toy_config()
-    agent = DiscreteSAC(cfg.features.dim, NET, cfg.sac, cfg.constraint, init_localize_prob=0.3)
+    agent = DiscreteSAC(cfg.features.dim, NET, replace(cfg.sac, init_localize_prob=0.3),
+                        cfg.constraint)
     envs = [Corridor() for _ in range(4)]
     eps = collect(envs, list(range(episodes)), agent.policy(cfg.features),
                   np.zeros(episodes, bool), np.random.default_rng(0))
@@ -38,8 +40,9 @@ def corridor_replay(episodes: int = 40) -> EpisodeReplay:
 
 def agent_with(ratio: float, localize_prob: float = 0.5, lr: float = 3e-3) -> DiscreteSAC:
     torch.manual_seed(1)
-    return DiscreteSAC(FeatureConfig().dim, NET, SACConfig(lr=lr, target_entropy_ratio=ratio),
-                       ConstraintConfig(), init_localize_prob=localize_prob)
+    return DiscreteSAC(FeatureConfig().dim, NET,
+                       SACConfig(lr=lr, target_entropy_ratio=ratio,
+                                 init_localize_prob=localize_prob), ConstraintConfig())
 
 
 def test_temperature_moves_towards_the_target_entropy() -> None:
@@ -127,7 +130,21 @@ def test_trainer_feeds_lambda_from_greedy_episodes_only(tmp_path) -> None:  # ty
     assert len(trainer.dual.episodes) == min(greedy_episodes, trainer.config.constraint.window)
 
 
-@pytest.mark.parametrize("field", ["reward_target", "cost_target"])
-def test_unknown_critic_targets_are_refused_by_name(field: str) -> None:
-    with pytest.raises(UwlocError, match=f"sac.{field} = 'soft'"):
-        SACConfig(**{field: "soft"})  # type: ignore[arg-type]
+def test_removed_options_load_only_at_the_value_that_was_kept() -> None:
+    """A config saved before the measured-and-rejected options went loads when it used the
+    kept behaviour, and is refused by name, with the last commit that had it, otherwise."""
+    from uwloc.config import to_dict
+    from uwloc.rl.config import REMOVED_IN, riskrl_config, run_config_from_dict
+
+    old = to_dict(riskrl_config())
+    old["sac"].update(cost_lr=None, n_step=1, policy_tau=None, cost_target="mixed",
+                      reward_target="policy")
+    old["train"].update(select_margin=0.03, checkpoint_every_steps=50_000, final_margin=0.05)
+    del old["selection"]
+    loaded = run_config_from_dict(old)
+    assert loaded.selection.margin == 0.05 and loaded.sac == riskrl_config().sac
+    old["sac"]["policy_tau"] = 0.002
+    with pytest.raises(UwlocError, match=f"sac.policy_tau = 0.002 was removed.*{REMOVED_IN}"):
+        run_config_from_dict(old)
+    with pytest.raises(TypeError, match="reward_target"):
+        SACConfig(reward_target="mixed")  # type: ignore[call-arg]

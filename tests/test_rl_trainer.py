@@ -13,6 +13,9 @@ import torch
 
 from uwloc.errors import UwlocError
 from uwloc.rl import checkpoint
+from uwloc.rl.config import ConstraintConfig, SelectionConfig
+from uwloc.rl.evaluate import EvalResult
+from uwloc.rl.selection import Candidate, Selection, rule
 from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
@@ -77,21 +80,33 @@ def test_corrupt_or_foreign_checkpoints_get_clear_errors(tmp_path: Path) -> None
         checkpoint.load_policy(run / "missing.pt")
 
 
-def test_best_checkpoint_is_chosen_feasibility_first(tmp_path: Path) -> None:
-    trainer = Trainer(toy_config(), Corridor, tmp_path, progress=False)
-    from uwloc.rl.evaluate import EvalResult
+def cand(i: int, fails: int, locs: float, timeouts: int = 0, n: int = 100) -> Candidate:
+    return Candidate(i, 0, 0.0, n, fails, locs, {}, timeouts=timeouts)
 
-    def result(fail: float, locs: float) -> EvalResult:
-        return EvalResult(100, 1 - fail, fail, 0.0, 1.0, 0.0, locs)
 
-    c_ok = 0.4 - trainer.config.train.select_margin - 0.01
-    assert trainer._consider(result(0.9, 0.0))  # the first is the best so far
-    assert trainer._consider(result(0.5, 9.0))  # less infeasible
-    assert trainer._consider(result(c_ok, 20.0))  # feasible beats any infeasible
-    assert not trainer._consider(result(0.6, 1.0))
-    assert trainer._consider(result(c_ok, 5.0))  # then fewer localizations
-    assert not trainer._consider(result(0.0, 6.0))
-    assert trainer.best.localizations == 5.0 and trainer.best.feasible
+def test_the_best_screening_is_chosen_feasibility_first_and_timeouts_count() -> None:
+    selection = Selection(SelectionConfig(pool=3, screen_margin=0.03), ConstraintConfig(), 0)
+    c_ok = 36  # within 0.4 - 0.03
+    assert selection.offer(cand(1, 90, 0.0))  # the first is the best so far
+    assert selection.offer(cand(2, 50, 9.0))  # less infeasible
+    assert selection.offer(cand(3, c_ok, 20.0))  # feasible beats any infeasible
+    assert not selection.offer(cand(4, 60, 1.0))
+    assert selection.offer(cand(5, c_ok, 5.0))  # then fewer localizations
+    assert not selection.offer(cand(6, 0, 6.0))
+    # a policy that never arrives never fails, and is never within budget
+    assert not selection.offer(cand(7, 0, 0.0, timeouts=100))
+    assert not selection.feasible(cand(7, 0, 0.0, timeouts=100))
+    assert not selection.feasible(cand(8, 0, 3.0, timeouts=6))  # over 5 % timeouts
+    assert selection.best is not None and selection.best.eval == 5
+    assert [c.eval for c in selection.pool] == [5, 6, 3]  # the pool is the same ranking
+
+
+def test_without_a_budget_the_rule_ranks_by_return_and_still_counts_timeouts() -> None:
+    free = rule(ConstraintConfig(mode="none"), SelectionConfig(), 0.0, failure_reward=-256.0)
+    a, b, stalled = cand(1, 10, 3.0), cand(2, 0, 20.0), cand(3, 0, 1.0, timeouts=50)
+    # returns: -3 - 25.6 = -28.6 against -20: the safer one is better
+    assert [c.eval for c in free.ranked([a, b, stalled])] == [2, 1, 3]
+    assert not free.feasible(stalled)
 
 
 class NaNCorridor(Corridor):
@@ -126,6 +141,9 @@ class CtrlC:
     def log_update(self, update: int, metrics: dict[str, float]) -> None:
         pass
 
+    def log_eval(self, index: int, metrics: dict[str, float]) -> None:
+        pass
+
     def close(self) -> None:
         self.closed = True
 
@@ -144,48 +162,55 @@ def test_ctrl_c_finishes_the_round_saves_and_resumes(tmp_path: Path) -> None:
     assert resumed.counters.episodes > 12
 
 
-def test_final_selection_re_evaluates_the_pool_and_ships_the_pooled_choice() -> None:
-    from uwloc.rl.selection import Candidate, CandidatePool, choose
-
-    def cand(i: int, fails: int, locs: float) -> Candidate:
-        return Candidate(i, 0, 0.0, 100, fails, locs, {})
-
-    pool = CandidatePool(size=2, limit=0.4)
-    for c in (cand(1, 45, 1.0), cand(2, 30, 6.0), cand(3, 38, 4.0), cand(4, 20, 9.0)):
-        pool.offer(c)
-    assert [c.eval for c in pool.items] == [3, 2]  # within 0.4, fewest localizations
-    assert choose(pool.items, threshold=0.37).eval == 2  # 0.38 is not within 0.37
-    assert choose(pool.items, threshold=0.39).eval == 3
-    assert choose([cand(5, 50, 1.0), cand(6, 45, 3.0)], 0.37).eval == 6  # none: the safest
+def test_final_choice_is_made_on_the_pooled_episodes_by_the_final_margin() -> None:
+    final = rule(ConstraintConfig(c_hat=0.4), SelectionConfig(), 0.03, 0.0)  # within 0.37
+    pool = [cand(3, 38, 4.0), cand(2, 30, 6.0)]
+    assert final.ranked(pool)[0].eval == 2  # 0.38 is not within 0.37
+    assert rule(ConstraintConfig(c_hat=0.4), SelectionConfig(), 0.01, 0.0).ranked(
+        pool)[0].eval == 3
+    assert final.ranked([cand(5, 50, 1.0), cand(6, 45, 3.0)])[0].eval == 6  # none: the safest
+    # pooling adds the episodes of a fresh evaluation, timeouts included
+    more = EvalResult(100, 0.5, 0.4, 0.0, 1.0, 0.1, 2.0)
+    pooled = cand(1, 30, 4.0, timeouts=2).pooled(more)
+    assert (pooled.episodes, pooled.failures, pooled.timeouts) == (200, 70, 12)
+    assert pooled.localizations == 3.0
 
 
 def test_run_ends_with_a_pooled_selection(tmp_path: Path) -> None:
     trainer = train(tmp_path, **{"train.steps": 1500, "train.eval_every_steps": 300,
                                  "constraint.c_hat": 0.95})
-    tc = trainer.config.train
+    sc = trainer.config.selection
     rows = list(csv.DictReader(open(tmp_path / "selection.csv")))
     first = [r for r in rows if r["stage"] == "final"]
     confirmed = [r for r in rows if r["stage"] == "confirm"]
     assert len(first) + len(confirmed) == len(rows)
     assert {float(r["episodes"]) for r in first} == {40}  # the final seeds, not the screening's
     assert {float(r["episodes"]) for r in confirmed} == {40 + 40}  # and the fresh ones
-    assert len(first) == len(trainer.pool.items) * len(tc.final_thresholds)
-    assert {float(r["threshold"]) for r in first} == set(tc.final_thresholds)
-    assert len(confirmed) == min(tc.confirm_candidates, len(first))
+    assert len(first) == len(trainer.selection.pool) * len(sc.final_thresholds)
+    assert {float(r["threshold"]) for r in first} == set(sc.final_thresholds)
+    assert len(confirmed) == min(sc.shortlist, len(first))
     chosen = [r for r in rows if r["chosen"] == "True"]
     assert len(chosen) == 1 and chosen[0] in confirmed
-    assert float(chosen[0]["eval"]) == trainer.best.eval
+    best_eval = trainer.selection.best.eval  # type: ignore[union-attr]
+    assert float(chosen[0]["eval"]) == best_eval
     best = checkpoint.load(tmp_path / "best.pt")
-    pool = {c.eval: c for c in trainer.pool.items}
-    shipped = pool[trainer.best.eval].actor
+    pool = {c.eval: c for c in trainer.selection.pool}
+    shipped = pool[best_eval].actor
     assert all(torch.equal(best["actor"][k], shipped[k]) for k in shipped)
     policy, _, meta = checkpoint.load_policy(tmp_path / "best.pt")
     assert policy.threshold == meta["threshold"] == float(chosen[0]["threshold"])
+    # resuming a finished run with the same budget and rule does nothing again
+    before = (tmp_path / "selection.csv").stat().st_mtime_ns, (tmp_path / "last.pt").read_bytes()
+    same = train(tmp_path, resume=True, **{"train.steps": 1500, "train.eval_every_steps": 300,
+                                           "constraint.c_hat": 0.95})
+    assert same.counters.rounds == trainer.counters.rounds
+    assert ((tmp_path / "selection.csv").stat().st_mtime_ns,
+            (tmp_path / "last.pt").read_bytes()) == before
     # the selection rule may change on resume: the pool is chosen from again, nothing retrains
     again = train(tmp_path, resume=True, **{"train.steps": 1500, "train.eval_every_steps": 300,
-                                            "constraint.c_hat": 0.95, "train.final_margin": 0.9})
+                                            "constraint.c_hat": 0.95, "selection.margin": 0.9})
     assert again.counters.updates == trainer.counters.updates
-    assert json.loads((tmp_path / "config.json").read_text())["train"]["final_margin"] == 0.9
+    assert json.loads((tmp_path / "config.json").read_text())["selection"]["margin"] == 0.9
     rows = [r for r in csv.DictReader(open(tmp_path / "selection.csv"))
             if r["stage"] == "confirm"]
     rates = [float(r["failure_rate"]) for r in rows]
@@ -193,19 +218,17 @@ def test_run_ends_with_a_pooled_selection(tmp_path: Path) -> None:
     assert chosen == [min(rates)] or chosen[0] <= 0.05  # infeasible for all: the safest
     # a different rule on resume: decision thresholds and the shortlist may change too
     train(tmp_path, resume=True, **{"train.steps": 1500, "train.eval_every_steps": 300,
-                                    "constraint.c_hat": 0.95, "train.final_thresholds": [0.5],
-                                    "train.confirm_candidates": 0})
+                                    "constraint.c_hat": 0.95, "selection.final_thresholds": [0.5],
+                                    "selection.shortlist": 0})
     rows = list(csv.DictReader(open(tmp_path / "selection.csv")))
-    assert {r["threshold"] for r in rows} == {"0.5"} and len(rows) == len(trainer.pool.items)
+    assert {r["threshold"] for r in rows} == {"0.5"} and len(rows) == len(trainer.selection.pool)
     assert sum(r["chosen"] == "True" for r in rows) == 1
 
 
 def test_minutes_budget_keeps_back_the_final_selection_of_the_pool_as_it_stands() -> None:
-    from uwloc.rl.config import TrainConfig
-
-    tc = TrainConfig()  # 8 candidates, 3 thresholds, 400 episodes; 3 confirmed on 500 more
-    assert tc.final_eval_episodes(0) == 0  # BaseRL, or nothing within the budget yet
-    assert tc.final_eval_episodes(1) == 3 * 400 + 3 * 500
-    assert tc.final_eval_episodes(8) == tc.final_eval_episodes(20) == 8 * 3 * 400 + 3 * 500
+    sc = SelectionConfig()  # 8 candidates, 3 thresholds, 400 episodes; 3 confirmed on 500 more
+    assert sc.final_eval_episodes(0) == 0  # nothing screened yet
+    assert sc.final_eval_episodes(1) == 3 * 400 + 3 * 500
+    assert sc.final_eval_episodes(8) == sc.final_eval_episodes(20) == 8 * 3 * 400 + 3 * 500
     with pytest.raises(UwlocError, match="final_thresholds"):
-        TrainConfig(final_thresholds=(0.5, 0.5))
+        SelectionConfig(final_thresholds=(0.5, 0.5))

@@ -2,8 +2,9 @@
 
 ``riskrl`` and ``baserl`` load the policies shipped in ``uwloc/assets/policies/<algo>_train``
 (``riskrl:NAME`` picks ``<algo>_NAME``); ``rl:PATH`` or a spec that looks like a path loads a
-policy or trainer checkpoint. Planners act greedily (the most likely action), on one CPU thread:
-a batch-of-one LSTM step is faster without thread hand-offs, and evaluation runs many workers.
+policy or trainer checkpoint, or the folder of one (an exported policy, a run directory).
+Planners act greedily (the most likely action), on one CPU thread: a batch-of-one LSTM step is
+faster without thread hand-offs, and evaluation runs many workers.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import torch
 
 from uwloc.errors import UwlocError
 from uwloc.planners.base import register
-from uwloc.rl.checkpoint import load_policy
+from uwloc.rl.checkpoint import load_policy, resolve
 from uwloc.rl.policy import PolicyState, RecurrentPolicy
 
 POLICIES_DIR = Path(__file__).resolve().parent.parent / "assets" / "policies"
@@ -52,8 +53,9 @@ def shipped_policy_path(algo: str, name: str | None = None) -> Path:
 
 def planner_from_checkpoint(path: str | Path, name: str | None = None) -> RLPlanner:
     torch.set_num_threads(1)
-    policy, config, meta = load_policy(path)
-    lam = _selected_lambda(Path(path), meta) if config.constraint.enabled else None
+    file = resolve(path)
+    policy, config, meta = load_policy(file)
+    lam = _selected_lambda(file, meta) if config.constraint.enabled else None
     return RLPlanner(policy, name or f"{config.algo}:{Path(path).name}", lam)
 
 

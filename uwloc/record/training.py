@@ -3,7 +3,8 @@
 The trainer owns what it measures; this only files it. ``log_episode`` metrics go under
 ``episode/<key>`` and ``log_update`` metrics under ``update/<key>``, each on its own timeline,
 and every row also carries the other timeline at its latest value, so losses can be plotted
-against episodes and returns against updates. Keys with ``/`` become nested entities
+against episodes and returns against updates; ``log_eval`` (the held-out screenings) goes
+under ``eval/<key>`` at both timelines' latest values. Keys with ``/`` become nested entities
 (``loss/actor`` -> ``update/loss/actor``). Optionally the recorder adds windowed rates: for an
 episode key in ``rate_keys`` (0/1 values such as ``success``) it also logs
 ``episode/<key>_rate``, the mean over the last ``window`` episodes, unless the trainer already
@@ -28,10 +29,12 @@ from uwloc.record.blueprint import training_blueprint
 from uwloc.record.files import output_path
 
 DEFAULT_RATE_KEYS = ("success", "failure", "timeout")
+EVAL_ROOT = "eval"  # held-out screenings, logged at the episode and update they came after
 
 
 class TrainingRecorder:
-    """``log_episode(episode, metrics)``, ``log_update(update, metrics)``, ``close()``."""
+    """A :class:`uwloc.rl.metrics.MetricsSink`: ``log_episode``, ``log_update``,
+    ``log_eval``, ``close``."""
 
     def __init__(self, path: str | Path, window: int = 100,
                  rate_keys: tuple[str, ...] = DEFAULT_RATE_KEYS, name: str = "") -> None:
@@ -62,6 +65,10 @@ class TrainingRecorder:
         """Metrics of one gradient update (losses, lambda, temperature, ...)."""
         self._update = int(update)
         self._log(E.UPDATE, _numeric(metrics))
+
+    def log_eval(self, index: int, metrics: dict[str, float]) -> None:
+        """Metrics of one held-out screening (failure rate, localizations, lambda, ...)."""
+        self._log(EVAL_ROOT, {"index": float(index), **_numeric(metrics)})
 
     def close(self) -> None:
         """Flush and finish the file; later calls do nothing."""

@@ -7,18 +7,18 @@ Two kinds share one envelope ``{"format": FORMAT, "kind": ..., ...}``:
 - ``policy``: the actor, the config it needs to act, and how it scored; small, shipped.
 
 Anything else (a truncated file, a foreign pickle, another format version, a kind mismatch)
-raises :class:`UwlocError` naming the file.
+raises :class:`UwlocError` naming the file, in one line that never suggests unsafe loading. A
+folder that holds a policy (an exported one: ``policy.pt``; a run: ``best.pt``) stands for it.
 """
 
 from __future__ import annotations
 
-import io
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from uwloc.atomic import atomic_path
 from uwloc.errors import UwlocError
 from uwloc.rl.config import RunConfig, run_config_from_dict
 from uwloc.rl.networks import RecurrentNet
@@ -26,6 +26,7 @@ from uwloc.rl.policy import RecurrentPolicy
 
 FORMAT = "uwloc-rl/1"
 KINDS = ("trainer", "policy")
+POLICY_FILES = ("policy.pt", "best.pt")  # what a folder passed as a checkpoint holds
 
 
 def save(path: str | Path, kind: str, payload: dict[str, Any]) -> Path:
@@ -33,29 +34,34 @@ def save(path: str | Path, kind: str, payload: dict[str, Any]) -> Path:
     if kind not in KINDS:
         raise ValueError(f"unknown checkpoint kind {kind!r}")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    buffer = io.BytesIO()
-    torch.save({"format": FORMAT, "kind": kind, **payload}, buffer)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(buffer.getvalue())
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        torch.save({"format": FORMAT, "kind": kind, **payload}, tmp)
+    return path
+
+
+def resolve(path: str | Path) -> Path:
+    """The checkpoint file ``path`` names: itself, or the policy in a folder."""
+    path = Path(path)
+    if path.is_dir():
+        for name in POLICY_FILES:
+            if (path / name).is_file():
+                return path / name
+        raise UwlocError(f"{path}: a folder without a policy (no {' or '.join(POLICY_FILES)})")
     return path
 
 
 def load(path: str | Path, kind: str | None = None) -> dict[str, Any]:
     """Read a checkpoint; ``kind`` ``"policy"`` also accepts a trainer checkpoint (its
     policy part is extracted by :func:`policy_payload`)."""
-    path = Path(path)
+    path = resolve(path)
     if not path.is_file():
         raise UwlocError(f"{path}: no such checkpoint file")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # truncated, corrupt, or unsafe content
-        raise UwlocError(f"{path}: not a readable uwloc checkpoint ({type(exc).__name__}: "
-                         f"{str(exc).splitlines()[0] if str(exc) else 'no detail'})") from None
+    except Exception:  # truncated, corrupt, or content that is not plain tensors and data;
+        # torch's own message advises weights_only=False, which would run arbitrary code
+        raise UwlocError(f"{path}: not a readable uwloc checkpoint (truncated, corrupt, or "
+                         f"not a file uwloc wrote)") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         found = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise UwlocError(f"{path}: checkpoint format {found!r}, expected {FORMAT!r}")
@@ -72,7 +78,7 @@ def policy_payload(data: dict[str, Any], path: str | Path) -> dict[str, Any]:
             return {"config": data["config"], "actor": data["actor"],
                     "meta": data.get("meta", {})}
         modules = data["agent"]["modules"]
-        return {"config": data["config"], "actor": modules.get("actor_avg", modules["actor"]),
+        return {"config": data["config"], "actor": modules["actor"],
                 "meta": {"env_steps": data["counters"]["env_steps"]}}
     except (KeyError, TypeError) as exc:
         raise UwlocError(f"{path}: checkpoint lacks {exc}") from None
@@ -81,6 +87,7 @@ def policy_payload(data: dict[str, Any], path: str | Path) -> dict[str, Any]:
 def load_policy(path: str | Path) -> tuple[RecurrentPolicy, RunConfig, dict[str, Any]]:
     """A ready-to-act policy (greedy by default, at the decision threshold it was selected
     with) from a policy or trainer checkpoint."""
+    path = resolve(path)
     part = policy_payload(load(path), path)
     config = run_config_from_dict(part["config"], f"{path}: config")
     actor = RecurrentNet(config.features.dim, config.net, config.net.actor_layers, heads=1)

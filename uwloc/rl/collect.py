@@ -14,7 +14,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
+from uwloc.rl.policy import RecurrentPolicy, choose
 from uwloc.rl.replay import Episode
 
 
@@ -37,16 +37,13 @@ class _Slot:
 
 def collect(envs: Sequence[EnvLike], seeds: Sequence[int], policy: RecurrentPolicy,
             greedy: Sequence[bool] | np.ndarray, rng: np.random.Generator | None = None,
-            max_steps: int | None = None,
-            greedy_policy: RecurrentPolicy | None = None) -> list[Episode]:
+            max_steps: int | None = None) -> list[Episode]:
     """One episode per seed (in seed order), at most ``len(envs)`` running at a time;
-    ``greedy[i]`` says whether episode i takes the most likely action of ``greedy_policy``
-    (default: ``policy``) or samples from ``policy``."""
+    ``greedy[i]`` says whether episode i takes the policy's most likely action (at its
+    decision threshold) or samples from it."""
     greedy = np.asarray(greedy, dtype=bool)
     n = min(len(envs), len(seeds))
-    policies = [policy] if greedy_policy is None or greedy_policy is policy else [
-        policy, greedy_policy]
-    states = [p.initial_state(n) for p in policies]
+    state = policy.initial_state(n)
     slots: list[_Slot | None] = [None] * n
     done: dict[int, Episode] = {}
     queue = iter(range(len(seeds)))
@@ -58,18 +55,20 @@ def collect(envs: Sequence[EnvLike], seeds: Sequence[int], policy: RecurrentPoli
             return
         obs, _ = envs[i].reset(seed=int(seeds[k]))
         slots[i] = _Slot(k, np.asarray(obs, np.float32), [], [], [], [])
+        nonlocal state
         mask = np.zeros(n, dtype=bool)
         mask[i] = True
-        for j, p in enumerate(policies):
-            states[j] = p.reset_state(states[j], mask)
+        state = policy.reset_state(state, mask)
 
     for i in range(n):
         start(i)
     while any(s is not None for s in slots):
         obs = np.stack([s.obs if s is not None else np.zeros(2, np.float32) for s in slots])
         flags = np.array([greedy[s.seed_index] if s is not None else True for s in slots])
-        feats = states[0].tracker.features(obs)
-        actions = _act(policies, states, obs, flags, rng)
+        feats = state.tracker.features(obs)
+        p, state = policy.probabilities(obs, state)
+        actions = choose(p, flags, rng, policy.threshold)
+        state = RecurrentPolicy.commit(obs, actions, state)
         ended: list[tuple[int, bool, bool]] = []
         for i, slot in enumerate(slots):
             if slot is None:
@@ -87,7 +86,7 @@ def collect(envs: Sequence[EnvLike], seeds: Sequence[int], policy: RecurrentPoli
         if not ended:
             continue
         # the tracker already counts the last action: these are the final observations' inputs
-        final = states[0].tracker.features(np.stack([
+        final = state.tracker.features(np.stack([
             s.obs if s is not None else np.zeros(2, np.float32) for s in slots]))
         for i, terminated, success in ended:
             slot = slots[i]
@@ -103,17 +102,3 @@ def collect(envs: Sequence[EnvLike], seeds: Sequence[int], policy: RecurrentPoli
             )
             start(i)
     return [done[k] for k in range(len(seeds))]
-
-
-def _act(policies: list[RecurrentPolicy], states: list[PolicyState], obs: np.ndarray,
-         greedy: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
-    """Actions of every slot (sampled from the first policy, greedy from the last); every
-    policy's state then records the actions actually taken."""
-    probs = []
-    for j, p in enumerate(policies):
-        prob, states[j] = p.probabilities(obs, states[j])
-        probs.append(prob)
-    actions = choose(probs[0], probs[-1], greedy, rng, policies[-1].threshold)
-    for j in range(len(policies)):
-        states[j] = RecurrentPolicy.commit(obs, actions, states[j])
-    return actions

@@ -9,18 +9,33 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal, get_args
+from typing import Any, Literal
 
 from uwloc.config import from_dict
 from uwloc.errors import UwlocError
 
 Algo = Literal["riskrl", "baserl"]
 # what a resumed run may change: the budget and the final selection, never the trajectory
-RESUMABLE = ("train.steps", "train.minutes", "train.final_episodes", "train.final_margin",
-             "train.final_thresholds", "train.confirm_candidates", "train.confirm_episodes")
+RESUMABLE = ("train.steps", "train.minutes", "selection.final_episodes",
+             "selection.final_thresholds", "selection.shortlist", "selection.confirm_episodes",
+             "selection.margin", "selection.max_timeout_rate")
 ConstraintMode = Literal["cost_critic", "shaped", "none"]
 DualSource = Literal["greedy", "all"]
-ValueTarget = Literal["policy", "greedy", "mixed"]
+# options measured, rejected and removed (docs/rl.md): a saved config that holds one at the
+# value that was kept loads without it; any other value is refused, naming the last commit
+# that had the option. ANY: an option that never changed the trajectory or the final choice
+REMOVED_IN = "1fade45"
+ANY = object()
+REMOVED: dict[str, Any] = {"sac.cost_lr": None, "sac.n_step": 1, "sac.policy_tau": None,
+                           "sac.cost_target": "mixed", "sac.reward_target": "policy",
+                           "train.checkpoint_every_steps": ANY,
+                           # the running best beside the pool (the pool admits at c_hat)
+                           "train.select_margin": ANY}
+# selection fields that moved from train.* to selection.* (old name -> new name)
+MOVED = {"final_candidates": "pool",
+         "final_episodes": "final_episodes", "final_thresholds": "final_thresholds",
+         "confirm_candidates": "shortlist", "confirm_episodes": "confirm_episodes",
+         "final_margin": "margin"}
 
 
 def _check(cond: bool, where: str, value: Any, must: str) -> None:
@@ -85,17 +100,9 @@ class SACConfig:
     init_localize_prob: float = 0.15  # the untrained actor localizes about this often
     batch_episodes: int = 16  # whole episodes per batch, padded and masked
     grad_clip: float = 10.0
-    cost_lr: float | None = None  # the failure critic's learning rate (None: lr)
-    n_step: int = 1  # n-step targets of the reward critic (shifts, no loop over time)
-    cost_n_step: int = 8  # n-step targets of the undiscounted failure critic (docs/rl.md)
-    policy_tau: float | None = None  # Polyak rate of the averaged actor that acts greedily
-    # whose failure probability the failure critic learns: the sampling policy ("policy") or
-    # the greedy one that is evaluated and shipped ("greedy": greedy bootstrap values, n-step
-    # sums cut where the taken action was not the greedy one; "mixed": the mean of the two)
-    cost_target: ValueTarget = "mixed"  # measured: docs/rl.md
-    # whose value the reward critic learns, the same three ways (soft values of the sampling
-    # policy, hard values of the greedy one, or the mean)
-    reward_target: ValueTarget = "policy"
+    # n-step targets of the undiscounted failure critic (docs/rl.md); the reward critic's
+    # targets are one-step
+    cost_n_step: int = 8
 
     def __post_init__(self) -> None:
         _check(self.lr > 0, "sac.lr", self.lr, "positive")
@@ -108,17 +115,8 @@ class SACConfig:
                self.init_localize_prob, "in (0, 1)")
         _check(self.batch_episodes >= 1, "sac.batch_episodes", self.batch_episodes, ">= 1")
         _check(self.grad_clip > 0, "sac.grad_clip", self.grad_clip, "positive")
-        _check(self.cost_lr is None or self.cost_lr > 0, "sac.cost_lr", self.cost_lr,
-               "positive or null")
-        _check(self.policy_tau is None or 0 < self.policy_tau <= 1, "sac.policy_tau",
-               self.policy_tau, "in (0, 1] or null")
-        for name in ("cost_target", "reward_target"):
-            _check(getattr(self, name) in get_args(ValueTarget), f"sac.{name}",
-                   getattr(self, name), "'policy', 'greedy' or 'mixed'")
-        for name in ("n_step", "cost_n_step"):
-            value = getattr(self, name)
-            _check(isinstance(value, int) and value >= 1, f"sac.{name}", value,
-                   "an integer >= 1")
+        _check(isinstance(self.cost_n_step, int) and self.cost_n_step >= 1, "sac.cost_n_step",
+               self.cost_n_step, "an integer >= 1")
 
     @property
     def target_entropy(self) -> float:
@@ -166,7 +164,7 @@ class ConstraintConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Budget, collection, evaluation and checkpointing of one run."""
+    """Budget, collection, screening and checkpointing of one run."""
 
     seed: int = 0
     steps: int | None = None  # env-step budget (either or both of steps and minutes)
@@ -180,17 +178,10 @@ class TrainConfig:
     eval_every_steps: int = 12_500  # many cheap screenings feed the final selection
     eval_episodes: int = 100
     eval_seed: int = 100_000  # held-out seeds eval_seed .. eval_seed + eval_episodes - 1
-    checkpoint_every_steps: int = 50_000
-    select_margin: float = 0.03  # best = fewest localizations with eval failure <= c_hat - this
-    final_candidates: int = 8  # re-evaluated at the end of a run (0: keep the running best)
-    final_episodes: int = 400  # held-out episodes scoring each of them (not the screening's)
-    final_margin: float = 0.02  # the final choice: pooled failure <= c_hat - this (~1 s.e.)
-    # decision thresholds on P(localize) at which every candidate is scored: each places it
-    # elsewhere on its own trade-off curve (0.5: the likeliest action; below: safer, which is
-    # the way a pool admitted on lucky screenings needs to move; docs/rl.md)
-    final_thresholds: tuple[float, ...] = (0.4, 0.45, 0.5)
-    confirm_candidates: int = 3  # the best (candidate, threshold) points, played again
-    confirm_episodes: int = 500  # on this many fresh held-out episodes before the choice
+    # last.pt is written at the first round end this many seconds into a session, then at
+    # least every checkpoint_every_s: a crash loses minutes, not the run
+    checkpoint_first_s: float = 60.0
+    checkpoint_every_s: float = 180.0
     torch_threads: int = 1
 
     def __post_init__(self) -> None:
@@ -203,28 +194,62 @@ class TrainConfig:
         _check(0 <= self.greedy_envs < self.n_envs, "train.greedy_envs", self.greedy_envs,
                "in [0, n_envs)")
         for name in ("updates_per_round", "warmup_episodes", "buffer_episodes",
-                     "max_episode_steps", "eval_every_steps", "eval_episodes", "final_episodes",
-                     "checkpoint_every_steps", "torch_threads"):
+                     "max_episode_steps", "eval_every_steps", "eval_episodes",
+                     "torch_threads"):
             value = getattr(self, name)
             _check(isinstance(value, int) and value >= 1, f"train.{name}", value,
                    "an integer >= 1")
-        for name in ("select_margin", "final_margin"):
-            _check(getattr(self, name) >= 0, f"train.{name}", getattr(self, name), ">= 0")
-        for name in ("final_candidates", "confirm_candidates", "confirm_episodes"):
+        for name in ("checkpoint_first_s", "checkpoint_every_s"):
+            _check(getattr(self, name) > 0, f"train.{name}", getattr(self, name), "positive")
+
+
+@dataclass(frozen=True)
+class SelectionConfig:
+    """How the policy to ship is chosen from the run's screenings (``uwloc.rl.selection``).
+
+    Every screening offers its greedy actor to a pool of ``pool``; at the end each pool member
+    is scored on ``final_episodes`` fresh held-out episodes at every decision threshold, the
+    ``shortlist`` best points are played on ``confirm_episodes`` more, and the choice is made
+    on those pooled episodes (``docs/rl.md``).
+    """
+
+    pool: int = 8
+    screen_margin: float = 0.0  # a screening is within budget at failure <= c_hat - this
+    final_episodes: int = 400  # held-out episodes scoring each pool member (not the screening's)
+    # decision thresholds on P(localize) at which every member is scored: each places it
+    # elsewhere on its own trade-off curve (0.5: the likeliest action; below: safer, which is
+    # the way a pool admitted on lucky screenings needs to move; docs/rl.md)
+    final_thresholds: tuple[float, ...] = (0.4, 0.45, 0.5)
+    shortlist: int = 3  # the best (member, threshold) points, played again
+    confirm_episodes: int = 500  # on this many fresh held-out episodes before the choice
+    margin: float = 0.02  # the final choice: pooled failure <= c_hat - this (~1 s.e.)
+    # a policy that does not arrive is not a solution: above this timeout rate a candidate is
+    # never within budget, whatever its failure rate
+    max_timeout_rate: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("pool", "final_episodes"):
             value = getattr(self, name)
-            _check(isinstance(value, int) and value >= 0, f"train.{name}", value,
+            _check(isinstance(value, int) and value >= 1, f"selection.{name}", value,
+                   "an integer >= 1")
+        for name in ("shortlist", "confirm_episodes"):
+            value = getattr(self, name)
+            _check(isinstance(value, int) and value >= 0, f"selection.{name}", value,
                    "an integer >= 0")
+        for name in ("screen_margin", "margin"):
+            _check(getattr(self, name) >= 0, f"selection.{name}", getattr(self, name), ">= 0")
+        _check(0 <= self.max_timeout_rate <= 1, "selection.max_timeout_rate",
+               self.max_timeout_rate, "in [0, 1]")
         _check(len(self.final_thresholds) > 0 and all(0 < t < 1 for t in self.final_thresholds)
                and len(set(self.final_thresholds)) == len(self.final_thresholds),
-               "train.final_thresholds", self.final_thresholds,
+               "selection.final_thresholds", self.final_thresholds,
                "a non-empty list of distinct values in (0, 1)")
 
-    def final_eval_episodes(self, candidates: int) -> int:
-        """Episodes the final selection plays for a pool of ``candidates`` (the time a
-        minutes budget keeps back)."""
-        points = min(candidates, self.final_candidates) * len(self.final_thresholds)
-        return (points * self.final_episodes
-                + min(points, self.confirm_candidates) * self.confirm_episodes)
+    def final_eval_episodes(self, members: int) -> int:
+        """Episodes the final selection plays for a pool of ``members`` (the time a minutes
+        budget keeps back)."""
+        points = min(members, self.pool) * len(self.final_thresholds)
+        return points * self.final_episodes + min(points, self.shortlist) * self.confirm_episodes
 
 
 @dataclass(frozen=True)
@@ -238,6 +263,7 @@ class RunConfig:
     sac: SACConfig = field(default_factory=SACConfig)
     constraint: ConstraintConfig = field(default_factory=ConstraintConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    selection: SelectionConfig = field(default_factory=SelectionConfig)
 
     def __post_init__(self) -> None:
         _check(self.algo in ("riskrl", "baserl"), "algo", self.algo, "riskrl or baserl")
@@ -276,8 +302,25 @@ def preset(algo: str) -> RunConfig:
 
 
 def run_config_from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
-    """A saved config; one saved before ``features.d_periods`` existed used ``d_hat`` alone."""
+    """A saved config, also one saved before the current schema: without
+    ``features.d_periods`` it used ``d_hat`` alone; selection fields under ``train`` moved to
+    ``selection``; removed options load only at the value that was kept (``REMOVED``)."""
+    data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
     features = data.get("features")
-    if isinstance(features, dict) and "d_periods" not in features:
-        data = {**data, "features": {**features, "d_periods": []}}
+    if isinstance(features, dict):
+        features.setdefault("d_periods", [])
+    for dotted, kept in REMOVED.items():
+        section, name = dotted.split(".")
+        part = data.get(section)
+        if isinstance(part, dict) and name in part:
+            value = part.pop(name)
+            if kept is not ANY and value != kept:
+                raise UwlocError(f"{where}: {dotted} = {value!r} was removed (only "
+                                 f"{kept!r} was kept, docs/rl.md); it was last available in "
+                                 f"commit {REMOVED_IN}")
+    train = data.get("train")
+    if isinstance(train, dict) and "selection" not in data:
+        moved = {new: train.pop(old) for old, new in MOVED.items() if old in train}
+        if moved:
+            data["selection"] = moved
     return from_dict(RunConfig, data, where)

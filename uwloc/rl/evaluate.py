@@ -1,8 +1,7 @@
-"""Greedy evaluation of a policy on fixed seeds, and the interval the benchmarks report."""
+"""Greedy evaluation of a policy on fixed seeds."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -10,17 +9,7 @@ import numpy as np
 
 from uwloc.rl.collect import EnvLike, collect
 from uwloc.rl.policy import RecurrentPolicy
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial proportion (good near 0 and 1, small n)."""
-    if n <= 0:
-        return 0.0, 1.0
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+from uwloc.stats import wilson_interval
 
 
 @dataclass(frozen=True)
@@ -32,6 +21,14 @@ class EvalResult:
     failure_high: float
     timeout_rate: float
     localizations: float
+
+    @property
+    def failures(self) -> int:
+        return round(self.failure_rate * self.episodes)
+
+    @property
+    def timeouts(self) -> int:
+        return round(self.timeout_rate * self.episodes)
 
     def row(self) -> dict[str, float]:
         return {k: float(v) for k, v in self.__dict__.items()}

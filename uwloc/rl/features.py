@@ -55,10 +55,3 @@ class FeatureTracker:
         moved = np.asarray(actions).reshape(-1) == MOVE
         self.since = np.where(moved, self.since + 1.0, 0.0).astype(np.float32)
         self.risk = np.where(moved, self.risk + obs[:, 0], 0.0).astype(np.float32)
-
-    def state(self) -> np.ndarray:
-        return np.stack([self.since, self.risk], axis=1).copy()
-
-    def set_state(self, state: np.ndarray) -> None:
-        self.since = state[:, 0].astype(np.float32).copy()
-        self.risk = state[:, 1].astype(np.float32).copy()

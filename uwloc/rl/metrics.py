@@ -1,9 +1,10 @@
 """Where training metrics go: the ``MetricsSink`` protocol and the run's own CSV files.
 
-The CSV files are the primary record (``episodes.csv``, ``updates.csv``, ``evals.csv``). Other
-sinks (a Rerun training recording) receive the same rows. A checkpoint remembers how many bytes
-of each CSV it covers, so a resumed run first cuts off rows written after that checkpoint and
-the files read as if the run had never stopped.
+The CSV files are the primary record (``episodes.csv``, ``updates.csv``, ``evals.csv``), each
+row flushed as it is written, so a crash loses no metrics. Other sinks (a Rerun training
+recording) receive the same rows. A checkpoint remembers how many bytes of each CSV it covers,
+so a resumed run first cuts off rows written after that checkpoint (a torn last row included)
+and the files read as if the run had never stopped.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ class MetricsSink(Protocol):
 
     def log_update(self, update: int, metrics: dict[str, float]) -> None: ...
 
+    def log_eval(self, index: int, metrics: dict[str, float]) -> None: ...
+
     def close(self) -> None: ...
 
 
@@ -51,6 +54,7 @@ class CsvLog:
 
     def write(self, row: dict[str, object]) -> None:
         self._writer.writerow({k: _fmt(v) for k, v in row.items()})
+        self._fh.flush()
 
     @property
     def offset(self) -> int:
@@ -62,7 +66,7 @@ class CsvLog:
 
 
 class CsvSink:
-    """The run directory's CSV files as a :class:`MetricsSink` (plus ``log_eval``)."""
+    """The run directory's CSV files as a :class:`MetricsSink`."""
 
     def __init__(self, run_dir: Path, offsets: dict[str, int] | None = None) -> None:
         offsets = offsets or {}

@@ -87,7 +87,7 @@ class RecurrentPolicy:
                 state = self.reset_state(state, starts)
         p, state = self.probabilities(obs, state)
         greedy = np.broadcast_to(np.asarray(deterministic, dtype=bool), (n,))
-        actions = choose(p, p, greedy, rng, self.threshold)
+        actions = choose(p, greedy, rng, self.threshold)
         return actions, self.commit(obs, actions, state)
 
     @staticmethod
@@ -106,15 +106,15 @@ class RecurrentPolicy:
         return PolicyState(hidden, prev, state.tracker)
 
 
-def choose(p_sample: np.ndarray, p_greedy: np.ndarray, greedy: np.ndarray,
-           rng: np.random.Generator | None, threshold: float = 0.5) -> np.ndarray:
-    """LOCALIZE where greedy and ``p_greedy`` > ``threshold``, or with probability
-    ``p_sample`` where not greedy (one uniform draw per episode, and none when all are
+def choose(p_localize: np.ndarray, greedy: np.ndarray, rng: np.random.Generator | None,
+           threshold: float = 0.5) -> np.ndarray:
+    """LOCALIZE where greedy and ``p_localize`` > ``threshold``, or with probability
+    ``p_localize`` where not greedy (one uniform draw per episode, and none when all are
     greedy)."""
-    actions = (p_greedy > threshold).astype(np.int64)
+    actions = (p_localize > threshold).astype(np.int64)
     if not greedy.all():
         if rng is None:
             raise ValueError("stochastic actions need an rng")
-        draw = (rng.random(len(p_sample)) < p_sample).astype(np.int64)
+        draw = (rng.random(len(p_localize)) < p_localize).astype(np.int64)
         actions = np.where(greedy, actions, draw)
     return actions

@@ -84,65 +84,41 @@ def steps_to_deviation(deviates: torch.Tensor) -> torch.Tensor:
     return first - steps
 
 
-def policy_or_greedy_targets(kind: str, rewards: torch.Tensor, soft_values: torch.Tensor,
-                            q_next: torch.Tensor, greedy: torch.Tensor | None,
-                            cap: torch.Tensor | None, terminal_values: torch.Tensor,
-                            lengths: torch.Tensor, terminated: torch.Tensor, gamma: float,
-                            n: int) -> torch.Tensor:
-    """Targets for the value of the sampling policy (``"policy"``: bootstrap ``soft_values``
-    (B, T + 1)), of the greedy policy that ships (``"greedy"``: bootstrap ``q_next`` (B, T + 1,
-    2) at the ``greedy`` actions, n-step sums cut at ``cap``), or the mean of the two
-    (``"mixed"``)."""
-    targets = []
-    if kind in ("policy", "mixed"):
-        targets.append(n_step_targets(rewards, soft_values, terminal_values, lengths,
-                                      terminated, gamma, n))
-    if kind in ("greedy", "mixed"):
-        assert greedy is not None and cap is not None
-        values = q_next.gather(-1, greedy[..., None]).squeeze(-1)
-        targets.append(n_step_targets(rewards, values, terminal_values, lengths, terminated,
-                                      gamma, n, cap))
-    return sum(targets) / len(targets)
-
-
-@dataclass
-class Losses:
-    critic: torch.Tensor
-    actor: torch.Tensor
-    alpha: torch.Tensor
-    cost: torch.Tensor | None
-    metrics: dict[str, float]
-
-    def named(self) -> dict[str, torch.Tensor]:
-        out = {"critic": self.critic, "actor": self.actor, "alpha": self.alpha}
-        if self.cost is not None:
-            out["cost"] = self.cost
-        return out
+def mixed_targets(costs: torch.Tensor, q_next: torch.Tensor, pi_next: torch.Tensor,
+                  greedy: torch.Tensor, cap: torch.Tensor, lengths: torch.Tensor,
+                  terminated: torch.Tensor, n: int) -> torch.Tensor:
+    """The failure critic's undiscounted n-step targets: the mean of the sampling policy's
+    (bootstrap ``E_pi Q_c``) and the greedy policy's (bootstrap ``Q_c`` at the ``greedy``
+    actions, sums cut at ``cap``), clipped to [0, 1]. ``q_next`` (B, T + 1, 2), ``pi_next``
+    (B, T + 1, 2), ``greedy`` (B, T + 1), ``cap`` (B, T). Why the mean: ``docs/rl.md``."""
+    zero = torch.zeros_like(q_next[:, 0, 0])  # no further failure after an absorbing end
+    sampling = n_step_targets(costs, (pi_next * q_next).sum(-1), zero, lengths, terminated,
+                              1.0, n)
+    at_greedy = q_next.gather(-1, greedy[..., None]).squeeze(-1)
+    greedy_y = n_step_targets(costs, at_greedy, zero, lengths, terminated, 1.0, n, cap)
+    return ((sampling + greedy_y) / 2).clamp(0.0, 1.0)
 
 
 class DiscreteSAC:
     """Actor, critics, their targets, optimisers and the temperature."""
 
     def __init__(self, feature_dim: int, net: NetConfig, sac: SACConfig,
-                 constraint: ConstraintConfig, init_localize_prob: float | None = None) -> None:
+                 constraint: ConstraintConfig) -> None:
         self.net, self.sac, self.constraint = net, sac, constraint
         self.actor = RecurrentNet(feature_dim, net, net.actor_layers, heads=1)
-        init_actor_bias(self.actor, init_localize_prob or sac.init_localize_prob)
-        # the averaged actor acts greedily (evaluation, shipped policies) when policy_tau is set
-        self.actor_avg = _frozen_copy(self.actor) if sac.policy_tau else None
+        init_actor_bias(self.actor, sac.init_localize_prob)
         self.critic = RecurrentNet(feature_dim, net, net.critic_layers, heads=2)
         self.critic_target = _frozen_copy(self.critic)
-        self.uses_cost_critic = constraint.mode == "cost_critic"
         self.cost: RecurrentNet | None = None
         self.cost_target: RecurrentNet | None = None
-        if self.uses_cost_critic:
+        if constraint.mode == "cost_critic":
             self.cost = RecurrentNet(feature_dim, net, net.critic_layers, heads=1)
             self.cost_target = _frozen_copy(self.cost)
         self.log_alpha = torch.tensor(math.log(sac.init_alpha), requires_grad=True)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=sac.lr)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=sac.lr)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=sac.lr)
-        self.cost_opt = (torch.optim.Adam(self.cost.parameters(), lr=sac.cost_lr or sac.lr)
+        self.cost_opt = (torch.optim.Adam(self.cost.parameters(), lr=sac.lr)
                          if self.cost is not None else None)
 
     @property
@@ -150,110 +126,102 @@ class DiscreteSAC:
         return self.log_alpha.detach().exp().item()
 
     def policy(self, features: FeatureConfig) -> RecurrentPolicy:
-        """The actor that explores (samples) during training."""
+        """The actor as a policy: it samples while training and acts greedily when evaluated,
+        selected and shipped."""
         return RecurrentPolicy(self.actor, features, self.net)
 
-    @property
-    def greedy_actor(self) -> RecurrentNet:
-        return self.actor_avg if self.actor_avg is not None else self.actor
-
-    def greedy_policy(self, features: FeatureConfig) -> RecurrentPolicy:
-        """The actor that acts greedily: evaluated, selected and shipped."""
-        return RecurrentPolicy(self.greedy_actor, features, self.net)
-
     # ------------------------------------------------------------------ the update
-    def losses(self, batch: Batch, mult: Multiplier) -> Losses:
-        """Every loss of one update, from one pass of each network over the whole batch."""
-        sac = self.sac
-        mask = batch.mask
-        lengths = mask.sum(1).long()
-        terminated = batch.terminal.sum(1) > 0
-        failed = (batch.costs * mask).sum(1) > 0
-        feats, prev = batch.features, batch.prev_actions
-        alpha = self.log_alpha.exp().detach()
-
-        logits = self.actor(feats, prev)[0][0]  # (B, T + 1, 2)
-        logp = F.log_softmax(logits, dim=-1)
-        pi = logp.exp()
-        greedy = cap = None
-        targets = {sac.reward_target, *([sac.cost_target] if self.cost is not None else [])}
-        if targets != {"policy"}:  # some critic learns the greedy policy's values
-            greedy = logits.detach().argmax(-1)  # (B, T + 1): the actions of the shipped policy
-            cap = steps_to_deviation((batch.actions != greedy[:, :-1]) & (mask > 0))
-        with torch.no_grad():
-            q_next = self.critic_target(feats, prev)[0].min(0).values
-            v_all = (pi * (q_next - alpha * logp)).sum(-1)  # (B, T + 1)
-            rewards, v_term = self._reward_terms(batch, failed, mult)
-            y = policy_or_greedy_targets(sac.reward_target, rewards, v_all, q_next, greedy, cap,
-                                         v_term, lengths, terminated, sac.gamma, sac.n_step)
-
-        q = self.critic(feats[:, :-1], prev[:, :-1])[0]  # (2, B, T, 2)
-        a = batch.actions[None, :, :, None].expand(2, -1, -1, 1)
-        q_taken = q.gather(-1, a).squeeze(-1)
-        critic_loss = masked_mean(((q_taken - y[None]) ** 2).sum(0), mask)
-        metrics = {"q": masked_mean(q_taken.detach()[0], mask).item(),
-                   "q_target": masked_mean(y, mask).item()}
-
-        q_eval = q.detach().min(0).values  # (B, T, 2)
-        cost_loss = None
-        if self.cost is not None:
-            assert self.cost_target is not None
-            with torch.no_grad():
-                qc_next = self.cost_target(feats, prev)[0][0]
-                zero = torch.zeros_like(qc_next[:, 0, 0])
-                yc = policy_or_greedy_targets(
-                    sac.cost_target, batch.costs, (pi * qc_next).sum(-1), qc_next, greedy, cap,
-                    zero, lengths, terminated, 1.0, sac.cost_n_step).clamp(0.0, 1.0)
-            qc = self.cost(feats[:, :-1], prev[:, :-1])[0][0]
-            qc_taken = qc.gather(-1, batch.actions[..., None]).squeeze(-1)
-            cost_loss = masked_mean((qc_taken - yc) ** 2, mask)
-            q_eval = q_eval - mult.lam * qc.detach()
-            qc_d = qc_taken.detach()
-            metrics.update(q_cost=masked_mean(qc_d, mask).item(),
-                           q_cost_start=qc_d[:, 0].mean().item())
-
-        pi_t, logp_t = pi[:, :-1], logp[:, :-1]
-        actor_loss = masked_mean((pi_t * (alpha * logp_t - q_eval)).sum(-1), mask)
-        entropy = masked_mean(-(pi_t * logp_t).sum(-1), mask).detach()
-        alpha_loss = self.log_alpha * (entropy - sac.target_entropy)
-        metrics.update(entropy=entropy.item(), lambda_=mult.lam,
-                       p_localize=masked_mean(pi_t[..., 1].detach(), mask).item())
-        return Losses(critic_loss, actor_loss, alpha_loss, cost_loss, metrics)
-
     def update(self, batch: Batch, mult: Multiplier) -> dict[str, float]:
-        """One gradient step on every network; nothing changes if anything is non-finite."""
-        losses = self.losses(batch, mult)
-        named = losses.named()
-        bad = {k: v.item() for k, v in named.items() if not torch.isfinite(v)}
-        if bad:
-            raise NonFiniteError(f"non-finite loss {bad}")
-        steps: list[tuple[torch.optim.Optimizer, nn.Module, torch.Tensor]] = [
-            (self.critic_opt, self.critic, losses.critic), (self.actor_opt, self.actor,
-                                                            losses.actor)]
-        if losses.cost is not None:
-            assert self.cost_opt is not None and self.cost is not None
-            steps.append((self.cost_opt, self.cost, losses.cost))
-        for opt, _, _ in steps:
-            opt.zero_grad(set_to_none=True)
-        self.alpha_opt.zero_grad(set_to_none=True)
-        torch.autograd.backward([loss for _, _, loss in steps] + [losses.alpha])
-        for _, module, _ in steps:
-            norm = nn.utils.clip_grad_norm_(module.parameters(), self.sac.grad_clip)
-            if not torch.isfinite(norm):
-                raise NonFiniteError(f"non-finite gradient norm in {type(module).__name__}")
-        for opt, _, _ in steps:
+        """One gradient step on every network, from one pass of each over the whole batch.
+
+        Sections 1-4 each compute one loss and run its own zero_grad, backward and clip (their
+        parameters are disjoint: what a loss takes from another network is detached); section
+        5 steps every optimiser only once all of them were finite, so a non-finite loss or
+        gradient changes no parameter.
+        Shapes: B episodes, T decisions (``features`` has T + 1 steps), 2 actions.
+        """
+        sac, mask = self.sac, batch.mask  # mask (B, T)
+        lengths = mask.sum(1).long()  # (B,)
+        terminated = batch.terminal.sum(1) > 0  # (B,) ended in success or failure
+        feats, prev = batch.features, batch.prev_actions  # (B, T + 1, F), (B, T + 1, 2)
+        alpha = self.log_alpha.exp().detach()
+        logits = self.actor(feats, prev)[0][0]  # (B, T + 1, 2)
+        logp = F.log_softmax(logits, dim=-1)  # (B, T + 1, 2)
+        pi = logp.exp()
+        metrics: dict[str, float] = {"lambda_": mult.lam}
+        losses: dict[str, torch.Tensor] = {}
+
+        # 1. reward critic: twin Q, one-step soft targets from the Polyak target (clipped double Q)
+        with torch.no_grad():
+            q_next = self.critic_target(feats, prev)[0].min(0).values  # (B, T + 1, 2)
+            v_next = (pi * (q_next - alpha * logp)).sum(-1)  # (B, T + 1)
+            rewards, v_end = self._reward_terms(batch, mult)  # (B, T), (B,)
+            y = n_step_targets(rewards, v_next, v_end, lengths, terminated, sac.gamma, 1)
+        q = self.critic(feats[:, :-1], prev[:, :-1])[0]  # (2, B, T, 2)
+        taken = batch.actions[None, :, :, None].expand(2, -1, -1, 1)  # (2, B, T, 1)
+        q_taken = q.gather(-1, taken).squeeze(-1)  # (2, B, T)
+        critic_loss = masked_mean(((q_taken - y[None]) ** 2).sum(0), mask)
+        losses["critic"] = self._backward("critic", critic_loss, self.critic_opt, self.critic)
+        metrics.update(q=masked_mean(q_taken.detach()[0], mask).item(),
+                       q_target=masked_mean(y, mask).item())
+        q_actor = q.detach().min(0).values  # (B, T, 2): what the actor maximises
+
+        # 2. failure critic: undiscounted P(fail from here), n-step targets (cost_critic mode)
+        cost_loss = None
+        if self.cost is not None and self.cost_target is not None:
+            with torch.no_grad():
+                greedy = logits.argmax(-1)  # (B, T + 1): the actions of the shipped policy
+                deviates = (batch.actions != greedy[:, :-1]) & (mask > 0)  # (B, T)
+                qc_next = self.cost_target(feats, prev)[0][0]  # (B, T + 1, 2)
+                yc = mixed_targets(batch.costs, qc_next, pi, greedy, steps_to_deviation(deviates),
+                                   lengths, terminated, sac.cost_n_step)  # (B, T)
+            qc = self.cost(feats[:, :-1], prev[:, :-1])[0][0]  # (B, T, 2)
+            qc_taken = qc.gather(-1, batch.actions[..., None]).squeeze(-1)  # (B, T)
+            cost_loss = masked_mean((qc_taken - yc) ** 2, mask)
+            assert self.cost_opt is not None
+            losses["cost"] = self._backward("cost", cost_loss, self.cost_opt, self.cost)
+            q_actor = q_actor - mult.lam * qc.detach()  # the Lagrangian: -Q_r + lambda Q_c
+            metrics.update(q_cost=masked_mean(qc_taken.detach(), mask).item(),
+                           q_cost_start=qc_taken.detach()[:, 0].mean().item())
+
+        # 3. actor: minimise E_pi[alpha log pi - Q], exact over both actions
+        pi_t, logp_t = pi[:, :-1], logp[:, :-1]  # (B, T, 2)
+        actor_loss = masked_mean((pi_t * (alpha * logp_t - q_actor)).sum(-1), mask)
+        losses["actor"] = self._backward("actor", actor_loss, self.actor_opt, self.actor)
+
+        # 4. temperature: log alpha moves the mean policy entropy towards its target
+        entropy = masked_mean(-(pi_t * logp_t).sum(-1), mask).detach()  # scalar
+        alpha_loss = self.log_alpha * (entropy - sac.target_entropy)
+        losses["alpha"] = self._backward("alpha", alpha_loss, self.alpha_opt, None)
+        metrics.update(entropy=entropy.item(),
+                       p_localize=masked_mean(pi_t[..., 1].detach(), mask).item())
+
+        # 5. every loss and gradient was finite: step, then move the targets
+        for opt in self.optimizers().values():
             opt.step()
-        self.alpha_opt.step()
         self._polyak()
-        return {**losses.metrics, **{f"{k}_loss": v.item() for k, v in named.items()},
+        return {**metrics, **{f"{name}_loss": loss.item() for name, loss in losses.items()},
                 "alpha": self.alpha}
 
-    def _reward_terms(self, batch: Batch, failed: torch.Tensor,
-                      mult: Multiplier) -> tuple[torch.Tensor, torch.Tensor]:
+    def _backward(self, name: str, loss: torch.Tensor, opt: torch.optim.Optimizer,
+                  module: nn.Module | None) -> torch.Tensor:
+        """zero_grad, backward and clip one loss; raise before any step if it is not finite."""
+        if not torch.isfinite(loss):
+            raise NonFiniteError(f"non-finite loss {{{name!r}: {loss.item()}}}")
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if module is not None:
+            norm = nn.utils.clip_grad_norm_(module.parameters(), self.sac.grad_clip)
+            if not torch.isfinite(norm):
+                raise NonFiniteError(f"non-finite gradient norm in the {name} network")
+        return loss
+
+    def _reward_terms(self, batch: Batch, mult: Multiplier) -> tuple[torch.Tensor, torch.Tensor]:
         """Rewards the reward critic learns and the value of the absorbing end states."""
         if self.constraint.mode != "shaped":
             return batch.rewards, torch.zeros(batch.rewards.shape[0])
         g, lam = self.sac.gamma, mult.lam
+        failed = (batch.costs * batch.mask).sum(1) > 0  # (B,)
         offset = mult.threshold * (1.0 - g)
         alive = 1.0 - batch.costs
         shaped = batch.rewards + lam * (alive - offset) * batch.mask
@@ -263,13 +231,12 @@ class DiscreteSAC:
 
     @torch.no_grad()
     def _polyak(self) -> None:
-        pairs = [(self.critic, self.critic_target, self.sac.tau)]
+        pairs = [(self.critic, self.critic_target)]
         if self.cost is not None and self.cost_target is not None:
-            pairs.append((self.cost, self.cost_target, self.sac.tau))
-        if self.actor_avg is not None and self.sac.policy_tau:
-            pairs.append((self.actor, self.actor_avg, self.sac.policy_tau))
-        for online, target, tau in pairs:
-            torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)
+            pairs.append((self.cost, self.cost_target))
+        for online, target in pairs:
+            torch._foreach_lerp_(list(target.parameters()), list(online.parameters()),
+                                 self.sac.tau)
 
     # ------------------------------------------------------------------ state
     def modules(self) -> dict[str, nn.Module]:
@@ -277,8 +244,6 @@ class DiscreteSAC:
                                       "critic_target": self.critic_target}
         if self.cost is not None and self.cost_target is not None:
             mods.update(cost=self.cost, cost_target=self.cost_target)
-        if self.actor_avg is not None:
-            mods["actor_avg"] = self.actor_avg
         return mods
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:

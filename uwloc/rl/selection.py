@@ -1,93 +1,208 @@
-"""Choosing the policy to ship, feasibility first, without trusting one lucky evaluation.
+"""Choosing the policy to ship, without trusting one lucky evaluation: one mechanism.
 
-Every periodic evaluation (100 held-out episodes: a screening, the failure rate is +-0.1 but the
-localizations are +-0.4) that meets the budget offers its greedy actor to a small pool that
-keeps the ones with the fewest localizations. At the end of a run every candidate is scored
-afresh on a second held-out set (400 episodes) at a few decision thresholds (each moves it along
-its own trade-off curve, so one point lands nearer the budget); the best points within the
-budget are played once more on a third, fresh set, and the choice is made on those pooled
-episodes: among points whose failure rate is within ``c_hat - margin``, the fewest
-localizations; if none is, the lowest failure rate. Picking the minimum of noisy estimates
-favours points that were lucky; scoring each stage on episodes that played no part in the
-stage before is what shrinks that bias (``docs/rl.md``).
+Every screening (100 held-out episodes: the failure rate is +-0.1, the localizations +-0.4)
+offers its greedy actor to a pool that keeps the ``pool`` best by one :class:`Rule`: within
+budget first (failure rate <= c_hat - margin and timeouts within ``max_timeout_rate``; a policy
+that does not arrive is no solution), by fewest localizations; then the rest, least failing or
+stalling first. The pool's head is the run's best so far (``best.pt`` while the run lasts).
+At the end every member is scored afresh on a second held-out set (400 episodes) at a few
+decision thresholds (each moves it along its own trade-off curve, so one point lands nearer
+the budget); the best points are played once more on a third, fresh set, and the choice is
+made on those pooled episodes by the same rule with the final margin. Picking the minimum of
+noisy estimates favours points that were lucky; scoring each stage on episodes that played no
+part in the stage before is what shrinks that bias (``docs/rl.md``). BaseRL has no budget: the
+rule ranks it by mean return (``failure_reward`` on failure, -1 per fix), timeouts still count.
 """
 
 from __future__ import annotations
 
+import csv
+import io
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
 
 import torch
 
-from uwloc.rl.evaluate import EvalResult, wilson_interval
+from uwloc.atomic import atomic_write_text
+from uwloc.config import to_dict
+from uwloc.rl.config import ConstraintConfig, SelectionConfig
+from uwloc.rl.evaluate import EvalResult
+from uwloc.stats import wilson_interval
 
 
 @dataclass
 class Candidate:
     """A greedy actor and how it scored (``episodes`` held-out episodes so far)."""
 
-    eval: int
+    eval: int  # the screening it came from
     env_steps: int
     wall_time: float
     episodes: int
     failures: int
     localizations: float  # mean over the episodes
     actor: dict[str, torch.Tensor]
+    timeouts: int = 0
     lam: float | None = None  # the Lagrange multiplier when the actor was screened
     threshold: float = 0.5  # LOCALIZE when P(localize) exceeds it (0.5: the likeliest action)
 
+    @classmethod
+    def scored(cls, result: EvalResult, actor: dict[str, torch.Tensor], **where: Any
+               ) -> Candidate:
+        """An actor as ``result`` scored it; ``where``: eval, env_steps, wall_time, lam."""
+        return cls(episodes=result.episodes, failures=result.failures,
+                   timeouts=result.timeouts, localizations=result.localizations, actor=actor,
+                   **where)
+
     @property
     def failure_rate(self) -> float:
-        return self.failures / self.episodes
+        return self.failures / self.episodes if self.episodes else 1.0
+
+    @property
+    def timeout_rate(self) -> float:
+        return self.timeouts / self.episodes if self.episodes else 1.0
 
     def pooled(self, more: EvalResult) -> Candidate:
         n = self.episodes + more.episodes
-        fails = self.failures + round(more.failure_rate * more.episodes)
         locs = (self.localizations * self.episodes + more.localizations * more.episodes) / n
-        return replace(self, episodes=n, failures=fails, localizations=locs)
+        return replace(self, episodes=n, failures=self.failures + more.failures,
+                       timeouts=self.timeouts + more.timeouts, localizations=locs)
 
     def at_threshold(self, threshold: float, result: EvalResult) -> Candidate:
         """The same actor with another decision threshold, scored only by ``result``."""
-        unscored = replace(self, threshold=threshold, episodes=0, failures=0, localizations=0.0)
+        unscored = replace(self, threshold=threshold, episodes=0, failures=0, timeouts=0,
+                           localizations=0.0)
         return unscored.pooled(result)
 
-    def summary(self) -> dict[str, float | int]:
+    def summary(self) -> dict[str, Any]:
         low, high = wilson_interval(self.failures, self.episodes)
         row = {k: v for k, v in asdict(self).items() if k != "actor"}
         return {**row, "failure_rate": self.failure_rate, "failure_low": low,
-                "failure_high": high}
+                "failure_high": high, "timeout_rate": self.timeout_rate}
+
+    @classmethod
+    def from_summary(cls, summary: dict[str, Any]) -> Candidate:
+        """A candidate (without its actor) from :meth:`summary`, e.g. a policy's meta."""
+        names = {"eval", "env_steps", "wall_time", "episodes", "failures", "localizations",
+                 "timeouts", "lam", "threshold"}
+        return cls(actor={}, **{k: v for k, v in summary.items() if k in names})
 
 
-def ranked(candidates: list[Candidate], threshold: float) -> list[Candidate]:
-    """Feasible (failure rate <= threshold) first, by fewest localizations; then the rest,
-    safest first."""
-    feasible = sorted((c for c in candidates if c.failure_rate <= threshold),
-                      key=lambda c: (c.localizations, c.failure_rate))
-    rest = sorted((c for c in candidates if c.failure_rate > threshold),
-                  key=lambda c: (c.failure_rate, c.localizations))
-    return feasible + rest
+@dataclass(frozen=True)
+class Rule:
+    """What makes one candidate better than another; ``limit`` None: no failure budget."""
+
+    limit: float | None
+    max_timeout_rate: float
+    failure_reward: float = 0.0  # without a budget: the reward on failure (BaseRL: -256)
+
+    def feasible(self, c: Candidate) -> bool:
+        return c.episodes > 0 and c.timeout_rate <= self.max_timeout_rate and (
+            self.limit is None or c.failure_rate <= self.limit)
+
+    def cost(self, c: Candidate) -> float:
+        """What a feasible candidate minimises: localizations (minus the mean return)."""
+        if self.limit is None:
+            return c.localizations - self.failure_reward * c.failure_rate
+        return c.localizations
+
+    def key(self, c: Candidate) -> tuple[int, float, float]:
+        if self.feasible(c):
+            return 0, self.cost(c), c.failure_rate
+        if self.limit is None:
+            return 1, self.cost(c), c.timeout_rate
+        return 1, c.failure_rate + c.timeout_rate, self.cost(c)  # the least failing or stalling
+
+    def ranked(self, candidates: Sequence[Candidate]) -> list[Candidate]:
+        return sorted(candidates, key=self.key)
 
 
-def choose(candidates: list[Candidate], threshold: float) -> Candidate:
-    """Feasible (failure rate <= threshold) first, then fewest localizations; else safest."""
-    return ranked(candidates, threshold)[0]
+def rule(constraint: ConstraintConfig, selection: SelectionConfig, margin: float,
+         failure_reward: float) -> Rule:
+    """The run's rule at ``margin`` below its budget."""
+    limit = constraint.c_hat - margin if constraint.enabled else None
+    return Rule(limit, selection.max_timeout_rate, 0.0 if constraint.enabled else failure_reward)
 
 
-class CandidatePool:
-    """The ``size`` candidates with the fewest localizations among those within ``limit``."""
+Scorer = Callable[[dict[str, torch.Tensor], float, Sequence[int]], EvalResult]
 
-    def __init__(self, size: int, limit: float) -> None:
-        self.size, self.limit = size, limit
-        self.items: list[Candidate] = []
 
-    def offer(self, candidate: Candidate) -> None:
-        if self.size <= 0 or candidate.failure_rate > self.limit:
-            return
-        self.items.append(candidate)
-        self.items.sort(key=lambda c: (c.localizations, c.failure_rate))
-        del self.items[self.size:]
+class Selection:
+    """The pool of screened candidates and the final choice among them.
 
-    def state_dict(self) -> list[dict[str, object]]:
-        return [asdict(c) for c in self.items]
+    ``first_seed``: the final selection's held-out seeds start there (after the screening's);
+    ``failure_reward``: BaseRL's reward on failure (its rule ranks by return).
+    """
 
-    def load_state_dict(self, state: list[dict[str, object]]) -> None:
-        self.items = [Candidate(**c) for c in state]  # type: ignore[arg-type]
+    def __init__(self, config: SelectionConfig, constraint: ConstraintConfig, first_seed: int,
+                 failure_reward: float = 0.0) -> None:
+        self.config = config
+        self.screen_rule = rule(constraint, config, config.screen_margin, failure_reward)
+        self.shortlist_rule = rule(constraint, config, 0.0, failure_reward)
+        self.final_rule = rule(constraint, config, config.margin, failure_reward)
+        self.final_seeds = list(range(first_seed, first_seed + config.final_episodes))
+        first = first_seed + config.final_episodes
+        self.confirm_seeds = list(range(first, first + config.confirm_episodes))
+        self.pool: list[Candidate] = []
+        self.chosen: Candidate | None = None
+        self.chosen_with: dict[str, Any] | None = None  # the config of the final choice
+
+    @property
+    def best(self) -> Candidate | None:
+        """The final choice, or until then the pool's head."""
+        return self.chosen or (self.pool[0] if self.pool else None)
+
+    @property
+    def done(self) -> bool:
+        """Whether the final choice was made with this selection config."""
+        return self.chosen is not None and self.chosen_with == to_dict(self.config)
+
+    def offer(self, candidate: Candidate) -> bool:
+        """Screen ``candidate`` into the pool; whether it is now the best."""
+        self.pool = self.screen_rule.ranked([*self.pool, candidate])[:self.config.pool]
+        return self.pool[0] is candidate
+
+    def feasible(self, candidate: Candidate, final: bool = False) -> bool:
+        return (self.final_rule if final else self.screen_rule).feasible(candidate)
+
+    def reserve_episodes(self) -> int:
+        """Episodes the final selection of the pool as it stands will play."""
+        return self.config.final_eval_episodes(len(self.pool))
+
+    def choose(self, score: Scorer) -> list[dict[str, Any]]:
+        """Score every member at every decision threshold on the final seeds, play the
+        shortlist again on fresh ones, choose on the pooled episodes; the rows of
+        ``selection.csv``. No point is scored on the screening that admitted it."""
+        cfg = self.config
+        points = [member.at_threshold(t, score(member.actor, t, self.final_seeds))
+                  for member in self.pool for t in cfg.final_thresholds]
+        # within the budget itself: the margin is kept by the choice, made on more episodes
+        shortlist = self.shortlist_rule.ranked(points)[:cfg.shortlist]
+        confirmed = [p.pooled(score(p.actor, p.threshold, self.confirm_seeds))
+                     for p in shortlist]
+        chosen = self.final_rule.ranked(confirmed or points)[0]
+        self.chosen, self.chosen_with = chosen, to_dict(cfg)
+        rows = [{**c.summary(), "stage": "final", "shortlisted": any(c is s for s in shortlist),
+                 "chosen": c is chosen} for c in points]
+        return rows + [{**c.summary(), "stage": "confirm", "shortlisted": True,
+                        "chosen": c is chosen} for c in confirmed]
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"pool": [asdict(c) for c in self.pool],
+                "chosen": asdict(self.chosen) if self.chosen else None,
+                "chosen_with": self.chosen_with}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.pool = [Candidate(**c) for c in state["pool"]]
+        self.chosen = Candidate(**state["chosen"]) if state["chosen"] else None
+        self.chosen_with = state["chosen_with"]
+
+
+def write_rows(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    """``rows`` as a CSV file, written atomically (the header from the first row)."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else [])
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buffer.getvalue())

@@ -92,7 +92,7 @@ def toy_config(algo: str = "riskrl", **overrides: Any) -> RunConfig:
         "train.minutes": None, "train.steps": 1000, "train.n_envs": 4, "train.greedy_envs": 1,
         "train.updates_per_round": 2, "train.warmup_episodes": 8, "train.buffer_episodes": 200,
         "train.max_episode_steps": 60, "train.eval_every_steps": 500, "train.eval_episodes": 20,
-        "train.checkpoint_every_steps": 10**9, "train.eval_seed": 10**5,
-        "train.final_episodes": 40, "train.confirm_episodes": 40,
+        "train.eval_seed": 10**5, "selection.final_episodes": 40,
+        "selection.confirm_episodes": 40,
     }
     return apply_overrides(base, {**small, **overrides})

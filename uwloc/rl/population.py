@@ -1,0 +1,118 @@
+"""Several seeds of one run in parallel processes, and the member whose choice scores best.
+
+On two cores the learner (one torch thread) leaves one idle; a second seed uses it. Each
+member is a whole ``uwloc train`` run in ``OUT/seedK`` (its command line comes from the caller,
+which knows the CLI: ``uwloc.rl`` does not). When all have finished, each member's selected
+policy is judged by the selection's own :class:`~uwloc.rl.selection.Rule` on the held-out
+episodes its final selection played (the same seeds for every member), and the best member's
+files are copied to ``OUT``. Also here: :func:`export_policy`, how a run's choice becomes a
+shipped policy folder.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from uwloc.atomic import atomic_write_bytes, atomic_write_text
+from uwloc.errors import UwlocError
+from uwloc.rl.checkpoint import load_policy
+from uwloc.rl.selection import Candidate, rule, write_rows
+
+MEMBER_PREFIX = "seed"
+RUN_CHOICE = ("best.pt", "config.json", "evals.csv", "selection.csv")  # copied from the member
+EXPORTED = ("config.json", "evals.csv", "selection.csv", "population.csv")  # beside policy.pt
+
+
+@dataclass(frozen=True)
+class Member:
+    seed: int
+    run_dir: Path
+    choice: Candidate  # its selected policy as its final selection scored it (no actor)
+
+
+def member_dirs(out: Path, seeds: Sequence[int] | None) -> dict[int, Path]:
+    """Member directories by seed: ``seeds`` for a new population (``out`` must be empty),
+    or ``None`` for the members already in ``out`` (a resumed one)."""
+    if seeds is None:
+        found = sorted(int(d.name[len(MEMBER_PREFIX):]) for d in out.glob(f"{MEMBER_PREFIX}*")
+                       if d.is_dir() and d.name[len(MEMBER_PREFIX):].isdigit())
+        if not found:
+            raise UwlocError(f"--resume: no members ({MEMBER_PREFIX}*/) in {out}")
+        seeds = found
+    elif out.exists() and any(out.iterdir()):
+        raise UwlocError(f"{out} is not empty; choose another --out or pass --resume")
+    return {s: out / f"{MEMBER_PREFIX}{s}" for s in seeds}
+
+
+def run_members(commands: Sequence[Sequence[str]]) -> list[int]:
+    """Start every command at once and wait for all; Ctrl-C reaches the members too (one
+    process group), so they save and stop while this keeps waiting. Their exit codes."""
+    procs = [subprocess.Popen(list(cmd)) for cmd in commands]
+    codes = []
+    for proc in procs:
+        while True:
+            try:
+                codes.append(proc.wait())
+                break
+            except KeyboardInterrupt:
+                continue
+    return codes
+
+
+def train_population(out: Path, seeds: Sequence[int] | None,
+                     command: Callable[[int, Path], Sequence[str]]) -> tuple[Member, list[int]]:
+    """Train the members (``command(seed, dir)`` runs one), choose among them, copy the
+    chosen member's files to ``out`` and write ``population.csv``; the choice and the exit
+    codes (130 where a member was interrupted)."""
+    dirs = member_dirs(out, seeds)
+    print(f"training {len(dirs)} members in parallel: {', '.join(map(str, dirs.values()))} "
+          f"(progress in each member's episodes.csv)")
+    codes = run_members([command(s, d) for s, d in dirs.items()])
+    if any(c not in (0, 130) for c in codes):
+        raise UwlocError(f"a member failed (exit codes {codes}); see its directory in {out}")
+    members = [member(s, d) for s, d in dirs.items()]
+    chosen = choose_member(members)
+    for name in RUN_CHOICE:
+        if (chosen.run_dir / name).is_file():
+            atomic_write_bytes(out / name, (chosen.run_dir / name).read_bytes())
+    write_rows(out / "population.csv", [
+        {"seed": m.seed, "episodes": m.choice.episodes, "failure_rate": m.choice.failure_rate,
+         "timeout_rate": m.choice.timeout_rate, "localizations": m.choice.localizations,
+         "chosen": m is chosen} for m in members])
+    return chosen, codes
+
+
+def member(seed: int, run_dir: Path) -> Member:
+    _, _, meta = load_policy(run_dir / "best.pt")
+    return Member(seed, run_dir, Candidate.from_summary(meta["eval"]))
+
+
+def choose_member(members: Sequence[Member]) -> Member:
+    """The member whose choice ranks first by the members' own final rule."""
+    _, config, _ = load_policy(members[0].run_dir / "best.pt")
+    final = rule(config.constraint, config.selection, config.selection.margin,
+                 float(config.env.get("reward_fail", 0.0)))
+    best = final.ranked([m.choice for m in members])[0]
+    return next(m for m in members if m.choice is best)
+
+
+def export_policy(run_dir: Path, dest: Path) -> Path:
+    """Copy ``best.pt`` (as ``policy.pt``), ``config.json``, ``evals.csv`` (the training
+    curve), ``selection.csv``, ``population.csv`` and the selected evaluation
+    (``selection.json``) to ``dest``: what ``make_planner("riskrl")`` loads."""
+    best = run_dir / "best.pt"
+    if not best.is_file():
+        raise UwlocError(f"{best}: no best policy to export")
+    _, _, meta = load_policy(best)  # refuse to export what cannot be loaded
+    atomic_write_bytes(dest / "policy.pt", best.read_bytes())
+    for name in EXPORTED:
+        if (run_dir / name).is_file():
+            atomic_write_bytes(dest / name, (run_dir / name).read_bytes())
+        else:
+            (dest / name).unlink(missing_ok=True)  # left from an earlier export
+    atomic_write_text(dest / "selection.json", json.dumps(meta, indent=2) + "\n")
+    return dest / "policy.pt"
