@@ -232,3 +232,16 @@ def test_minutes_budget_keeps_back_the_final_selection_of_the_pool_as_it_stands(
     assert sc.final_eval_episodes(8) == sc.final_eval_episodes(20) == 8 * 3 * 400 + 3 * 500
     with pytest.raises(UwlocError, match="final_thresholds"):
         SelectionConfig(final_thresholds=(0.5, 0.5))
+
+
+def test_the_training_recorder_is_a_metrics_sink_that_takes_screenings(tmp_path: Path) -> None:
+    from uwloc.record.training import TrainingRecorder
+    from uwloc.rl.metrics import MetricsSink
+
+    recorder = TrainingRecorder(tmp_path / "train.rrd")
+    assert isinstance(recorder, MetricsSink)  # log_eval included: no getattr in the trainer
+    trainer = Trainer(toy_config(**{"train.steps": 300, "train.eval_every_steps": 100,
+                                    "selection.pool": 1, "selection.shortlist": 0}),
+                      Corridor, tmp_path / "run", sinks=[recorder], progress=False)
+    trainer.train()  # closes its sinks
+    assert trainer.counters.evals >= 2 and (tmp_path / "train.rrd").stat().st_size > 0

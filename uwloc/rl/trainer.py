@@ -320,7 +320,14 @@ class Trainer:
                                  f"--overwrite to start again, or choose another --out")
             for name in RUN_FILES:
                 (d / name).unlink(missing_ok=True)
+            self._remove_torn_writes()
         d.mkdir(parents=True, exist_ok=True)
+
+    def _remove_torn_writes(self) -> None:
+        """Temporary files of this run's atomic writes that a kill left behind."""
+        for name in RUN_FILES:
+            for tmp in self.run_dir.glob(f".{name}.*.tmp"):
+                tmp.unlink(missing_ok=True)
 
     def _restore(self) -> dict[str, int]:
         path = self.run_dir / "last.pt"
@@ -329,6 +336,7 @@ class Trainer:
                              f"first checkpoint, or never started); start again with "
                              f"--overwrite")
         data = checkpoint.load(path, kind="trainer")
+        self._remove_torn_writes()
         if _fixed_part(data.get("config")) != _fixed_part(to_dict(self.config)):
             raise UwlocError(f"{path}: the checkpoint's config differs from this run's "
                              f"config.json (on --resume only {', '.join(RESUMABLE)} may "
