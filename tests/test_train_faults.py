@@ -142,6 +142,15 @@ def test_resuming_a_spent_budget_finishes_only_what_is_unfinished(tmp_path: Path
     third = Trainer(cfg, Corridor, tmp_path, resume=True, progress=False)
     third.train()
     assert third.counters.rounds == done.counters.rounds and (tmp_path / "selection.csv").exists()
+    # a larger budget trains on, and the choice is made again from the pool as it is now
+    chosen_before = (tmp_path / "selection.csv").stat().st_mtime_ns
+    more = Trainer(toy_config(**{"train.steps": None, "train.minutes": 0.08, **QUICK}), Corridor,
+                   tmp_path, resume=True, progress=False)
+    result = more.train()
+    assert more.counters.rounds > done.counters.rounds and more.counters.evals > done.counters.evals
+    chosen = [r for r in rows(tmp_path / "selection.csv") if r["chosen"] == "True"]
+    assert result.best is more.selection.chosen and int(chosen[0]["eval"]) == result.best.eval
+    assert (tmp_path / "selection.csv").stat().st_mtime_ns != chosen_before
 
 
 class Stalls(Corridor):

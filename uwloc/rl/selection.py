@@ -159,7 +159,9 @@ class Selection:
         return self.chosen is not None and self.chosen_with == to_dict(self.config)
 
     def offer(self, candidate: Candidate) -> bool:
-        """Screen ``candidate`` into the pool; whether it is now the best."""
+        """Screen ``candidate`` into the pool; whether it is now the best. A final choice
+        made before (a run resumed with a larger budget) is void: the pool has changed."""
+        self.chosen = self.chosen_with = None
         self.pool = self.screen_rule.ranked([*self.pool, candidate])[:self.config.pool]
         return self.pool[0] is candidate
 

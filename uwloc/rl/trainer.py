@@ -121,7 +121,7 @@ class Trainer:
         session = time.perf_counter()
         start = session - c.wall_time
         next_checkpoint = session + tc.checkpoint_first_s
-        interrupted = worked = False
+        interrupted = worked = False  # worked: a round ran in this session
         try:
             with self._stop_on_signals(), self._bar() as bar:
                 while not self._budget_spent(start):
@@ -142,7 +142,7 @@ class Trainer:
                         interrupted = True
                         break
                 if not interrupted:
-                    worked |= self._finish(start)
+                    self._finish(start)
                 elif worked:
                     self._save_trainer()
                     self._save_policy(self.run_dir / "final.pt")
@@ -153,9 +153,9 @@ class Trainer:
         feasible = best is not None and self.selection.feasible(best, self.selection.done)
         return TrainResult(self.run_dir, c, best, feasible, interrupted, self._evals)
 
-    def _finish(self, start: float) -> bool:
+    def _finish(self, start: float) -> None:
         """What a run owes once its budget is spent, each part only if it is not done yet:
-        the closing screening, the checkpoints, the final selection. Whether any was due."""
+        the closing screening, the checkpoints, the final selection."""
         c, tc = self.counters, self.config.train
         due = c.spent_budget != [tc.steps, tc.minutes]
         if c.last_eval_steps != c.env_steps:
@@ -169,8 +169,6 @@ class Trainer:
         if self.selection.pool and not self.selection.done:
             self._choose()
             self._save_trainer()
-            due = True
-        return due
 
     # ------------------------------------------------------------------ collect
     def _collect(self, start: float) -> None:
