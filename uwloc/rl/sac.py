@@ -167,7 +167,6 @@ class DiscreteSAC:
         q_actor = q.detach().min(0).values  # (B, T, 2): what the actor maximises
 
         # 2. failure critic: undiscounted P(fail from here), n-step targets (cost_critic mode)
-        cost_loss = None
         if self.cost is not None and self.cost_target is not None:
             with torch.no_grad():
                 greedy = logits.argmax(-1)  # (B, T + 1): the actions of the shipped policy
