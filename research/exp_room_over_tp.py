@@ -127,6 +127,11 @@ class MemoryRule:
         return action
 
 
+def _pool(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """The screened pool of a trainer checkpoint (runs before issue 12 kept it at the top)."""
+    return data["selection"]["pool"] if "selection" in data else data["pool"]
+
+
 def networks(path: Path) -> tuple[RunConfig, dict[str, Any]]:
     data = load(path)
     return run_config_from_dict(data["config"], str(path)), data
@@ -189,7 +194,7 @@ def main() -> None:
         show(name, r.failure_rate, r.localizations)
 
     if args.mode == "ensemble":
-        actors = [network(cfg, c["actor"], actor=True) for cfg, d in loaded for c in d["pool"]]
+        actors = [network(cfg, c["actor"], actor=True) for cfg, d in loaded for c in _pool(d)]
         for t in thresholds:
             run(f"ensemble of {len(actors)} pool actors, t {t:g}",
                 Ensemble(actors, config, t))

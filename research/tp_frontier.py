@@ -25,7 +25,7 @@ def add_sweep_args(p: argparse.ArgumentParser) -> None:
     """The threshold sweep's options, shared by the scripts that measure against it."""
     p.add_argument("--map", default="train")
     p.add_argument("--seeds", default="100100:400", metavar="FIRST:N",
-                   help="held-out seeds (default: the selection's first stage, train.final_*)")
+                   help="held-out seeds (default: the selection's first stage, selection.final_*)")
     p.add_argument("--tp", default="0.020:0.050:0.001", help="threshold sweep LOW:HIGH:STEP")
     p.add_argument("--cache", type=Path, default=Path("runs/frontier_tp.json"),
                    help="the sweep's results, reused when map, seeds and thresholds match")
