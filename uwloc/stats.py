@@ -29,22 +29,23 @@ def wilson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[flo
     return max(0.0, float(ci.low)), min(1.0, float(ci.high))
 
 
-def upper_bound(k: int, n: int, confidence: float = CONFIDENCE) -> float:
-    """One-sided exact (Clopper-Pearson) upper confidence bound of a binomial rate."""
+def _one_sided(k: int, n: int, confidence: float, alternative: str) -> float:
+    """The exact (Clopper-Pearson) one-sided bound: upper for ``less``, lower for ``greater``."""
     _check(k, n)
     if n == 0:
-        return 1.0
-    ci = stats.binomtest(k, n, alternative="less").proportion_ci(confidence_level=confidence)
-    return float(ci.high)
+        return 1.0 if alternative == "less" else 0.0
+    ci = stats.binomtest(k, n, alternative=alternative).proportion_ci(confidence_level=confidence)
+    return float(ci.high if alternative == "less" else ci.low)
+
+
+def upper_bound(k: int, n: int, confidence: float = CONFIDENCE) -> float:
+    """One-sided exact (Clopper-Pearson) upper confidence bound of a binomial rate."""
+    return _one_sided(k, n, confidence, "less")
 
 
 def lower_bound(k: int, n: int, confidence: float = CONFIDENCE) -> float:
     """One-sided exact (Clopper-Pearson) lower confidence bound of a binomial rate."""
-    _check(k, n)
-    if n == 0:
-        return 0.0
-    ci = stats.binomtest(k, n, alternative="greater").proportion_ci(confidence_level=confidence)
-    return float(ci.low)
+    return _one_sided(k, n, confidence, "greater")
 
 
 @dataclass(frozen=True)
