@@ -25,8 +25,9 @@ def test_eval_writes_table_results_and_plots(tmp_path: Path,
                  "localizations.png", "success.png"):
         assert (out / name).stat().st_size > 0, name
     doc = json.loads((out / "results.json").read_text())
-    assert [a["spec"] for a in doc["aggregates"]] == ["m2xl", "tp:0.05"]
-    assert len(doc["episodes"]) == 6
+    # the map's floor (static:1 on the same seeds) comes with every run unless --no-floor
+    assert [a["spec"] for a in doc["aggregates"]] == ["m2xl", "tp:0.05", "static:1"]
+    assert len(doc["episodes"]) == 9
     assert (out / "localizations.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -64,6 +64,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="planners whose episodes are recorded, or 'all' (default: the first)")
     p.add_argument("--record-maps", default=None, metavar="LIST",
                    help="maps whose episodes are recorded, or 'all' (default: the first)")
+    p.add_argument("--no-floor", action="store_true",
+                   help="skip each map's floor: static:1 (localize before every move) on the "
+                   "same seeds, against which a c_hat below it is marked infeasible")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG charts")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -103,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     from uwloc.eval.plan import Setting, grid_plan
     from uwloc.eval.recording import parse_indices, record_cells, recorder
     from uwloc.eval.table import TABLE_NOTE
-    from uwloc.sim.maps import load_map
+    from uwloc.sim.maps import check_map_name
 
     if args.episodes < 1:
         raise UwlocError(f"--episodes must be at least 1, got {args.episodes}")
@@ -114,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     maps = _split(args.maps, "--maps")
     settings = []
     for name in maps:
-        load_map(name)  # an unknown map fails here, before any work
+        check_map_name(name)  # an unknown map fails here, before any work
         ns = argparse.Namespace(map=name, particles=args.particles, max_steps=args.max_steps,
                                 env=args.env)
         settings.append(Setting(Path(name).stem, env_kwargs(ns)))
@@ -142,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out or time.strftime("results/eval-%Y%m%d-%H%M%S"))
     report = evaluate(plan, out, workers=args.workers, backend=args.backend,
                       address=args.address, resume=args.resume, overwrite=args.overwrite,
-                      progress=not args.quiet, plots=not args.no_plots)
+                      progress=not args.quiet, plots=not args.no_plots,
+                      floor=not args.no_floor)
     print(report.table)
     print(TABLE_NOTE)
     cells = [c for c in plan.cells if c.planner in rec_planners and c.setting.name in rec_settings]

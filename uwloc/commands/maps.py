@@ -1,4 +1,4 @@
-"""``uwloc maps``: list the shipped maps, show one, or import a map image as a map file."""
+"""``uwloc maps``: list the shipped maps, show one, generate one, or import a map image."""
 
 from __future__ import annotations
 
@@ -11,9 +11,10 @@ from uwloc.sim.maps import GridMap
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("maps", help="list, show or import maps",
-                       description="List the shipped maps, show a map, or turn a map image "
-                       "into a map file (see docs/maps.md).")
+    p = sub.add_parser("maps", help="list, show, generate or import maps",
+                       description="List the shipped maps, show a map (also gen:SEED), "
+                       "generate a map file from a seed, or turn a map image into a map file "
+                       "(see docs/maps.md).")
     maps_sub = p.add_subparsers(dest="maps_command", metavar="ACTION")
     p.set_defaults(func=lambda args: _no_action(p))
 
@@ -21,10 +22,25 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     lp.set_defaults(func=run_list)
 
     sp = maps_sub.add_parser("show", help="size, water bodies, task, depths and a preview")
-    sp.add_argument("map", metavar="MAP", help="shipped map name or path to a map file")
+    sp.add_argument("map", metavar="MAP",
+                    help="shipped map name, generated map (gen:7) or path to a map file")
     sp.add_argument("--width", type=int, default=100,
                     help="preview at most this many characters wide (default 100; 0: none)")
     sp.set_defaults(func=run_show)
+
+    gp = maps_sub.add_parser(
+        "generate", help="seed -> map file (the same seed gives the same map)",
+        description="Write a generated map in the map file format. With the default size and "
+        "kind, --seed S writes the map that gen:S names.")
+    gp.add_argument("--seed", type=int, required=True, help="map seed (>= 0)")
+    gp.add_argument("--out", required=True, metavar="MAP.txt", help="map file to write")
+    gp.add_argument("--size", default="80x60", metavar="WxH",
+                    help="columns x rows (default 80x60, the harbours' size)")
+    gp.add_argument("--kind", default="mix",
+                    choices=("coast", "channels", "rockfield", "tunnels", "mix"),
+                    help="coast with islands, narrow channels, open water with rock fields, "
+                    "tunnels like train, or mix (default: one of the four from the seed)")
+    gp.set_defaults(func=run_generate)
 
     ip = maps_sub.add_parser(
         "import", help="map image -> map file",
@@ -90,6 +106,32 @@ def run_show(args: argparse.Namespace) -> int:
         for line in preview(gmap, args.width):
             print(line)
     return 0
+
+
+def run_generate(args: argparse.Namespace) -> int:
+    from uwloc.atomic import atomic_write_text
+    from uwloc.sim.mapgen import generate
+
+    cols, rows = _size(args.size)
+    made = generate(args.seed, cols, rows, args.kind)
+    try:
+        atomic_write_text(args.out, made.text())
+    except OSError as exc:
+        raise UwlocError(f"cannot write {args.out}: {exc.strerror or exc}") from None
+    gmap = made.map
+    print(f"wrote {args.out}: {made.kind} map of seed {made.seed}, {cols} x {rows} cells, "
+          f"{int(gmap.water.sum())} water cells"
+          + (f" (attempt {made.attempt}: earlier draws offered no long routes)"
+             if made.attempt else ""))
+    print(f"  check it with: uwloc maps show {args.out}")
+    return 0
+
+
+def _size(text: str) -> tuple[int, int]:
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise UwlocError(f"--size must read WIDTHxHEIGHT in cells, e.g. 80x60; got {text!r}")
+    return int(parts[0]), int(parts[1])
 
 
 def describe(gmap: GridMap) -> list[str]:

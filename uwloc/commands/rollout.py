@@ -22,6 +22,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from uwloc.eval.metrics import ledger
     from uwloc.eval.rollout import run_episodes, summarize
     from uwloc.planners.base import make_planner
     from uwloc.sim.env import LocalizeEnv
@@ -34,12 +35,16 @@ def run(args: argparse.Namespace) -> int:
     results = run_episodes(env, planner, range(args.seed, args.seed + args.episodes),
                            progress=not args.json)
     summary = summarize(results)
+    summary.update(ledger([r.risk_spent for r in results], [bool(r.failure) for r in results]))
     if args.json:
         print(json.dumps(summary))
         return 0
     print(f"planner {planner.name} on {env.map.name}: {summary['episodes']} episodes")
     print(f"  success rate      {summary['success_rate']:.3f}")
     print(f"  failure rate      {summary['failure_rate']:.3f}  {summary['failure_reasons']}")
+    flag = "  (disagree beyond the paired 95% interval)" if summary["ledger_flag"] != "ok" else ""
+    print(f"  predicted failure {summary['predicted_failure_rate']:.3f}  "
+          f"(the ledger: mean p_hat summed over the moves){flag}")
     print(f"  timeout rate      {summary['timeout_rate']:.3f}")
     print(f"  localizations     {summary['mean_localizations']:.2f} "
           f"(sd {summary['std_localizations']:.2f})")

@@ -21,12 +21,14 @@ from uwloc.eval.backends import import_ray, run_chunks
 from uwloc.eval.metrics import (
     AGGREGATE_EXTRA,
     EPISODE_COLUMNS,
+    FLOOR_SPEC,
     aggregate,
     aggregate_csv_row,
     aggregate_extra,
     episode_row,
+    with_floor,
 )
-from uwloc.eval.plan import EvalPlan, chunked
+from uwloc.eval.plan import Cell, EvalPlan, chunked
 from uwloc.eval.store import ResultStore, csv_text, write_atomic
 from uwloc.eval.table import TABLE_NOTE, markdown_table
 
@@ -92,11 +94,27 @@ def usable_planners(specs: list[str] | tuple[str, ...], env: dict[str, Any]) -> 
     return ok
 
 
+def with_floor_cells(plan: EvalPlan) -> EvalPlan:
+    """The plan plus a ``static:1`` cell on every setting that lacks one: each map's floor,
+    measured on the same seeds as the planners it bounds."""
+    extra = tuple(Cell(s, FLOOR_SPEC, plan.cells[0].c_hat) for s in plan.settings
+                  if (s.name, FLOOR_SPEC) not in {c.key for c in plan.cells})
+    if not extra:
+        return plan
+    return EvalPlan(plan.cells + extra, plan.episodes, plan.seed, plan.meta)
+
+
 def evaluate(plan: EvalPlan, out: str | Path, workers: int = 1, backend: str = "local",
              address: str | None = None, resume: bool = False, overwrite: bool = False,
-             progress: bool = True, plots: bool = True, check: bool = True) -> EvalReport:
-    """Run what is missing from ``out``, then write results.{json,csv,md} and the plots."""
+             progress: bool = True, plots: bool = True, check: bool = True,
+             floor: bool = False) -> EvalReport:
+    """Run what is missing from ``out``, then write results.{json,csv,md} and the plots.
+
+    ``floor``: also run ``static:1`` on every setting (see :func:`with_floor_cells`) and mark
+    budgets below it infeasible."""
     tic = time.perf_counter()
+    if floor:
+        plan = with_floor_cells(plan)
     if backend == "ray":
         import_ray()  # fail before any work if Ray is missing
     if check:
@@ -126,7 +144,7 @@ def evaluate(plan: EvalPlan, out: str | Path, workers: int = 1, backend: str = "
         bar.close()
         store.close()
     ordered = _ordered(plan, rows)
-    aggregates = [aggregate(cell, ordered[cell.key]) for cell in plan.cells]
+    aggregates = with_floor([aggregate(cell, ordered[cell.key]) for cell in plan.cells])
     flat = [r for cell in plan.cells for r in ordered[cell.key]]
     table = markdown_table(aggregates)
     files = _write_outputs(plan, Path(out), flat, aggregates, table, plots)

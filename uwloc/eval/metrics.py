@@ -1,11 +1,15 @@
 """Aggregate metrics of one cell (planner x setting) from its per-episode rows.
 
 Built on :func:`uwloc.eval.rollout.summarize` (whose keys scripts rely on), adding what a
-comparison needs: Wilson intervals of the rates and the risk-constraint verdict.
+comparison needs: Wilson intervals of the rates, the risk-constraint verdict, the risk ledger
+(:func:`ledger`: the failure rate the filter predicted, beside the measured one) and the map's
+floor (:func:`with_floor`: the failure of localizing before every move, which no budget below
+can be kept against).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import fields
 from typing import Any
 
@@ -20,11 +24,38 @@ _RESULT_FIELDS = tuple(f.name for f in fields(EpisodeResult))
 # per-episode columns of results.csv; an aggregate row holds their means in the same columns
 EPISODE_COLUMNS = ("setting", "map", "spec", "planner", "episode", "seed", "success", "failed",
                    "failure", "timeout", "localizations", "steps", "episode_return", "sim_time",
-                   "decision_ms_median", "decision_ms_max")
+                   "risk_spent", "decision_ms_median", "decision_ms_max")
+FLOOR_SPEC = "static:1"  # localize before every move: the least failure any planner can have
+LEDGER_Z = 1.959963984540054  # two-sided 95 %
 
 
 def to_result(row: dict[str, Any]) -> EpisodeResult:
-    return EpisodeResult(**{k: row[k] for k in _RESULT_FIELDS})
+    """An episode row back as a result (rows logged before the ledger existed lack it)."""
+    return EpisodeResult(**{k: row[k] for k in _RESULT_FIELDS if k in row})
+
+
+def ledger(risk_spent: list[float] | np.ndarray, failed: list[bool] | np.ndarray
+           ) -> dict[str, Any]:
+    """The risk ledger of some episodes: predicted failure (mean final ``risk_spent``) against
+    measured failure, judged on their paired difference.
+
+    By optional stopping E[risk_spent] = P(failure) when ``p_hat`` is calibrated, so the
+    per-episode difference ``failed - risk_spent`` has mean 0; ``ledger_flag`` is
+    ``disagree`` when its 95 % interval (normal, paired: both come from the same episodes)
+    excludes 0. A disagreement is a finding (the filter's model is wrong), not noise.
+    """
+    risk = np.asarray(risk_spent, dtype=float)
+    fail = np.asarray(failed, dtype=float)
+    n = len(risk)
+    gap = fail - risk
+    half = LEDGER_Z * float(gap.std(ddof=1)) / math.sqrt(n) if n > 1 else math.inf
+    mean_gap = float(gap.mean())
+    return {
+        "predicted_failure_rate": float(risk.mean()),
+        "ledger_gap": mean_gap,
+        "ledger_gap_ci95": [mean_gap - half, mean_gap + half],
+        "ledger_flag": "disagree" if abs(mean_gap) > half else "ok",
+    }
 
 
 def episode_row(row: dict[str, Any]) -> dict[str, Any]:
@@ -61,7 +92,27 @@ def aggregate(cell: Cell, rows: list[dict[str, Any]]) -> dict[str, Any]:
         "constraint_verdict": check.verdict,
         "constraint_confidence": check.confidence,
         "failure_ucb95": check.upper_bound,
+        **ledger([float(r.get("risk_spent", math.nan)) for r in rows],
+                 [bool(r["failure"]) for r in rows]),
     }
+
+
+def with_floor(aggregates: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each aggregate with its setting's floor, where a ``static:1`` cell ran on it: the floor's
+    failure rate and interval, and ``budget_feasible`` False when c_hat lies below the floor's
+    95 % lower bound (no planner can be expected to keep it there)."""
+    floors = {a["setting"]: a for a in aggregates if a["spec"] == FLOOR_SPEC}
+    out = []
+    for agg in aggregates:
+        floor = floors.get(agg["setting"])
+        extra: dict[str, Any] = {"floor_failure_rate": None, "floor_ci95": None,
+                                 "budget_feasible": None}
+        if floor is not None:
+            lo, hi = floor["failure_ci95"]
+            extra = {"floor_failure_rate": floor["failure_rate"], "floor_ci95": [lo, hi],
+                     "budget_feasible": bool(agg["c_hat"] >= lo)}
+        out.append({**agg, **extra})
+    return out
 
 
 def aggregate_csv_row(agg: dict[str, Any]) -> dict[str, Any]:
@@ -72,14 +123,16 @@ def aggregate_csv_row(agg: dict[str, Any]) -> dict[str, Any]:
         "success": agg["success_rate"], "failed": agg["failure_rate"], "failure": "",
         "timeout": agg["timeout_rate"], "localizations": agg["mean_localizations"],
         "steps": agg["mean_steps"], "episode_return": agg["mean_return"],
-        "sim_time": agg["mean_sim_time"], "decision_ms_median": agg["decision_ms_median"],
+        "sim_time": agg["mean_sim_time"], "risk_spent": agg["predicted_failure_rate"],
+        "decision_ms_median": agg["decision_ms_median"],
         "decision_ms_max": "",
     }
 
 
 AGGREGATE_EXTRA = ("episodes", "success_lo", "success_hi", "failure_lo", "failure_hi",
                    "std_localizations", "decision_ms_p99", "c_hat", "constraint_verdict",
-                   "constraint_confidence", "failure_ucb95")
+                   "constraint_confidence", "failure_ucb95", "predicted_failure_rate",
+                   "ledger_gap", "ledger_flag", "floor_failure_rate", "budget_feasible")
 
 
 def aggregate_extra(agg: dict[str, Any]) -> dict[str, Any]:
@@ -93,4 +146,6 @@ def aggregate_extra(agg: dict[str, Any]) -> dict[str, Any]:
         "constraint_verdict": agg["constraint_verdict"],
         "constraint_confidence": agg["constraint_confidence"],
         "failure_ucb95": agg["failure_ucb95"],
+        **{k: agg.get(k) for k in ("predicted_failure_rate", "ledger_gap", "ledger_flag",
+                                   "floor_failure_rate", "budget_feasible")},
     }

@@ -59,8 +59,8 @@ def planner_names() -> list[str]:
 
 
 def make_planner(spec: str, **context: Any) -> Planner:
-    """Build a planner from a spec: ``m3xl``, ``tp:0.2``, ``ccpomcp:sims=2000``, ``riskrl``,
-    or a path to an RL checkpoint. ``context`` carries things like the env config."""
+    """Build a planner from a spec: ``m3xl``, ``tp:0.2``, ``bp:2,c=0.2``, ``ccpomcp:sims=2000``,
+    ``riskrl``, or a path to an RL checkpoint. ``context`` carries things like the env config."""
     _load_builtin()
     spec = spec.strip()
     if not spec:
@@ -90,6 +90,26 @@ def parse_kwargs(arg: str | None, where: str) -> dict[str, str]:
         k, v = part.split("=", 1)
         out[k.strip()] = v.strip()
     return out
+
+
+def parse_args(arg: str | None, where: str) -> tuple[list[str], dict[str, str]]:
+    """``v,v,k=v,k=v`` planner arguments: positional values first, then keywords (strings; a
+    planner converts its own). ``bp:2,c=0.2`` gives ``(["2"], {"c": "0.2"})``."""
+    if not arg:
+        return [], {}
+    positional: list[str] = []
+    keywords: dict[str, str] = {}
+    for part in (p.strip() for p in arg.split(",")):
+        if "=" in part:
+            k, v = part.split("=", 1)
+            keywords[k.strip()] = v.strip()
+        elif keywords:
+            raise UwlocError(f"{where}: positional argument {part!r} after keyword arguments")
+        elif part:
+            positional.append(part)
+        else:
+            raise UwlocError(f"{where}: empty argument in {arg!r}")
+    return positional, keywords
 
 
 def _import_lazy(key: str, what: str) -> None:

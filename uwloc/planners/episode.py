@@ -34,6 +34,7 @@ class EpisodeResult:
     steps: int
     episode_return: float
     sim_time: float
+    risk_spent: float = 0.0  # the ledger: sum of the p_hat seen before each move
     decision_ms: list[float] = field(default_factory=list, repr=False)
 
     def row(self) -> dict[str, Any]:
@@ -78,5 +79,6 @@ def run_episode(env: LocalizeEnv, planner: Planner, seed: int,
         steps=int(info["steps"]),
         episode_return=float(total),
         sim_time=float(info["sim_time"]),
+        risk_spent=float(info.get("risk_spent", 0.0)),
         decision_ms=times,
     )

@@ -4,6 +4,14 @@
 planner (TP) localizes when the predicted collision probability ``p_hat`` exceeds a threshold;
 it never localizes twice in a row, since a second fix right after the first adds nothing to an
 exact fix and would otherwise loop forever next to a rock.
+
+The budget-pacing planner (BP, ``bp:K`` or ``bp:K,c=C``) is the threshold planner with a
+moving threshold: it localizes when ``p_hat`` exceeds ``K`` times the budget left per step to
+go, ``K * (c_hat - risk_spent) / d_hat``, never twice in a row. ``risk_spent`` is the ledger,
+the sum of the ``p_hat`` it saw before each of its moves, whose expectation is the episode's
+failure probability (optional stopping); so it spends the budget on purpose instead of holding
+one threshold everywhere. ``K`` > 1 spends early (the last steps are rarely the riskiest);
+``c`` defaults to the paper's budget 0.4. It is the baseline a budget-aware learner must beat.
 """
 
 from __future__ import annotations
@@ -13,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from uwloc.errors import UwlocError
-from uwloc.planners.base import LOCALIZE, MOVE, register
+from uwloc.planners.base import LOCALIZE, MOVE, parse_args, register
 
 
 class Never:
@@ -76,6 +84,40 @@ class Threshold:
         return action
 
 
+class BudgetPacing:
+    """BP: localize when ``p_hat`` > ``share * (c_hat - risk_spent) / d_hat`` (not twice in a
+    row); ``risk_spent`` sums the ``p_hat`` seen before each move, from the observations alone."""
+
+    def __init__(self, share: float, c_hat: float = 0.4) -> None:
+        if not share > 0:
+            raise UwlocError(f"budget-pacing planner needs a positive share K, got {share}")
+        if not 0.0 <= c_hat <= 1.0:
+            raise UwlocError(f"budget-pacing planner needs c in [0, 1], got {c_hat}")
+        self.share = share
+        self.c_hat = c_hat
+        self.name = f"bp:{share:g},c={c_hat:g}"
+        self.spent = 0.0
+        self._last = MOVE
+
+    def reset(self, seed: int | None = None) -> None:
+        self.spent = 0.0
+        self._last = MOVE
+
+    def threshold(self, d_hat: float) -> float:
+        """The ``p_hat`` above which it localizes, given ``d_hat`` steps to go."""
+        return self.share * max(self.c_hat - self.spent, 0.0) / max(float(d_hat), 1.0)
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
+        p_hat = float(obs[0])
+        if p_hat > self.threshold(obs[1]) and self._last != LOCALIZE:
+            action = LOCALIZE
+        else:
+            action = MOVE
+            self.spent += p_hat
+        self._last = action
+        return action
+
+
 def _number(arg: str | None, default: float, where: str) -> float:
     if arg is None:
         return default
@@ -113,3 +155,14 @@ def _static(arg: str | None, ctx: dict[str, Any]) -> Static:
 @register("tp")
 def _tp(arg: str | None, ctx: dict[str, Any]) -> Threshold:
     return Threshold(_number(arg, 0.1, "tp:THRESHOLD"))
+
+
+@register("bp")
+def _bp(arg: str | None, ctx: dict[str, Any]) -> BudgetPacing:
+    where = "bp:K[,c=C]"
+    positional, keywords = parse_args(arg, where)
+    unknown = sorted(set(keywords) - {"c"})
+    if len(positional) > 1 or unknown:
+        raise UwlocError(f"{where}: takes one share K and optionally c=BUDGET, got {arg!r}")
+    share = _number(positional[0] if positional else None, 2.0, where)
+    return BudgetPacing(share, _number(keywords.get("c"), 0.4, f"{where} c"))

@@ -19,7 +19,7 @@ from uwloc.estimation.features import Goal, failure_probability
 from uwloc.estimation.noise import FixModel, FixNoise, MotionModel, MotionNoise
 from uwloc.estimation.particle_filter import FilterConfig, ParticleBelief
 from uwloc.sim.assembly import GeometryConfig, MapAssets, load_assets
-from uwloc.sim.maps import Cell, GridMap, load_map
+from uwloc.sim.maps import Cell, GridMap, family_members, load_map, member_index
 from uwloc.sim.navigation import Navigator
 from uwloc.sim.scene import VehicleConfig
 from uwloc.sim.tasks import draw_task
@@ -100,6 +100,17 @@ def make_config(config: EnvConfig | dict[str, Any] | None = None, **kwargs: Any)
     return from_dict(EnvConfig, data, "env")
 
 
+@dataclass
+class _MapBinding:
+    """One map's share of an env: what ``_bind`` switches between in a family."""
+
+    map: GridMap
+    assets: MapAssets
+    world: World
+    belief: ParticleBelief
+    navigator: Navigator
+
+
 class LocalizeEnv(gym.Env):
     """Move or localize? A vehicle among rocks, its particle filter and its navigator."""
 
@@ -108,24 +119,11 @@ class LocalizeEnv(gym.Env):
     def __init__(self, config: EnvConfig | dict[str, Any] | None = None, **kwargs: Any) -> None:
         self.config = make_config(config, **kwargs)
         cfg = self.config
-        gmap = load_map(cfg.map)
-        if cfg.start is not None or cfg.goal is not None:
-            gmap = gmap.with_task(cfg.start or gmap.start, cfg.goal or gmap.goal)
-        self.map = gmap
-        self.assets: MapAssets = load_assets(gmap, cfg.vehicle, cfg.geometry)
-        cs, step = gmap.cell_size, gmap.cell_size
-        self.world = World(
-            self.assets.scene,
-            MotionModel(cfg.world_motion, cs, step),
-            FixModel(cfg.world_fix, cs),
-        )
-        self.belief = ParticleBelief(
-            self.assets.field,
-            MotionModel(cfg.assumed_motion, cs, step),
-            FixModel(cfg.assumed_fix, cs),
-            FilterConfig(cfg.n_particles, cfg.resample_threshold),
-        )
-        self.navigator = Navigator(self.assets.planner)
+        # a family (``gen:0-63``) binds one member per episode, chosen from the episode seed
+        self.family = family_members(cfg.map)
+        self._bindings: dict[str, _MapBinding] = {}
+        self._bind(self.family[0])
+        gmap = self.map
         self.action_space = gym.spaces.Discrete(2)
         self.observation_space = gym.spaces.Box(
             low=np.array([0.0, 0.0], dtype=np.float32),
@@ -133,20 +131,47 @@ class LocalizeEnv(gym.Env):
             high=np.array([1.0, float(gmap.rock.size + 1)], dtype=np.float32),
             dtype=np.float32,
         )
-        self.goal = Goal(np.zeros(2), cfg.goal_radius * cs)
+        self.goal = Goal(np.zeros(2), cfg.goal_radius * gmap.cell_size)
         self._command = (np.zeros(2), False)
         self._obs = np.zeros(2, dtype=np.float32)
         self.start_cell: Cell = (0, 0)
         self.goal_cell: Cell = (0, 0)
         self.steps = 0
         self.localizations = 0
+        self.risk_spent = 0.0
         self.max_steps = 1
         self._done = True
+
+    def _bind(self, name: str) -> None:
+        """Make map ``name`` the current one; its world, belief and navigator are built on
+        first use and kept, so a family costs each member's assets once per env."""
+        binding = self._bindings.get(name)
+        if binding is None:
+            cfg = self.config
+            gmap = load_map(name)
+            if cfg.start is not None or cfg.goal is not None:
+                gmap = gmap.with_task(cfg.start or gmap.start, cfg.goal or gmap.goal)
+            assets = load_assets(gmap, cfg.vehicle, cfg.geometry)
+            cs = step = gmap.cell_size
+            world = World(assets.scene, MotionModel(cfg.world_motion, cs, step),
+                          FixModel(cfg.world_fix, cs))
+            belief = ParticleBelief(
+                assets.field,
+                MotionModel(cfg.assumed_motion, cs, step),
+                FixModel(cfg.assumed_fix, cs),
+                FilterConfig(cfg.n_particles, cfg.resample_threshold),
+            )
+            binding = self._bindings[name] = _MapBinding(gmap, assets, world, belief,
+                                                         Navigator(assets.planner))
+        self.map, self.assets = binding.map, binding.assets
+        self.world, self.belief, self.navigator = binding.world, binding.belief, binding.navigator
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
+        if len(self.family) > 1:
+            self._bind(self.family[member_index(len(self.family), seed, self.np_random)])
         rng_task, rng_motion, rng_fix, rng_filter = self.np_random.spawn(4)
         options = options or {}
         if "start" in options or "goal" in options:
@@ -160,7 +185,8 @@ class LocalizeEnv(gym.Env):
                                     self.config.min_path_steps)
         self.start_cell, self.goal_cell = start, goal  # type: ignore[assignment]
         self.navigator.set_goal(self.goal_cell)
-        self.goal = Goal(self.navigator.goal_position, self.goal.radius)
+        self.goal = Goal(self.navigator.goal_position,
+                         self.config.goal_radius * self.map.cell_size)
         start_xy = self.map.cell_center(self.start_cell)
         self.navigator.replan(start_xy)
         first = self.navigator.remaining[min(1, len(self.navigator.remaining) - 1)] - start_xy
@@ -169,6 +195,7 @@ class LocalizeEnv(gym.Env):
         self.max_steps = self.config.max_steps or 3 * self.navigator.path_steps + 20
         self.steps = 0
         self.localizations = 0
+        self.risk_spent = 0.0
         self._done = False
         self._observe()
         return self._obs.copy(), self._info()
@@ -183,6 +210,7 @@ class LocalizeEnv(gym.Env):
         failure = ""
         success = False
         if int(action) == MOVE:
+            self.risk_spent += float(self._obs[0])  # the p_hat the agent saw choosing MOVE
             u, final = self._command
             move = self.world.move(u)
             self.belief.predict(u, self.goal)
@@ -253,6 +281,7 @@ class LocalizeEnv(gym.Env):
             "failure": failure,
             "timeout": timeout,
             "localizations": self.localizations,
+            "risk_spent": self.risk_spent,
             "steps": self.steps,
             "max_steps": self.max_steps,
             "true_pose": self.world.pose,

@@ -10,13 +10,19 @@ grid start with ``;`` and set ``key = value`` metadata::
     ; seabed_depth = -15.0
     ; rock_seed = 0         # seeds the rock meshes built from the grid
 
+Generated maps are taken by name wherever a map is: ``gen:7`` is the map of generator seed 7
+(:mod:`uwloc.sim.mapgen`), and ``gen:0-63`` is a *family*: each episode plays the member chosen
+by its episode seed (:func:`member_index`), so paired seeds stay paired across planners.
+
 Row 0 of the grid is the northern edge. A cell (row, col) has its centre at
 ``x = (col + 0.5) * cell_size`` (east) and ``y = (rows - row - 0.5) * cell_size`` (north).
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +42,9 @@ HEADER_DEFAULTS: dict[str, float | int | str] = {
 }
 
 Cell = tuple[int, int]
+GEN_PREFIX = "gen:"
+_GEN_RANGE = re.compile(r"^gen:(\d+)(?:-(\d+))?$")
+MAX_FAMILY = 4096  # members; a family's assets are built per member, this bounds a typo
 
 
 @dataclass(frozen=True)
@@ -127,19 +136,76 @@ def available_maps() -> list[str]:
 
 
 def load_map(name_or_path: str | Path) -> GridMap:
-    """Load a shipped map by name (``train``, ``chesapeake``, ``st_thomas``) or any map file."""
+    """Load a shipped map by name (``train``, ``chesapeake``, ``st_thomas``), a generated one
+    (``gen:7``) or any map file. A family (``gen:0-63``) is not one map: see
+    :func:`family_members`."""
+    text = str(name_or_path)
+    if text.startswith(GEN_PREFIX):
+        members = family_members(text)
+        if len(members) > 1:
+            raise UwlocError(f"{text!r} is a family of {len(members)} maps, not one map; "
+                             f"name a member such as {members[0]!r}")
+        return _generated(int(members[0][len(GEN_PREFIX):]))
     text_path = Path(name_or_path)
     if not text_path.suffix and not text_path.exists():
         shipped = MAPS_DIR / f"{name_or_path}.txt"
         if not shipped.exists():
             raise UwlocError(
                 f"unknown map {str(name_or_path)!r}: not a shipped map "
-                f"({', '.join(available_maps())}) and no such file"
+                f"({', '.join(available_maps())}), not gen:SEED and no such file"
             )
         text_path = shipped
     if not text_path.exists():
         raise UwlocError(f"map file not found: {text_path}")
-    return parse_map(text_path.read_text(), source=str(text_path))
+    if text_path.is_dir():
+        raise UwlocError(f"{text_path}: is a folder, not a map file")
+    try:
+        text = text_path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise UwlocError(f"{text_path}: not a map text file (byte offset {exc.start} is not "
+                         "UTF-8 text); a map is a grid of '#', 'W', '.', 'S' and 'G'") from None
+    return parse_map(text, source=str(text_path))
+
+
+def family_members(name: str) -> tuple[str, ...]:
+    """The map names behind a map reference: ``gen:0-3`` -> ``gen:0 .. gen:3``; any other
+    name (a shipped map, a file, ``gen:7``) is a family of one."""
+    text = str(name)
+    if not text.startswith(GEN_PREFIX):
+        return (text,)
+    match = _GEN_RANGE.match(text)
+    if match is None:
+        raise UwlocError(f"bad generated map name {text!r}: use gen:SEED (gen:7) or a family "
+                         "gen:FIRST-LAST (gen:0-63)")
+    first = int(match.group(1))
+    last = int(match.group(2)) if match.group(2) is not None else first
+    if last < first:
+        raise UwlocError(f"{text!r}: the family's last seed {last} is below its first {first}")
+    if last - first + 1 > MAX_FAMILY:
+        raise UwlocError(f"{text!r}: {last - first + 1} maps; a family holds at most "
+                         f"{MAX_FAMILY}")
+    return tuple(f"{GEN_PREFIX}{s}" for s in range(first, last + 1))
+
+
+def member_index(size: int, seed: int | None, rng: np.random.Generator) -> int:
+    """Which member of a family of ``size`` an episode plays: ``seed mod size`` when seeded (so
+    consecutive seeds visit every member in turn and paired seeds meet the same map), else a
+    draw from the env's generator."""
+    if seed is not None:
+        return int(seed) % size
+    return int(rng.integers(size))
+
+
+def check_map_name(name: str) -> None:
+    """Fail fast on a map reference that cannot load (a family checks its first member)."""
+    load_map(family_members(name)[0])
+
+
+@lru_cache(maxsize=256)
+def _generated(seed: int) -> GridMap:
+    from uwloc.sim.mapgen import generate_map
+
+    return generate_map(seed)
 
 
 def parse_map(text: str, source: str = "<string>") -> GridMap:

@@ -1,8 +1,10 @@
 """Episode tasks: the start and goal cells of one episode.
 
-Maps with ``S`` and ``G`` cells (``train``) use them. Other maps (the harbours) draw a start and a
-goal per episode from open water of the largest water body, at least ``min_steps`` steps apart
-along the navigator's route, as in the paper; the draw depends only on the generator passed in.
+Maps with ``S`` and ``G`` cells (``train``) use them. Other maps (the harbours, generated maps)
+draw what is missing per episode from open water of the largest water body, at least
+``min_steps`` steps apart along the navigator's route, as in the paper; a map with only ``S``
+(or only ``G``) draws the other end under the same minimum. The draw depends only on the
+generator passed in; a map that cannot offer the minimum is refused, never given a short task.
 """
 
 from __future__ import annotations
@@ -26,16 +28,32 @@ def draw_task(gmap: GridMap, planner: RoutePlanner, rng: np.random.Generator,
     if spacious.sum() >= 2:
         pool = spacious
     cells = np.argwhere(pool)
+    fixed = gmap.start if gmap.start is not None else gmap.goal
     for _ in range(MAX_TRIES):
-        goal = gmap.goal or tuple(int(v) for v in cells[rng.integers(len(cells))])
-        if gmap.start is not None:
-            return gmap.start, goal  # type: ignore[return-value]
-        steps = planner.route_to(goal).steps  # type: ignore[arg-type]
-        far = cells[steps[cells[:, 0], cells[:, 1]] >= min_steps]
+        # the fixed end, or a random one; the other end among cells far enough from it
+        anchor = fixed or _cell(cells[rng.integers(len(cells))])
+        steps = planner.route_to(anchor).steps
+        lengths = steps[cells[:, 0], cells[:, 1]]
+        far = cells[(lengths >= min_steps) & np.isfinite(lengths)]  # inf: no route at all
         if len(far):
-            start = tuple(int(v) for v in far[rng.integers(len(far))])
-            return start, goal  # type: ignore[return-value]
+            other = _cell(far[rng.integers(len(far))])
+            if gmap.start is not None:  # route lengths are measured towards the goal
+                back = planner.route_to(other).steps[gmap.start]
+                if not (np.isfinite(back) and back >= min_steps):
+                    continue
+                return gmap.start, other
+            return other, anchor
+    if gmap.start is not None:
+        where = f"from the map's S cell {gmap.start}"
+    elif gmap.goal is not None:
+        where = f"from the map's G cell {gmap.goal}"
+    else:
+        where = f"in {MAX_TRIES} draws"
     raise UwlocError(
-        f"{gmap.source}: found no start and goal at least {min_steps:g} steps apart "
-        f"in {MAX_TRIES} draws; lower min_path_steps or use a larger map"
+        f"{gmap.source}: found no start and goal at least {min_steps:g} steps apart {where}; "
+        "lower min_path_steps or use a larger map"
     )
+
+
+def _cell(rc: np.ndarray) -> Cell:
+    return int(rc[0]), int(rc[1])
