@@ -79,3 +79,38 @@ def test_unknown_map_name_lists_the_shipped_ones():
         load_map("atlantis")
     with pytest.raises(UwlocError, match="map file not found"):
         load_map("no/such/map.txt")
+
+
+def test_a_binary_file_is_one_clear_error(tmp_path, capsys):
+    from uwloc.cli import main
+
+    path = tmp_path / "bin.txt"
+    path.write_bytes(np.random.default_rng(0).integers(0, 256, 4000, dtype=np.uint8).tobytes())
+    with pytest.raises(UwlocError, match=r"bin\.txt: not a map text file"):
+        load_map(path)
+    for argv in (["rollout", "--map", str(path), "--episodes", "1"],
+                 ["eval", "--maps", f"train,{path}", "--planners", "m3xl", "--episodes", "1",
+                  "--out", str(tmp_path / "ev")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "not a map text file" in err and "Traceback" not in err
+        assert len(err.strip().splitlines()) == 1
+
+
+def test_a_start_without_goal_still_gets_the_minimum_route(tmp_path):
+    from uwloc.sim.env import LocalizeEnv
+
+    rows = ["W" * 40] + ["W" + "." * 38 + "W" for _ in range(10)] + ["W" * 40]
+    rows[5] = "W" + "S" + "." * 37 + "W"
+    path = tmp_path / "s_only.txt"
+    path.write_text("\n".join(rows) + "\n")
+    env = LocalizeEnv(map=str(path), n_particles=20, min_path_steps=30)
+    for seed in range(12):
+        env.reset(seed=seed)
+        assert env.start_cell == (5, 1)
+        route = env.assets.planner.route_to(env.goal_cell)
+        assert route.steps[env.start_cell] >= 30, (seed, env.goal_cell)
+    # a minimum the map cannot offer from its S cell is refused, never a short task
+    short = LocalizeEnv(map=str(path), n_particles=20, min_path_steps=60)
+    with pytest.raises(UwlocError, match="from the map's S cell"):
+        short.reset(seed=0)
