@@ -121,8 +121,14 @@ def _field(shape: tuple[int, int], sigma: float, rng: np.random.Generator) -> np
     return (f - f.mean()) / (f.std() + 1e-12)
 
 
+def _ragged(shape: tuple[int, int], sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """A large-scale field with a finer octave on top: shorelines as ragged as the
+    harbours' rather than smooth blobs."""
+    return _field(shape, sigma, rng) + rng.uniform(0.25, 0.45) * _field(shape, 1.2, rng)
+
+
 def _coast(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
-    f = _field(shape, rng.uniform(3.5, 6.0), rng)
+    f = _ragged(shape, rng.uniform(3.5, 6.0), rng)
     angle = rng.uniform(0, 2 * math.pi)
     r, c = np.mgrid[0:shape[0], 0:shape[1]]
     tilt = (np.cos(angle) * c / shape[1] + np.sin(angle) * r / shape[0]) * rng.uniform(2.0, 4.0)
@@ -131,7 +137,7 @@ def _coast(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
 
 
 def _channels(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
-    f = np.abs(_field(shape, rng.uniform(5.0, 8.0), rng))
+    f = np.abs(_ragged(shape, rng.uniform(5.0, 8.0), rng))
     return f > np.quantile(f, rng.uniform(0.22, 0.32))  # water: a band around f = 0
 
 
