@@ -18,6 +18,8 @@ import argparse
 import tempfile
 import time
 
+import numpy as np
+
 
 def rss_mib() -> float:
     with open("/proc/self/statm") as f:
@@ -69,8 +71,10 @@ def main() -> None:
 
     tic = time.perf_counter()
     steps = episodes = 0
+    routes = []
     for seed in range(n, 5 * n):
         warm.reset(seed=seed)
+        routes.append(warm.navigator.path_steps)
         episodes += 1
         done = False
         while not done and steps < 20_000:
@@ -80,6 +84,9 @@ def main() -> None:
     loop_s = time.perf_counter() - tic
     print(f"  episodes across members {episodes / loop_s:7.1f} episodes/s, {steps / loop_s:.0f} "
           "steps/s (m3xl action mix, every reset switches map)")
+    q = np.percentile(routes, [0, 10, 50, 90, 100])
+    print(f"  drawn routes (steps)    min {q[0]:.0f}, p10 {q[1]:.0f}, median {q[2]:.0f}, "
+          f"p90 {q[3]:.0f}, max {q[4]:.0f} over {len(routes)} episodes")
 
 
 if __name__ == "__main__":

@@ -79,9 +79,12 @@ def generate(seed: int, cols: int = DEFAULT_COLS, rows: int = DEFAULT_ROWS, kind
     _check_args(seed, cols, rows, kind)
     default = (cols, rows, kind) == (DEFAULT_COLS, DEFAULT_ROWS, "mix")
     name = f"{GEN_PREFIX}{seed}" if default else f"{GEN_PREFIX}{seed}-{kind}-{cols}x{rows}"
+    # the kind of a mix is fixed by the seed alone, so kinds that are refused more often
+    # (channels) are not replaced by easier ones on a retry: the mix stays even
+    pick = np.random.default_rng([_SALT, seed])
+    chosen = KINDS[int(pick.integers(len(KINDS)))] if kind == "mix" else kind
     for attempt in range(MAX_ATTEMPTS):
         rng = np.random.default_rng([_SALT, seed, attempt])
-        chosen = KINDS[int(rng.integers(len(KINDS)))] if kind == "mix" else kind
         rock = _rock_grid(chosen, rows, cols, rng)
         if _offers_tasks(~rock, min_route_steps * ROUTE_MARGIN, rng):
             gmap = GridMap(name=name, source=name, rock=rock, rock_seed=seed,
@@ -121,14 +124,15 @@ def _field(shape: tuple[int, int], sigma: float, rng: np.random.Generator) -> np
     return (f - f.mean()) / (f.std() + 1e-12)
 
 
-def _ragged(shape: tuple[int, int], sigma: float, rng: np.random.Generator) -> np.ndarray:
-    """A large-scale field with a finer octave on top: shorelines as ragged as the
-    harbours' rather than smooth blobs."""
-    return _field(shape, sigma, rng) + rng.uniform(0.25, 0.45) * _field(shape, 1.2, rng)
+def _ragged(shape: tuple[int, int], sigma: float, rng: np.random.Generator,
+            fine: float) -> np.ndarray:
+    """A large-scale field with a finer octave of weight ``fine`` on top: shorelines as ragged
+    as the harbours' rather than smooth blobs."""
+    return _field(shape, sigma, rng) + fine * _field(shape, 1.2, rng)
 
 
 def _coast(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
-    f = _ragged(shape, rng.uniform(3.5, 6.0), rng)
+    f = _ragged(shape, rng.uniform(3.5, 6.0), rng, fine=rng.uniform(0.25, 0.45))
     angle = rng.uniform(0, 2 * math.pi)
     r, c = np.mgrid[0:shape[0], 0:shape[1]]
     tilt = (np.cos(angle) * c / shape[1] + np.sin(angle) * r / shape[0]) * rng.uniform(2.0, 4.0)
@@ -137,8 +141,9 @@ def _coast(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
 
 
 def _channels(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
-    f = np.abs(_ragged(shape, rng.uniform(5.0, 8.0), rng))
-    return f > np.quantile(f, rng.uniform(0.22, 0.32))  # water: a band around f = 0
+    # a weaker fine octave than the coast's: a stronger one breaks the channels apart
+    f = np.abs(_ragged(shape, rng.uniform(5.0, 8.0), rng, fine=0.12))
+    return f > np.quantile(f, rng.uniform(0.3, 0.4))  # water: a band around f = 0
 
 
 def _rockfield(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
@@ -149,8 +154,8 @@ def _rockfield(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
 def _tunnels(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
     """Corridors along a random spanning tree of a coarse lattice, a few loops, some halls."""
     rows, cols = shape
-    pitch = int(rng.integers(6, 10))
-    width = int(rng.integers(2, 4))
+    pitch = int(rng.integers(7, 11))
+    width = int(rng.integers(3, 6))  # a boulder leaves a passage at least two cells wide
     nr, nc = max(2, (rows - width) // pitch + 1), max(2, (cols - width) // pitch + 1)
     rock = np.ones(shape, dtype=bool)
     edges = _spanning_tree(nr, nc, rng)
