@@ -167,6 +167,7 @@ def test_gen_names_in_rollout_eval_record_and_plot(tmp_path: Path, capsys):
     doc = json.loads((tmp_path / "ev" / "results.json").read_text())
     assert [a["setting"] for a in doc["aggregates"]] == ["gen:1", "gen:1-2"]
     assert {e["map"] for e in doc["episodes"] if e["setting"] == "gen:1-2"} == {"gen:1", "gen:2"}
+    assert [a["map"] for a in doc["aggregates"]] == ["gen:1", "gen:1-2"]
     png = tmp_path / "ep.png"
     assert main(["plot", "episode", "--map", "gen:1", "--planner", "m3xl", "--particles", "20",
                  "--out", str(png)]) == 0

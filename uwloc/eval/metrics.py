@@ -79,7 +79,8 @@ def aggregate(cell: Cell, rows: list[dict[str, Any]]) -> dict[str, Any]:
     f_lo, f_hi = wilson_interval(failures, n)
     return {
         "setting": cell.setting.name,
-        "map": rows[0]["map"],
+        # a family's episodes play several maps: the aggregate names the family
+        "map": rows[0]["map"] if len({r["map"] for r in rows}) == 1 else cell.setting.env["map"],
         "spec": cell.planner,
         "planner": rows[0]["planner"],
         **base,
