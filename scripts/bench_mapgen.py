@@ -1,11 +1,13 @@
 """What generated maps cost: generating grids, building a family's assets, holding them.
 
-    python scripts/bench_mapgen.py [--family gen:0-63] [--particles 100]
+    python scripts/bench_mapgen.py [--family gen:0-63] [--particles 100] [--cache DIR]
 
 Prints the time to generate the family's grids, the time to build every member's assets (scene,
 collision field, route planner) with an empty disk cache and again from the disk cache, the
 memory one env holds once it has visited every member, and reset and step speed as the env
-switches maps. Timings on a shared machine are noisy; memory is resident set size (RSS).
+switches maps. Without ``--cache`` the disk cache starts empty (a temporary folder); with a
+filled one, both envs load from disk. Timings on a shared machine are noisy; memory is
+resident set size (RSS) growth.
 """
 
 from __future__ import annotations
@@ -31,8 +33,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--family", default="gen:0-63")
     parser.add_argument("--particles", type=int, default=100)
+    parser.add_argument("--cache", default=None, help="disk cache folder (default: a new one)")
     args = parser.parse_args()
-    os.environ["UWLOC_CACHE_DIR"] = tempfile.mkdtemp(prefix="uwloc-bench-mapgen-")
+    os.environ["UWLOC_CACHE_DIR"] = args.cache or tempfile.mkdtemp(prefix="uwloc-bench-mapgen-")
+    print(f"disk cache {os.environ['UWLOC_CACHE_DIR']}")
 
     from uwloc.sim import assembly
     from uwloc.sim.env import LocalizeEnv
@@ -56,18 +60,22 @@ def main() -> None:
         env.reset(seed=seed)
     cold_s = time.perf_counter() - tic
     held = rss_mib() - base
-    print(f"  build assets, cold      {cold_s:7.2f} s  ({cold_s / n:.2f} s per map, "
-          "scene + field + planner, written to the disk cache)")
+    first = "disk hit" if args.cache else "cold"
+    print(f"  build assets, {first:<9} {cold_s:7.2f} s  ({cold_s / n:.2f} s per map, "
+          "scene + field + planner, first env)")
     print(f"  memory held by one env  {held:7.0f} MiB ({held / n:.1f} MiB per map, RSS growth)")
 
     assembly._MEMORY.clear()
+    base = rss_mib()
     warm = LocalizeEnv(map=args.family, n_particles=args.particles)
     tic = time.perf_counter()
     for seed in range(n):
         warm.reset(seed=seed)
     warm_s = time.perf_counter() - tic
+    held = rss_mib() - base
     print(f"  build assets, disk hit  {warm_s:7.2f} s  ({warm_s / n:.2f} s per map, a second "
           "env or worker)")
+    print(f"  memory, second env      {held:7.0f} MiB ({held / n:.1f} MiB per map)")
 
     tic = time.perf_counter()
     steps = episodes = 0

@@ -3,7 +3,8 @@
     uwloc eval --planners m2xl,m3xl,tp:0.02,tp:0.05,bp:2,c=0.2,bp:2 \\
         --maps gen:2000,gen:2001,...,gen:2009 --episodes 200 --c-hat 0.2 --workers 2 \\
         --out results/heuristics --record-episodes none --no-plots
-    python scripts/plot_heuristics_maps.py results/heuristics \\
+    uwloc eval --planners tp:0.01,tp:0.005 ... --no-floor --out results/heuristics_tp_low
+    python scripts/plot_heuristics_maps.py results/heuristics results/heuristics_tp_low \\
         --out docs/images/heuristics_test_maps.png
 
 Prints one Markdown row per map (failure / localizations of every planner, and the floor)
@@ -19,7 +20,8 @@ from pathlib import Path
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("results", type=Path, help="an eval output folder")
+    parser.add_argument("results", type=Path, nargs="+",
+                        help="eval output folders on the same maps and seeds (merged)")
     parser.add_argument("--out", type=Path, default=Path("docs/images/heuristics_test_maps.png"))
     args = parser.parse_args()
 
@@ -31,7 +33,8 @@ def main() -> None:
     from uwloc.atomic import atomic_path
     from uwloc.sim.mapgen import generate
 
-    aggs = json.loads((args.results / "results.json").read_text())["aggregates"]
+    aggs = [a for folder in args.results
+            for a in json.loads((folder / "results.json").read_text())["aggregates"]]
     maps = list(dict.fromkeys(a["setting"] for a in aggs))
     specs = list(dict.fromkeys(a["spec"] for a in aggs))
     cell = {(a["setting"], a["spec"]): a for a in aggs}
