@@ -90,6 +90,8 @@ def run_list(args: argparse.Namespace) -> int:
         task = "fixed start/goal" if gmap.goal is not None else "start/goal drawn per episode"
         print(f"{name:<16} {cols:>4}x{rows:<4} {int(gmap.water.sum()):>6} water cells  "
               f"{gmap.cell_size:g} m cells  {task}")
+    print("gen:SEED           generated maps (gen:7; families gen:0-63); "
+          "see uwloc maps generate --help")
     return 0
 
 
