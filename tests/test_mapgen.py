@@ -125,6 +125,12 @@ def test_a_family_plays_the_member_of_the_episode_seed(family_env):
     assert set(env._bindings) == {"gen:1", "gen:2"}
 
 
+def test_a_family_env_passes_gymnasiums_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(LocalizeEnv(map="gen:1-2", n_particles=20), skip_render_check=True)
+
+
 def test_a_family_episode_equals_the_episode_on_its_member(family_env):
     single = LocalizeEnv(map="gen:2", n_particles=20)
     for env in (family_env, single):
