@@ -56,6 +56,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="planners whose episodes are recorded, or 'all' (default: the first)")
     p.add_argument("--record-maps", default=None, metavar="LIST",
                    help="maps whose episodes are recorded, or 'all' (default: the first)")
+    p.add_argument("--no-floor", action="store_true",
+                   help="skip each map's floor: static:1 (localize before every move) on the "
+                   "same seeds, against which a c_hat below it is marked infeasible")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG charts")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -95,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     from uwloc.eval.plan import Setting, grid_plan
     from uwloc.eval.recording import parse_indices, record_cells
     from uwloc.eval.table import TABLE_NOTE
-    from uwloc.sim.maps import load_map
+    from uwloc.sim.maps import check_map_name
 
     if args.episodes < 1:
         raise UwlocError(f"--episodes must be at least 1, got {args.episodes}")
@@ -108,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     maps = _split(args.maps, "--maps")
     settings = []
     for name in maps:
-        load_map(name)  # an unknown map fails here, before any work
+        check_map_name(name)  # an unknown map fails here, before any work
         settings.append(Setting(Path(name).stem, {"map": name, **env_kwargs(args)}))
     planners = _split(args.planners, "--planners")
     plan = grid_plan(planners, settings, args.episodes, args.seed, args.c_hat,
@@ -121,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
 
     report = evaluate(plan, out, workers=args.workers, backend=args.backend,
                       address=args.address, resume=args.resume, overwrite=args.overwrite,
-                      progress=not args.quiet, plots=not args.no_plots)
+                      progress=not args.quiet, plots=not args.no_plots,
+                      floor=not args.no_floor)
     print(report.table)
     print(TABLE_NOTE)
     cells = [c for c in plan.cells if c.planner in rec_planners and c.setting.name in rec_settings]
