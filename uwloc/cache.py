@@ -7,9 +7,11 @@ Entries are written with :mod:`uwloc.atomic`, so a crash never leaves a half-wri
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import weakref
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from pathlib import Path
@@ -41,18 +43,25 @@ class Memo(Generic[K, V]):
 
     For artefacts keyed by a content hash (map assets, converted Rerun chunks, worker envs)
     whose arguments are not hashable themselves, so ``functools.lru_cache`` cannot key them.
+    An evicted entry that is still alive elsewhere (an env holding a family member's assets)
+    is handed out again rather than rebuilt, so envs in one process share one copy.
     """
 
     def __init__(self, size: int) -> None:
         self.size = size
         self._items: OrderedDict[K, V] = OrderedDict()
+        self._alive: weakref.WeakValueDictionary[K, Any] = weakref.WeakValueDictionary()
 
     def get(self, key: K, build: Callable[[], V]) -> V:
         """The entry of ``key``, built by ``build()`` the first time (evicting the oldest)."""
         if key in self._items:
             self._items.move_to_end(key)
             return self._items[key]
-        value = build()
+        value = self._alive.get(key)
+        if value is None:
+            value = build()
+            with contextlib.suppress(TypeError):  # not every value can be weakly referenced
+                self._alive[key] = value
         self._items[key] = value
         while len(self._items) > self.size:
             self._items.popitem(last=False)
@@ -60,6 +69,7 @@ class Memo(Generic[K, V]):
 
     def clear(self) -> None:
         self._items.clear()
+        self._alive.clear()
 
     def __len__(self) -> int:
         return len(self._items)
