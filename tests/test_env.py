@@ -10,18 +10,18 @@ from gymnasium.utils.env_checker import check_env
 import uwloc
 from uwloc.errors import UwlocError
 from uwloc.planners.base import make_planner
-from uwloc.sim.env import LOCALIZE, MOVE, LocalizeEnv
+from uwloc.sim.env import HEAVY_INFO, LIGHT_INFO, LOCALIZE, MOVE, LocalizeEnv
 
 
 def _episode(env, actions_from, seed):
     """Trace of an episode: (obs, true pose, particles) per step."""
     obs, info = env.reset(seed=seed)
-    trace = [(obs, info["true_pose"], info["particles"])]
+    trace = [(obs, info["true_pose"], env.details()["particles"])]
     planner = make_planner(actions_from, env=env)
     planner.reset(seed)
     while True:
         obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
-        trace.append((obs, info["true_pose"], info["particles"]))
+        trace.append((obs, info["true_pose"], env.details()["particles"]))
         if terminated or truncated:
             return trace, info
 
@@ -32,9 +32,9 @@ def test_registered_and_passes_the_env_checker():
     assert env.action_space == gym.spaces.Discrete(2)
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
-    for key in ("cost", "collided", "success", "localizations", "true_pose", "belief_mean",
-                "particles", "weights", "path", "p_hat", "d_hat", "failure", "timeout"):
-        assert key in info
+    assert set(info) == set(LIGHT_INFO)  # light by default
+    _, info = LocalizeEnv(map="train", full_info=True).reset(seed=0)
+    assert set(info) == set(LIGHT_INFO) | {"particles", "weights", "particles_collided", "path"}
 
 
 def test_same_seed_same_episode_bit_for_bit():
@@ -65,7 +65,7 @@ def test_belief_never_reads_the_truth():
     beliefs = []
     for world_motion in ({"forward_prob": 0.8}, {"kind": "none"}):
         env = LocalizeEnv(map="train", world_motion=world_motion,
-                          filter_motion={"forward_prob": 0.8})
+                          filter_motion={"forward_prob": 0.8}, full_info=True)
         env.reset(seed=5)
         for _ in range(3):
             _, _, terminated, _, info = env.step(MOVE)
@@ -89,7 +89,7 @@ def test_vector_envs_match_single_envs(mode):
 
 
 def test_localize_costs_one_and_counts():
-    env = LocalizeEnv(map="train")
+    env = LocalizeEnv(map="train", full_info=True)
     env.reset(seed=0)
     _, reward, terminated, _, info = env.step(LOCALIZE)
     assert reward == -1.0 and not terminated and info["localizations"] == 1
@@ -156,3 +156,43 @@ def test_harbour_tasks_are_far_apart_and_reproducible():
     start, goal = tasks[1]
     env.reset(seed=0, options={"start": start, "goal": goal})
     assert (env.start_cell, env.goal_cell) == (start, goal)
+
+
+def test_terminal_d_hat_comes_from_the_belief_not_the_truth():
+    env = LocalizeEnv(map="train")
+    differ = 0
+    for seed in range(6):
+        trace, info = _episode(env, "never", seed)
+        assert info["failure"] or info["success"]
+        d_hat = trace[-1][0][1]
+        assert d_hat == np.float32(env.navigator.steps_to_goal(env.belief.mean))
+        differ += d_hat != np.float32(env.navigator.steps_to_goal(env.world.position))
+    assert differ >= 3  # the truth would have given other values
+
+
+def test_risk_spent_sums_the_p_hat_of_each_move():
+    env = LocalizeEnv(map="train")
+    obs, info = env.reset(seed=4)
+    assert info["risk_spent"] == 0.0
+    ledger = 0.0
+    for t in range(40):
+        action = LOCALIZE if t % 5 == 4 else MOVE
+        if action == MOVE:
+            ledger += float(obs[0])
+        obs, _, terminated, truncated, info = env.step(action)
+        assert info["risk_spent"] == pytest.approx(ledger, abs=0.0)
+        if terminated or truncated:
+            break
+    assert ledger > 0.0
+
+
+def test_heavy_info_on_demand_matches_the_state():
+    env = LocalizeEnv(map="train")
+    env.reset(seed=2)
+    _, _, _, _, light = env.step(MOVE)
+    assert not set(HEAVY_INFO) & set(light)
+    with env.full_info():
+        _, _, _, _, heavy = env.step(MOVE)
+    assert {"sweep", "particles", "path"} <= set(heavy)
+    assert np.array_equal(heavy["particles"], env.belief.positions)
+    assert not set(HEAVY_INFO) & set(env.step(LOCALIZE)[4])

@@ -132,7 +132,7 @@ def test_p_hat_counts_the_goal_on_the_final_approach():
 
 
 def test_ten_thousand_particles_work():
-    env = LocalizeEnv(map="train", n_particles=10_000)
+    env = LocalizeEnv(map="train", n_particles=10_000, full_info=True)
     obs, info = env.reset(seed=0)
     for t in range(30):
         obs, _, terminated, truncated, info = env.step(LOCALIZE if t % 4 == 3 else MOVE)

@@ -59,7 +59,8 @@ def record_episode(env: LocalizeEnv, planner: Planner, seed: int, path: str | Pa
     trace = trace if trace is not None else EpisodeTrace(planner)
     trace.planner = planner
     try:
-        result = run_episode(env, planner, seed, **trace.hooks())
+        with env.full_info():  # the trace reads particles, path and sweeps from info
+            result = run_episode(env, planner, seed, **trace.hooks())
     finally:
         if trace.n:
             name = f"{planner.name} on {env.map.name}, seed {seed}"

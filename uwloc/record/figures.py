@@ -34,7 +34,8 @@ def plot_episode(env: LocalizeEnv, planner: Planner, seed: int, path: str | Path
     """Run one episode and write its top-down picture to ``path`` (``.png``)."""
     out = output_path(path, ".png", "figure")
     trace = EpisodeTrace(planner, particles=False)
-    result = run_episode(env, planner, seed, **trace.hooks())
+    with env.full_info():  # the trace reads the path and sweeps from info
+        result = run_episode(env, planner, seed, **trace.hooks())
     save_episode_figure(trace, env, out, title=episode_title(result))
     return result
 

@@ -1,14 +1,23 @@
 """``uwloc/Localize-v0``: the paper's Algorithm 1 as a gymnasium environment.
 
 The environment is the world plus the robot's own autonomy stack (navigator and particle
-filter). The agent chooses MOVE (0) or LOCALIZE (1) and sees only ``[p_hat, d_hat]``; the true
-pose, particles, path and costs are in ``info`` for logging, evaluation and model-based planners.
+filter). The agent chooses MOVE (0) or LOCALIZE (1) and sees only ``[p_hat, d_hat]``, computed
+from the belief alone (terminal observations included).
+
+``info`` is light by default: costs, outcome, true pose, belief mean and scalars (see
+:data:`LIGHT_INFO`). The heavy per-step fields (:data:`HEAVY_INFO`: particles, weights, collided
+flags, the planned path, the move's probe sweep and the surfacing trajectory) cost copies that
+no planner reads, so they come on demand: ``LocalizeEnv(full_info=True)``, the
+:meth:`LocalizeEnv.full_info` context manager (recording uses it), or :meth:`LocalizeEnv.details`
+for the current state.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -21,12 +30,25 @@ from uwloc.estimation.particle_filter import FilterConfig, ParticleBelief
 from uwloc.sim.assembly import GeometryConfig, MapAssets, load_assets
 from uwloc.sim.maps import Cell, GridMap, load_map
 from uwloc.sim.navigation import Navigator
+from uwloc.sim.render import TopDownRenderer, Window, pixel_centres, pixels_per_metre
 from uwloc.sim.scene import VehicleConfig
 from uwloc.sim.tasks import draw_task
 from uwloc.sim.world import MoveResult, World
 
 MOVE, LOCALIZE = 0, 1
 FAILURES = ("collision", "out_of_bounds", "missed_goal")
+RENDER_FPS = 10
+# What every step's info carries ("fix" only after a LOCALIZE) ...
+LIGHT_INFO = ("cost", "collided", "success", "failure", "timeout", "localizations", "steps",
+              "max_steps", "true_pose", "belief_mean", "belief_recovered", "command",
+              "final_approach", "p_hat", "d_hat", "risk_spent", "start", "goal", "sim_time")
+# ... and what it adds on demand ("sweep" after a MOVE, "surfacing" after a LOCALIZE).
+HEAVY_INFO = ("particles", "weights", "particles_collided", "path", "sweep", "surfacing")
+
+
+class UnknownEnvOption(UwlocError, TypeError):
+    """An unknown keyword to the env: a :class:`UwlocError` for the CLI, and a ``TypeError``
+    like any Python call with a bad keyword (Stable-Baselines3 and gymnasium retry on it)."""
 
 
 @dataclass(frozen=True)
@@ -103,9 +125,22 @@ def make_config(config: EnvConfig | dict[str, Any] | None = None, **kwargs: Any)
 class LocalizeEnv(gym.Env):
     """Move or localize? A vehicle among rocks, its particle filter and its navigator."""
 
-    metadata = {"render_modes": []}  # noqa: RUF012 - gymnasium's convention
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"],
+                                          "render_fps": RENDER_FPS}
 
-    def __init__(self, config: EnvConfig | dict[str, Any] | None = None, **kwargs: Any) -> None:
+    def __init__(self, config: EnvConfig | dict[str, Any] | None = None, *,
+                 render_mode: str | None = None, full_info: bool = False,
+                 **kwargs: Any) -> None:
+        known = {f.name for f in EnvConfig.__dataclass_fields__.values()}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise UnknownEnvOption(f"env: unknown field(s) {', '.join(unknown)} "
+                                   f"(known: {', '.join(sorted(known))}, render_mode, full_info)")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise UwlocError(f"env: render_mode must be one of "
+                             f"{self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.heavy_info = bool(full_info)
         self.config = make_config(config, **kwargs)
         cfg = self.config
         gmap = load_map(cfg.map)
@@ -140,8 +175,13 @@ class LocalizeEnv(gym.Env):
         self.goal_cell: Cell = (0, 0)
         self.steps = 0
         self.localizations = 0
+        self.risk_spent = 0.0
         self.max_steps = 1
         self._done = True
+        self._start_xy = np.zeros(2)
+        self._fixes: list[np.ndarray] = []
+        self._renderer: TopDownRenderer | None = None
+        self._window: Window | None = None
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None,
@@ -169,9 +209,17 @@ class LocalizeEnv(gym.Env):
         self.max_steps = self.config.max_steps or 3 * self.navigator.path_steps + 20
         self.steps = 0
         self.localizations = 0
+        self.risk_spent = 0.0
+        self._start_xy = start_xy
+        self._fixes = []
         self._done = False
         self._observe()
-        return self._obs.copy(), self._info()
+        info = self._info()
+        if self.heavy_info:
+            info.update(self.details())
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:
@@ -179,14 +227,17 @@ class LocalizeEnv(gym.Env):
         if action not in (MOVE, LOCALIZE) or isinstance(action, bool):
             raise UwlocError(f"action must be 0 (move) or 1 (localize), got {action!r}")
         cfg = self.config
+        heavy = self.heavy_info
         extra: dict[str, Any] = {}
         failure = ""
         success = False
         if int(action) == MOVE:
+            self.risk_spent += float(self._obs[0])  # the p_hat this move was decided on
             u, final = self._command
             move = self.world.move(u)
             self.belief.predict(u, self.goal)
-            extra["sweep"] = move.probes.tolist()
+            if heavy:
+                extra["sweep"] = move.probes.tolist()
             success = self._reached_goal(move)
             if not success:
                 if move.collided:
@@ -204,8 +255,10 @@ class LocalizeEnv(gym.Env):
             self.belief.update(surf.fix)
             self.navigator.replan(self.belief.mean)
             self.localizations += 1
+            self._fixes.append(surf.fix)
             extra["fix"] = surf.fix
-            extra["surfacing"] = surf.trajectory
+            if heavy:
+                extra["surfacing"] = surf.trajectory
             reward = cfg.reward_localize
         self.steps += 1
         terminated = success or bool(failure)
@@ -215,13 +268,74 @@ class LocalizeEnv(gym.Env):
             reward += cfg.reward_fail
         truncated = not terminated and self.steps >= self.max_steps
         self._done = terminated or truncated
-        if terminated:
-            self._obs = np.array([0.0, self.navigator.steps_to_goal(self.world.position)],
+        if terminated:  # no next move to assess; d_hat still comes from the belief alone
+            self._obs = np.array([0.0, self.navigator.steps_to_goal(self.belief.mean)],
                                  dtype=np.float32)
         else:
             self._observe()
-        info = self._info(success=success, failure=failure, timeout=truncated, **extra)
+        info = self._info(success=success, failure=failure, timeout=truncated)
+        info.update(extra)
+        if heavy:
+            info.update(self.details())
+        if self.render_mode == "human":
+            self.render()
         return self._obs.copy(), float(reward), terminated, truncated, info
+
+    # ------------------------------------------------------------------ heavy info, render
+    def details(self) -> dict[str, Any]:
+        """The heavy state fields of ``info`` (fresh copies): particles, weights, collided
+        flags and the planned path. Step-specific ones (``sweep``, ``surfacing``) only come
+        through ``full_info``."""
+        belief = self.belief
+        return {
+            "particles": belief.positions.copy(),
+            "weights": belief.weights.copy(),
+            "particles_collided": belief.collided.copy(),
+            # a list of [x, y]: vector envs can batch infos whose paths differ in length
+            "path": self.navigator.remaining.tolist(),
+        }
+
+    @contextmanager
+    def full_info(self, enabled: bool = True) -> Iterator[LocalizeEnv]:
+        """Within the block, every ``info`` carries the heavy fields too (recording)."""
+        before = self.heavy_info
+        self.heavy_info = enabled
+        try:
+            yield self
+        finally:
+            self.heavy_info = before
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: a top-down (H, W, 3) uint8 picture of rocks, water, the planned
+        path, particles, fixes so far, the goal and the true pose. ``human``: the same picture
+        in a window (a warning and nothing shown where there is no display)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode="
+                            "'rgb_array' or 'human' to the env")
+            return None
+        frame = self._frame()
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            self._window = Window(self.metadata["render_fps"])
+        self._window.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+
+    def _frame(self) -> np.ndarray:
+        if self._renderer is None:
+            scale = pixels_per_metre(self.map.size_m)
+            w, h = self.map.size_m
+            centres = pixel_centres((max(1, round(h * scale)), max(1, round(w * scale))), scale)
+            rock = self.assets.field.distance(centres) < 0.0
+            self._renderer = TopDownRenderer(rock, scale)
+        fixes = np.array(self._fixes).reshape(-1, 2)
+        return self._renderer.frame(self.navigator.remaining, self.belief.positions, fixes,
+                                    self.goal.position, self.world.position)
 
     # ------------------------------------------------------------------ internals
     def _observe(self) -> None:
@@ -240,13 +354,12 @@ class LocalizeEnv(gym.Env):
         off = free - self.goal.position
         return bool(((off * off).sum(axis=1) <= self.goal.radius**2).any())
 
-    def _info(self, success: bool = False, failure: str = "", timeout: bool = False,
-              **extra: Any) -> dict[str, Any]:
-        belief = self.belief
+    def _info(self, success: bool = False, failure: str = "",
+              timeout: bool = False) -> dict[str, Any]:
+        """The light ``info`` (:data:`LIGHT_INFO`); fresh objects every call, as gymnasium's
+        checker demands."""
         u, final = self._command
-        # Fresh objects every call (gymnasium's checker demands it); variable-length polylines
-        # are lists of [x, y] so that vector envs can batch infos of different lengths.
-        info = {
+        return {
             "cost": 1.0 if failure else 0.0,
             "collided": failure in ("collision", "out_of_bounds"),
             "success": success,
@@ -256,19 +369,14 @@ class LocalizeEnv(gym.Env):
             "steps": self.steps,
             "max_steps": self.max_steps,
             "true_pose": self.world.pose,
-            "belief_mean": belief.mean.copy(),
-            "belief_recovered": belief.recovered,
-            "particles": belief.positions.copy(),
-            "weights": belief.weights.copy(),
-            "particles_collided": belief.collided.copy(),
-            "path": self.navigator.remaining.tolist(),
+            "belief_mean": self.belief.mean.copy(),
+            "belief_recovered": self.belief.recovered,
             "command": np.array(u, dtype=float),
             "final_approach": final,
             "p_hat": float(self._obs[0]),
             "d_hat": float(self._obs[1]),
-            "start": self.map.cell_center(self.start_cell),
+            "risk_spent": self.risk_spent,
+            "start": self._start_xy.copy(),
             "goal": self.goal.position.copy(),
             "sim_time": self.world.time,
         }
-        info.update(extra)
-        return info
