@@ -1,9 +1,14 @@
-"""Env steps per second on one core: random move/localize play (issue 2's speed targets).
+"""Env steps per second on one core under realistic action mixes, resets included.
 
-    python scripts/bench_env.py [--steps 20000]
+    python scripts/bench_env.py [--steps 20000] [--profile]
 
-Prints steps/s for train and chesapeake with 100 and 10,000 particles, through gym.make (the
-wrappers users get) and on the raw env. Targets: >= 5,000 (100 particles), >= 1,000 (10,000).
+Through ``gym.make`` (the wrappers users get), for train and chesapeake with 100 and 10,000
+particles, under three action mixes: random play with P(localize) = 0.1 (a trained planner
+mostly moves), the ``tp:0.02`` threshold planner's own actions, and the old 50/50 random mix.
+Only the env's ``reset`` and ``step`` calls are timed (the planner's ``act`` is not). Then the
+native vector env: 16 envs in one process at P(localize) = 0.1. ``--profile`` prints cProfile's
+Python calls per step for the P(localize) = 0.1 mix on chesapeake with 100 particles.
+Targets (issue 13): >= 6,000 steps/s (100 particles), >= 1,500 (10,000), >= 25,000 (16 envs).
 """
 
 from __future__ import annotations
@@ -13,43 +18,113 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core: no threaded BLAS behind numpy
 
 import argparse
+import cProfile
+import pstats
 import time
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
 
 import uwloc
+from uwloc.planners.base import make_planner
+
+Chooser = Callable[[np.ndarray, dict], int]
 
 
-def steps_per_second(env: gym.Env, steps: int, seed: int = 0) -> float:
-    rng = np.random.default_rng(seed)
-    env.reset(seed=seed)
-    done, episode, count = False, 0, 0
-    tic = time.perf_counter()
-    while count < steps:
-        if done:
+def random_mix(p_localize: float, seed: int) -> Callable[[gym.Env], Chooser]:
+    def make(env: gym.Env) -> Chooser:
+        rng = np.random.default_rng(seed)
+        return lambda obs, info: int(rng.random() < p_localize)
+    return make
+
+
+def planner_mix(spec: str) -> Callable[[gym.Env], Chooser]:
+    def make(env: gym.Env) -> Chooser:
+        planner = make_planner(spec, env=env.unwrapped)
+        planner.reset(0)
+        return lambda obs, info: int(planner.act(obs, info))
+    return make
+
+
+MIXES = {"P(loc)=0.1": random_mix(0.1, 0), "tp:0.02": planner_mix("tp:0.02"),
+         "50/50": random_mix(0.5, 0)}
+
+
+def steps_per_second(env: gym.Env, choose: Chooser, steps: int, seed: int = 0) -> float:
+    """Steps per second of env time (reset and step calls), resets included."""
+    clock = time.perf_counter
+    tic = clock()
+    obs, info = env.reset(seed=seed)
+    spent = clock() - tic
+    episode = 0
+    for _ in range(steps):
+        action = choose(obs, info)
+        tic = clock()
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
             episode += 1
-            env.reset(seed=seed + episode)
-        _, _, terminated, truncated, _ = env.step(int(rng.random() < 0.5))
-        done = terminated or truncated
-        count += 1
-    return count / (time.perf_counter() - tic)
+            obs, info = env.reset(seed=seed + episode)
+        spent += clock() - tic
+    return steps / spent
+
+
+def vector_steps_per_second(name: str, n_particles: int, num_envs: int, steps: int) -> float:
+    """Total steps per second of the native vector env at P(localize) = 0.1."""
+    vec = gym.make_vec(uwloc.ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                       map=name, n_particles=n_particles)
+    rng = np.random.default_rng(0)
+    vec.reset(seed=0)
+    rounds = max(1, steps // num_envs)
+    actions = (rng.random((rounds, num_envs)) < 0.1).astype(np.int64)
+    tic = time.perf_counter()
+    for a in actions:
+        vec.step(a)
+    rate = rounds * num_envs / (time.perf_counter() - tic)
+    vec.close()
+    return rate
+
+
+def profile(steps: int) -> None:
+    env = gym.make(uwloc.ENV_ID, map="chesapeake", n_particles=100)
+    choose = MIXES["P(loc)=0.1"](env)
+    steps_per_second(env, choose, 500)
+    prof = cProfile.Profile()
+    prof.enable()
+    steps_per_second(env, choose, steps)
+    prof.disable()
+    stats = pstats.Stats(prof)
+    print(f"\ncProfile: {stats.total_calls / steps:.0f} Python calls per step")
+    stats.sort_stats("tottime").print_stats(15)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--vector-envs", type=int, default=16)
+    parser.add_argument("--profile", action="store_true")
     args = parser.parse_args()
-    print(f"{'map':<12}{'particles':>10}{'gym.make steps/s':>18}{'raw env steps/s':>17}")
+    print(f"{'map':<12}{'particles':>10}" + "".join(f"{m:>14}" for m in MIXES)
+          + "   (steps/s, gym.make, one core)")
     for name in ("train", "chesapeake"):
         for n in (100, 10_000):
             steps = args.steps if n == 100 else max(args.steps // 5, 1000)
-            wrapped = gym.make(uwloc.ENV_ID, map=name, n_particles=n)
-            raw = wrapped.unwrapped
-            steps_per_second(raw, 500)  # warm caches
-            a = steps_per_second(wrapped, steps)
-            b = steps_per_second(raw, steps)
-            print(f"{name:<12}{n:>10}{a:>18,.0f}{b:>17,.0f}")
+            row = f"{name:<12}{n:>10}"
+            for make in MIXES.values():
+                env = gym.make(uwloc.ENV_ID, map=name, n_particles=n)
+                choose = make(env)
+                steps_per_second(env, choose, 300)  # warm caches
+                row += f"{steps_per_second(env, choose, steps):>14,.0f}"
+            print(row, flush=True)
+    if args.vector_envs:
+        print(f"\nvector env, {args.vector_envs} envs, P(loc)=0.1 (total steps/s, one core)")
+        for name in ("train", "chesapeake"):
+            for n in (100, 10_000):
+                steps = args.steps if n == 100 else max(args.steps // 5, 1000)
+                rate = vector_steps_per_second(name, n, args.vector_envs, steps)
+                print(f"{name:<12}{n:>10}{rate:>14,.0f}", flush=True)
+    if args.profile:
+        profile(args.steps)
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ from __future__ import annotations
 import io
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -114,18 +115,24 @@ class CollisionField:
         return bottom + f[..., 1] * (top - bottom)
 
     def distance_at(self, x: float, y: float) -> float:
-        """Scalar :meth:`distance` (same bilinear interpolation, same clamping)."""
+        """Scalar :meth:`distance` in plain Python (same interpolation, same clamping, same
+        values): the one scalar lookup, used for tiny queries and by tree search."""
         inv = 1.0 / self.resolution
         gx = min(max((x - self._ox) * inv, 0.0), self._gmax_x)
         gy = min(max((y - self._oy) * inv, 0.0), self._gmax_y)
         ix, iy = int(gx), int(gy)
         fx, fy = gx - ix, gy - iy
         i = iy * self._nx + ix
-        flat = self._flat
-        s00, s10 = float(flat[i]), float(flat[i + 1])
-        s01, s11 = float(flat[i + self._nx]), float(flat[i + self._nx + 1])
+        flat = self._flat_list
+        s00, s10 = flat[i], flat[i + 1]
+        s01, s11 = flat[i + self._nx], flat[i + self._nx + 1]
         bottom = s00 + fx * (s10 - s00)
         return bottom + fy * (s01 + fx * (s11 - s01) - bottom)
+
+    @cached_property
+    def _flat_list(self) -> list[float]:
+        """The samples as Python floats: scalar lookups without numpy scalar conversions."""
+        return self._flat.astype(np.float64).tolist()
 
     def collides(self, points: np.ndarray) -> np.ndarray:
         """True where a vehicle sphere centred at the point touches rock or leaves the map."""

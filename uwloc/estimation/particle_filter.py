@@ -13,6 +13,7 @@ reused when that command is executed.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +40,25 @@ def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.nda
     cdf /= cdf[-1]
     positions = (rng.random() + np.arange(n)) / n
     return np.minimum(np.searchsorted(cdf, positions, side="right"), n - 1)
+
+
+def last_free_probe(starts: np.ndarray, first: np.ndarray, probes: np.ndarray) -> np.ndarray:
+    """(H, 2) last collision-free point of moves that hit rock at probe ``first`` (H,) of their
+    probes (H, K, 2): the probe before the hit, or the start when the first probe hit."""
+    before = first - 1
+    return np.where((before >= 0)[:, None], probes[np.arange(len(first)), before], starts)
+
+
+@dataclass(frozen=True)
+class MoveDraw:
+    """One draw of the motion model for every particle, with the sweep events of each move."""
+
+    disp: np.ndarray  # (N, 2) displacements
+    first: np.ndarray  # (N,) first colliding probe (k when none)
+    goal_first: np.ndarray  # (N,) first probe inside the goal region (k when none)
+    k: int  # probes per move
+    ids: np.ndarray  # (N,) lineage after the move (row of each particle in ``probes()``)
+    probes: Callable[[], np.ndarray]  # (R, k, 2) probe table, built only when a move hits
 
 
 class OutcomeSweeps:
@@ -166,46 +186,41 @@ class ParticleBelief:
         the same probe points as the world uses; :meth:`condition_on_survival` then uses them.
         """
         u = np.asarray(u, dtype=float)
-        if self.motion.discrete:
-            sw = self.outcome_sweeps(u)
-            m = self.motion.sample_outcomes(sw.probs, self.n, self._rng)
-            cell = sw.inverse * len(sw.probs) + m  # (distinct position, outcome) of each particle
-            k = sw.k
-            first = sw.first_hit.ravel()[cell]
-            goal_first = sw.first_goal(goal).ravel()[cell]
-            disp = sw.disp[m]
-
-            def probes_of(rows: np.ndarray) -> np.ndarray:
-                return sw.probes.reshape(-1, k, 2)[cell[rows]]
-        else:
-            disp = self.motion.sample(u, self.n, self._rng)
-            all_probes = self.field.probes(self.positions, disp, self.spacing)
-            k = all_probes.shape[-2]
-            cell = self._arange
-            first = self.field.first_hit(all_probes)
-            max_move = float(np.abs(disp).max(initial=0.0))
-            goal_first = (first_goal_probe(all_probes, goal)
-                          if goal is not None and goal_in_reach(goal, self.positions, max_move)
-                          else np.full(self.n, k))
-
-            def probes_of(rows: np.ndarray) -> np.ndarray:
-                return all_probes[rows]
-        self.reached = goal_first < first
-        self.collided = (first < k) & ~self.reached
-        new_positions = self.positions + disp
-        hit = first < k
-        # Where a particle hit rock, remember its last free probe for degenerate recoveries.
-        last_free = new_positions
-        if hit.any():
-            rows = np.flatnonzero(hit)
-            last_free = new_positions.copy()
-            before = first[rows] - 1
-            last_free[rows] = np.where((before >= 0)[:, None],
-                                       probes_of(rows)[np.arange(len(rows)), before],
-                                       self.positions[rows])
-        self._last_free = last_free
+        step = (self._draw_outcomes if self.motion.discrete else self._draw_continuous)(u, goal)
+        self.reached = step.goal_first < step.first
+        self.collided = (step.first < step.k) & ~self.reached
+        new_positions = self.positions + step.disp
+        hit = np.flatnonzero(step.first < step.k)
+        self._last_free = new_positions
+        if len(hit):  # the last free probe of each collided particle, for recoveries
+            self._last_free = new_positions.copy()
+            self._last_free[hit] = last_free_probe(self.positions[hit], step.first[hit],
+                                                   step.probes()[step.ids[hit]])
         self.positions = new_positions
-        self._set_ids(cell)
+        self._set_ids(step.ids)
+
+    def _draw_outcomes(self, u: np.ndarray, goal: Goal | None) -> MoveDraw:
+        """Discrete motion: each particle draws one outcome; collisions come from the cached
+        sweeps of every (distinct position, outcome) pair."""
+        sw = self.outcome_sweeps(u)
+        m = self.motion.sample_outcomes(sw.probs, self.n, self._rng)
+        cell = sw.inverse * len(sw.probs) + m  # (distinct position, outcome) of each particle
+        k = sw.k
+        return MoveDraw(disp=sw.disp[m], first=sw.first_hit.ravel()[cell],
+                        goal_first=sw.first_goal(goal).ravel()[cell], k=k, ids=cell,
+                        probes=lambda: sw.probes.reshape(-1, k, 2))
+
+    def _draw_continuous(self, u: np.ndarray, goal: Goal | None) -> MoveDraw:
+        """Continuous motion: every particle its own displacement, swept on its own."""
+        disp = self.motion.sample(u, self.n, self._rng)
+        probes = self.field.probes(self.positions, disp, self.spacing)
+        k = probes.shape[-2]
+        max_move = float(np.abs(disp).max(initial=0.0))
+        near_goal = goal is not None and goal_in_reach(goal, self.positions, max_move)
+        return MoveDraw(disp=disp, first=self.field.first_hit(probes),
+                        goal_first=(first_goal_probe(probes, goal) if near_goal  # type: ignore[arg-type]
+                                    else np.full(self.n, k)),
+                        k=k, ids=self._arange, probes=lambda: probes)
 
     def condition_on_survival(self) -> None:
         """The robot is alive and has not yet reached the goal (either would have ended the
@@ -265,11 +280,6 @@ class ParticleBelief:
             self._mean = self.positions[0].copy() if self._collapsed else (
                 self.weights @ self.positions)
         return self._mean
-
-    @property
-    def covariance(self) -> np.ndarray:
-        centred = self.positions - self.mean
-        return (centred * self.weights[:, None]).T @ centred
 
     @property
     def ess(self) -> float:

@@ -17,8 +17,8 @@ Three pieces make it fast, each checked against the object it stands for (tests)
 * :class:`MotionKernel`: the motion model's outcomes for any command from two reference calls
   (the outcomes rotate with the heading and scale with its length, plus a world-fixed
   current), verified on sample commands at construction;
-* :class:`FieldProbe`: the collision field's bilinear lookup on a flat list, with sphere
-  tracing (the interpolated field is 1.5-Lipschitz) so a move in open water costs one lookup;
+* :class:`FieldProbe`: the collision field's scalar lookup, with sphere tracing (the
+  interpolated field is 1.5-Lipschitz) so a move in open water costs one lookup;
 * :class:`LazyPaths`: ``RoutePlanner.path`` resampled one waypoint at a time from per-cell
   route chains, so replanning after a simulated fix is a table lookup.
 
@@ -115,32 +115,12 @@ class MotionKernel:
 
 
 class FieldProbe:
-    """The collision field's bilinear distance as plain Python, plus swept-move checks."""
+    """Swept-move checks on the collision field's scalar lookup
+    (:meth:`CollisionField.distance_at`)."""
 
     def __init__(self, field: CollisionField) -> None:
-        self.flat = np.asarray(field.sdf, dtype=np.float64).ravel().tolist()
-        self.nx = field.sdf.shape[1]
-        self.ox, self.oy = float(field.origin[0]), float(field.origin[1])
-        self.inv = 1.0 / field.resolution
-        self.gx_max = field.sdf.shape[1] - 1.000001
-        self.gy_max = field.sdf.shape[0] - 1.000001
+        self.distance = field.distance_at
         self.radius = field.radius
-
-    def distance(self, x: float, y: float) -> float:
-        """Same value as ``CollisionField.distance`` at one point."""
-        gx = (x - self.ox) * self.inv
-        gy = (y - self.oy) * self.inv
-        gx = 0.0 if gx < 0.0 else (self.gx_max if gx > self.gx_max else gx)
-        gy = 0.0 if gy < 0.0 else (self.gy_max if gy > self.gy_max else gy)
-        ix, iy = int(gx), int(gy)
-        fx, fy = gx - ix, gy - iy
-        i = iy * self.nx + ix
-        flat = self.flat
-        s00 = flat[i]
-        bottom = s00 + fx * (flat[i + 1] - s00)
-        s01 = flat[i + self.nx]
-        top = s01 + fx * (flat[i + self.nx + 1] - s01)
-        return bottom + fy * (top - bottom)
 
     def sweep(self, x: float, y: float, dx: float, dy: float, spacing: float,
               goal: tuple[float, float, float] | None) -> int:

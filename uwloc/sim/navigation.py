@@ -10,8 +10,8 @@ collision field (the one geometry), sampled at cell centres and handed in by the
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy import ndimage
@@ -67,14 +67,13 @@ class RoutePlanner:
         self._graph, self._edge_len = self._build_graph()
         self.centers = gmap.cell_centers(np.argwhere(np.ones(gmap.shape, dtype=bool)))
         self._center_list = self.centers.tolist()
-        self._routes: OrderedDict[Cell, Route] = OrderedDict()
-        self._cache_size = cache_size
+        self._cached_search = lru_cache(maxsize=cache_size)(self._search)
 
     def route_to(self, goal: Cell) -> Route:
-        """The shortest-path tree to ``goal`` (cached per goal)."""
-        if goal in self._routes:
-            self._routes.move_to_end(goal)
-            return self._routes[goal]
+        """The shortest-path tree to ``goal`` (the ``cache_size`` most recent goals cached)."""
+        return self._cached_search((int(goal[0]), int(goal[1])))
+
+    def _search(self, goal: Cell) -> Route:
         if not self.traversable[goal]:
             raise UwlocError(f"{self.map.source}: goal cell {goal} is not open water")
         g = goal[0] * self._cols + goal[1]
@@ -82,12 +81,8 @@ class RoutePlanner:
         next_hop = np.where(pred < 0, -1, pred)
         next_hop[g] = g
         steps = self._path_lengths(next_hop, g)
-        route = Route(goal=goal, next_hop=next_hop.tolist(), steps=steps.reshape(self.map.shape),
-                      steps_list=steps.tolist())
-        self._routes[goal] = route
-        if len(self._routes) > self._cache_size:
-            self._routes.popitem(last=False)
-        return route
+        return Route(goal=goal, next_hop=next_hop.tolist(), steps=steps.reshape(self.map.shape),
+                     steps_list=steps.tolist())
 
     def steps_to_goal(self, route: Route, xy: np.ndarray) -> float:
         """Steps from ``xy`` to the route's goal along the route."""
