@@ -1,0 +1,95 @@
+"""``gym.make_vec("uwloc/Localize-v0", num_envs=N, vectorization_mode="vector_entry_point")``.
+
+N episodes in one process, with gymnasium 1.x's default autoreset (``NEXT_STEP``: the step
+after an episode ends resets that env and returns its first observation with reward 0) and the
+vector-env ``info`` layout (one array per key plus a ``_key`` mask). The sub-envs share one
+map's scene, collision field and route cache, so N envs cost little more memory than one.
+
+First step, measured in ``BENCHMARKS.md``: the sub-envs step one after another in Python (no
+process or pickling overhead, unlike ``AsyncVectorEnv``); the filter, features and navigator
+are not yet batched across envs. The episodes are those of N single envs seeded ``seed + i``,
+exactly as ``SyncVectorEnv`` gives them (tested).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from uwloc.errors import UwlocError
+from uwloc.sim.env import LocalizeEnv
+
+
+class LocalizeVectorEnv(VectorEnv):
+    """``num_envs`` :class:`LocalizeEnv` episodes stepped in one process."""
+
+    metadata = {**LocalizeEnv.metadata,  # noqa: RUF012 - gymnasium's convention
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise UwlocError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.num_envs = num_envs
+        self.envs = [LocalizeEnv(**kwargs) for _ in range(num_envs)]
+        first = self.envs[0]
+        self.render_mode = first.render_mode
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._obs = np.zeros((num_envs, 2), dtype=np.float32)
+        self._rewards = np.zeros(num_envs)
+        self._terminated = np.zeros(num_envs, dtype=bool)
+        self._truncated = np.zeros(num_envs, dtype=bool)
+        self._autoreset = np.zeros(num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every env; an int seed gives env ``i`` the seed ``seed + i``."""
+        if seed is None or isinstance(seed, int):
+            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise UwlocError(f"reset: {len(seeds)} seeds for {self.num_envs} envs")
+        infos: dict[str, Any] = {}
+        for i, (env, s) in enumerate(zip(self.envs, seeds, strict=True)):
+            self._obs[i], info = env.reset(seed=s, options=options)
+            infos = self._add_info(infos, info, i)
+        self._autoreset[:] = False
+        return self._obs.copy(), infos
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                          dict[str, Any]]:
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,):
+            raise UwlocError(f"step: expected {self.num_envs} actions, got shape "
+                             f"{actions.shape}")
+        infos: dict[str, Any] = {}
+        for i, env in enumerate(self.envs):
+            if self._autoreset[i]:
+                self._obs[i], info = env.reset()
+                self._rewards[i] = 0.0
+                self._terminated[i] = self._truncated[i] = False
+            else:
+                obs, reward, terminated, truncated, info = env.step(int(actions[i]))
+                self._obs[i] = obs
+                self._rewards[i] = reward
+                self._terminated[i] = terminated
+                self._truncated[i] = truncated
+            infos = self._add_info(infos, info, i)
+        self._autoreset = self._terminated | self._truncated
+        return (self._obs.copy(), self._rewards.copy(), self._terminated.copy(),
+                self._truncated.copy(), infos)
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode != "rgb_array":
+            return None
+        return tuple(env.render() for env in self.envs)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
