@@ -9,10 +9,9 @@ import pytest
 from uwloc.eval.evaluate import evaluate
 from uwloc.eval.plan import Setting, grid_plan
 
-ray = pytest.importorskip("ray")
+ray = pytest.importorskip("ray")  # in the dev extras, so CI runs this (~15 s on 2 cores)
 
 
-@pytest.mark.slow
 def test_ray_backend_matches_the_local_pool(tmp_path: Path) -> None:
     plan = grid_plan(["m2xl", "tp:0.05"], [Setting("train", {"map": "train", "n_particles": 50})],
                      4, seed=7)

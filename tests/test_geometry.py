@@ -128,3 +128,23 @@ def test_skipping_far_starts_never_changes_a_sweep():
     assert k == full.max() or (full < k).all()
     assert np.array_equal(first, full)
     assert (first < k).any() and (first == k).any()
+
+
+def test_compiled_lookups_agree_with_the_scalar_one_and_the_probe_rule():
+    """The field's array lookup and sweeps (compiled) give the scalar lookup's values and the
+    first hit of the explicit probe points, to the bit."""
+    field = load_assets("chesapeake").field
+    rng = np.random.default_rng(1)
+    w, h = field.bounds
+    points = rng.uniform([-20, -20], [w + 20, h + 20], (4000, 2))
+    scalar = np.array([field.distance_at(x, y) for x, y in points.tolist()])
+    assert np.array_equal(field.distance(points), scalar)
+    near_rock = points[np.abs(scalar - field.radius) < 15.0][:300]
+    disp = rng.normal(0.0, 6.0, (5, 2))
+    first, k, clear = field.sweep_first_hits(near_rock, disp, field.radius)
+    probes = field.probes(near_rock[:, None, :], disp[None], field.radius)
+    hit = field.distance(probes) < field.radius
+    expected = np.where(hit.any(-1), hit.argmax(-1), k)
+    assert np.array_equal(first, expected) and not clear
+    assert np.array_equal(field.first_hit(probes), expected)
+    assert 0 < (first < k).mean() < 1  # both kinds of move are in the sample

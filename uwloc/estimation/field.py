@@ -15,12 +15,12 @@ from __future__ import annotations
 import io
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from uwloc.errors import UwlocError
+from uwloc.estimation import kernels
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,13 +35,13 @@ class CollisionField:
 
     def __post_init__(self) -> None:
         ny, nx = self.sdf.shape
-        object.__setattr__(self, "_flat", np.ascontiguousarray(self.sdf).ravel())
-        object.__setattr__(self, "_nx", nx)
-        object.__setattr__(self, "_gmax", np.array([nx - 1.000001, ny - 1.000001]))
-        object.__setattr__(self, "_gmax_x", nx - 1.000001)
-        object.__setattr__(self, "_gmax_y", ny - 1.000001)
-        object.__setattr__(self, "_ox", float(self.origin[0]))
-        object.__setattr__(self, "_oy", float(self.origin[1]))
+        # float64 samples: the compiled array lookup and the scalar one agree to the bit
+        flat = np.ascontiguousarray(self.sdf, dtype=np.float64).ravel()
+        # the compiled lookup's arguments: samples, row length, origin, 1 / resolution, limits
+        grid = (flat, nx, float(self.origin[0]), float(self.origin[1]), 1.0 / self.resolution,
+                nx - 1.000001, ny - 1.000001)
+        object.__setattr__(self, "_grid", grid)
+        object.__setattr__(self, "_scalar", (flat.tolist(), *grid[1:]))
 
     # ------------------------------------------------------------------ building
     @classmethod
@@ -93,46 +93,25 @@ class CollisionField:
 
     # ------------------------------------------------------------------ queries
     def distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (metres) at points (..., 2), bilinear between samples."""
+        """Signed distance (metres) at points (..., 2), bilinear between samples; points off
+        the grid are clamped onto it (its margin is all rock, so they stay colliding)."""
         points = np.asarray(points, dtype=float)
-        if points.size <= 8:  # a handful of points: plain Python beats a dozen numpy calls
-            flat = points.reshape(-1, 2).tolist()
-            return np.array([self.distance_at(x, y) for x, y in flat]).reshape(points.shape[:-1])
-        g = (points - self.origin) * (1.0 / self.resolution)
-        # clamp onto the grid (its margin is all rock, so clamping keeps far points colliding)
-        np.minimum(np.maximum(g, 0.0, out=g), self._gmax, out=g)
-        i = g.astype(np.intp)
-        f = g - i
-        i00 = i[..., 1] * self._nx + i[..., 0]
-        flat = self._flat
-        s00 = flat[i00]
-        s10 = flat[i00 + 1]
-        fx = f[..., 0]
-        bottom = s00 + fx * (s10 - s00)
-        i00 += self._nx
-        s01 = flat[i00]
-        top = s01 + fx * (flat[i00 + 1] - s01)
-        return bottom + f[..., 1] * (top - bottom)
+        flat = np.ascontiguousarray(points.reshape(-1, 2))
+        return kernels.distances(*self._grid, flat).reshape(points.shape[:-1])
 
     def distance_at(self, x: float, y: float) -> float:
-        """Scalar :meth:`distance` in plain Python (same interpolation, same clamping, same
-        values): the one scalar lookup, used for tiny queries and by tree search."""
-        inv = 1.0 / self.resolution
-        gx = min(max((x - self._ox) * inv, 0.0), self._gmax_x)
-        gy = min(max((y - self._oy) * inv, 0.0), self._gmax_y)
+        """Scalar :meth:`distance` in plain Python, for tree search (a compiled call costs
+        more than the lookup): the same formula as ``kernels.bilinear``, the same values."""
+        flat, nx, ox, oy, inv, gmax_x, gmax_y = self._scalar
+        gx = min(max((x - ox) * inv, 0.0), gmax_x)
+        gy = min(max((y - oy) * inv, 0.0), gmax_y)
         ix, iy = int(gx), int(gy)
         fx, fy = gx - ix, gy - iy
-        i = iy * self._nx + ix
-        flat = self._flat_list
-        s00, s10 = flat[i], flat[i + 1]
-        s01, s11 = flat[i + self._nx], flat[i + self._nx + 1]
-        bottom = s00 + fx * (s10 - s00)
-        return bottom + fy * (s01 + fx * (s11 - s01) - bottom)
-
-    @cached_property
-    def _flat_list(self) -> list[float]:
-        """The samples as Python floats: scalar lookups without numpy scalar conversions."""
-        return self._flat.astype(np.float64).tolist()
+        i = iy * nx + ix
+        s00 = flat[i]
+        bottom = s00 + fx * (flat[i + 1] - s00)
+        s01 = flat[i + nx]
+        return bottom + fy * (s01 + fx * (flat[i + nx + 1] - s01) - bottom)
 
     def collides(self, points: np.ndarray) -> np.ndarray:
         """True where a vehicle sphere centred at the point touches rock or leaves the map."""
@@ -163,22 +142,21 @@ class CollisionField:
         the work.
         """
         length = np.sqrt((disp * disp).sum(-1))
-        k = max(1, int(np.ceil(float(length.max(initial=0.0)) / spacing)))
-        first = np.full((len(starts), len(disp)), k, dtype=np.intp)
-        near = self.distance(starts) < float(length.max(initial=0.0)) + self.radius + (
-            2 * self.resolution)
-        if not near.any():
-            return first, k, True
-        idx = np.flatnonzero(near)
-        first[idx] = self.first_hit(self.probes(starts[idx, None, :], disp[None], spacing))
-        return first, k, False
+        longest = float(length.max(initial=0.0))
+        k = max(1, int(np.ceil(longest / spacing)))
+        near = longest + self.radius + 2 * self.resolution
+        first = kernels.move_first_hits(*self._grid, self.radius,
+                                        np.ascontiguousarray(starts, dtype=float),
+                                        np.ascontiguousarray(disp, dtype=float), float(spacing),
+                                        k, near)
+        return first, k, bool((first == k).all())
 
     def first_hit(self, probes: np.ndarray) -> np.ndarray:
         """Index of the first colliding probe along each move (K when none collides)."""
-        hit = self.distance(probes) < self.radius
-        first = hit.argmax(axis=-1)
-        first[~hit.any(axis=-1)] = probes.shape[-2]
-        return first
+        probes = np.asarray(probes, dtype=float)
+        flat = np.ascontiguousarray(probes.reshape(-1, probes.shape[-2], 2))
+        return kernels.probe_first_hits(*self._grid, self.radius, flat).reshape(
+            probes.shape[:-2])
 
     # ------------------------------------------------------------------ persistence
     def to_bytes(self) -> bytes:

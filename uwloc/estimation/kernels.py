@@ -1,0 +1,91 @@
+"""Compiled kernels of the collision field: the one bilinear lookup and the swept-move checks.
+
+The filter asks, every step, where each of a few hundred moves first touches rock. In numpy
+that is a dozen calls on (U, M, K, 2) temporaries, most of whose probes are never needed once
+a move has hit; here each move walks its probes and stops at the first hit, with no
+temporaries. All arithmetic is float64, in the order of ``CollisionField.distance_at`` (the
+plain-Python scalar lookup tree search uses), so the two agree to the bit (tested). Compiled on first use and cached on disk (``cache=True``); the first-call
+compile time is in ``BENCHMARKS.md``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def bilinear(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gmax_x: float,
+             gmax_y: float, x: float, y: float) -> float:
+    """Bilinear interpolation of the samples ``flat`` (row-major, ``nx`` per row) at (x, y),
+    clamped onto the grid."""
+    gx = min(max((x - ox) * inv, 0.0), gmax_x)
+    gy = min(max((y - oy) * inv, 0.0), gmax_y)
+    ix = int(gx)
+    iy = int(gy)
+    fx = gx - ix
+    fy = gy - iy
+    i = iy * nx + ix
+    s00 = flat[i]
+    bottom = s00 + fx * (flat[i + 1] - s00)
+    s01 = flat[i + nx]
+    top = s01 + fx * (flat[i + nx + 1] - s01)
+    return bottom + fy * (top - bottom)
+
+
+@njit(cache=True)
+def distances(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gmax_x: float,
+              gmax_y: float, points: np.ndarray) -> np.ndarray:
+    """:func:`bilinear` at every point (P, 2)."""
+    out = np.empty(points.shape[0])
+    for p in range(points.shape[0]):
+        out[p] = bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, points[p, 0], points[p, 1])
+    return out
+
+
+@njit(cache=True)
+def probe_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
+                     gmax_x: float, gmax_y: float, radius: float,
+                     probes: np.ndarray) -> np.ndarray:
+    """First probe (P,) of each row of probes (P, K, 2) closer than ``radius`` to rock (K if
+    none)."""
+    n, k = probes.shape[0], probes.shape[1]
+    first = np.full(n, k, dtype=np.intp)
+    for p in range(n):
+        for j in range(k):
+            if bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, probes[p, j, 0],
+                        probes[p, j, 1]) < radius:
+                first[p] = j
+                break
+    return first
+
+
+@njit(cache=True)
+def move_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
+                    gmax_x: float, gmax_y: float, radius: float, starts: np.ndarray,
+                    disp: np.ndarray, spacing: float, k: int, near: float) -> np.ndarray:
+    """First colliding probe (U, M) of every move ``starts[u] -> + disp[m]`` (``k`` when none).
+
+    Probes as ``CollisionField.probes``: ``spacing * j`` metres along the move (j = 1..k),
+    clamped to its end. Starts at least ``near`` from rock cannot hit and are not probed.
+    """
+    n_start, n_move = starts.shape[0], disp.shape[0]
+    first = np.full((n_start, n_move), k, dtype=np.intp)
+    lengths = np.empty(n_move)
+    for m in range(n_move):
+        lengths[m] = np.sqrt(disp[m, 0] * disp[m, 0] + disp[m, 1] * disp[m, 1])
+    for u in range(n_start):
+        sx, sy = starts[u, 0], starts[u, 1]
+        if bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, sx, sy) >= near:
+            continue
+        for m in range(n_move):
+            length = lengths[m]
+            denom = max(length, 1e-12)
+            dx, dy = disp[m, 0], disp[m, 1]
+            for j in range(k):
+                frac = min(spacing * (j + 1), length) / denom
+                if bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, sx + frac * dx,
+                            sy + frac * dy) < radius:
+                    first[u, m] = j
+                    break
+    return first
