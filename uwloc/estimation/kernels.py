@@ -4,8 +4,9 @@ The filter asks, every step, where each of a few hundred moves first touches roc
 that is a dozen calls on (U, M, K, 2) temporaries, most of whose probes are never needed once
 a move has hit; here each move walks its probes and stops at the first hit, with no
 temporaries. All arithmetic is float64, in the order of ``CollisionField.distance_at`` (the
-plain-Python scalar lookup tree search uses), so the two agree to the bit (tested). Compiled on first use and cached on disk (``cache=True``); the first-call
-compile time is in ``BENCHMARKS.md``.
+plain-Python scalar lookup tree search uses), so the two agree to the bit (tested). Compiled on
+first use and cached on disk (``cache=True``); the first-call compile time is in
+``BENCHMARKS.md``.
 """
 
 from __future__ import annotations
