@@ -131,6 +131,15 @@ class CollisionField:
         frac = np.minimum(steps, length) / np.maximum(length, 1e-12)  # (..., K)
         return starts[..., None, :] + frac[..., None] * disp[..., None, :]
 
+    def probe_before(self, starts: np.ndarray, disp: np.ndarray, index: np.ndarray,
+                     spacing: float) -> np.ndarray:
+        """(H, 2) the probe before probe ``index`` (H,) of each move (the start for index 0):
+        the last collision-free point of a move that first hits there. The same values as
+        :meth:`probes` gives, without building the others."""
+        length = np.sqrt((disp * disp).sum(-1))
+        frac = np.minimum(spacing * index, length) / np.maximum(length, 1e-12)
+        return np.where((index > 0)[:, None], starts + frac[:, None] * disp, starts)
+
     def sweep_first_hits(self, starts: np.ndarray, disp: np.ndarray,
                          spacing: float) -> tuple[np.ndarray, int, bool]:
         """First colliding probe (U, M) of every move ``starts[u] -> + disp[m]``, K, and

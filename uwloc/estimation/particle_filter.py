@@ -13,7 +13,6 @@ reused when that command is executed.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,13 +41,6 @@ def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.nda
     return np.minimum(np.searchsorted(cdf, positions, side="right"), n - 1)
 
 
-def last_free_probe(starts: np.ndarray, first: np.ndarray, probes: np.ndarray) -> np.ndarray:
-    """(H, 2) last collision-free point of moves that hit rock at probe ``first`` (H,) of their
-    probes (H, K, 2): the probe before the hit, or the start when the first probe hit."""
-    before = first - 1
-    return np.where((before >= 0)[:, None], probes[np.arange(len(first)), before], starts)
-
-
 @dataclass(frozen=True)
 class MoveDraw:
     """One draw of the motion model for every particle, with the sweep events of each move."""
@@ -57,8 +49,7 @@ class MoveDraw:
     first: np.ndarray  # (N,) first colliding probe (k when none)
     goal_first: np.ndarray  # (N,) first probe inside the goal region (k when none)
     k: int  # probes per move
-    ids: np.ndarray  # (N,) lineage after the move (row of each particle in ``probes()``)
-    probes: Callable[[], np.ndarray]  # (R, k, 2) probe table, built only when a move hits
+    ids: np.ndarray  # (N,) lineage after the move
 
 
 class OutcomeSweeps:
@@ -194,8 +185,8 @@ class ParticleBelief:
         self._last_free = new_positions
         if len(hit):  # the last free probe of each collided particle, for recoveries
             self._last_free = new_positions.copy()
-            self._last_free[hit] = last_free_probe(self.positions[hit], step.first[hit],
-                                                   step.probes()[step.ids[hit]])
+            self._last_free[hit] = self.field.probe_before(
+                self.positions[hit], step.disp[hit], step.first[hit], self.spacing)
         self.positions = new_positions
         self._set_ids(step.ids)
 
@@ -205,10 +196,8 @@ class ParticleBelief:
         sw = self.outcome_sweeps(u)
         m = self.motion.sample_outcomes(sw.probs, self.n, self._rng)
         cell = sw.inverse * len(sw.probs) + m  # (distinct position, outcome) of each particle
-        k = sw.k
         return MoveDraw(disp=sw.disp[m], first=sw.first_hit.ravel()[cell],
-                        goal_first=sw.first_goal(goal).ravel()[cell], k=k, ids=cell,
-                        probes=lambda: sw.probes.reshape(-1, k, 2))
+                        goal_first=sw.first_goal(goal).ravel()[cell], k=sw.k, ids=cell)
 
     def _draw_continuous(self, u: np.ndarray, goal: Goal | None) -> MoveDraw:
         """Continuous motion: every particle its own displacement, swept on its own."""
@@ -220,7 +209,7 @@ class ParticleBelief:
         return MoveDraw(disp=disp, first=self.field.first_hit(probes),
                         goal_first=(first_goal_probe(probes, goal) if near_goal  # type: ignore[arg-type]
                                     else np.full(self.n, k)),
-                        k=k, ids=self._arange, probes=lambda: probes)
+                        k=k, ids=self._arange)
 
     def condition_on_survival(self) -> None:
         """The robot is alive and has not yet reached the goal (either would have ended the
