@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uwloc.estimation.goal import Goal, goal_in_reach
+from uwloc.estimation.goal import Goal
 from uwloc.estimation.particle_filter import ParticleBelief
 
 __all__ = ["Goal", "failure_probability", "move_events"]
@@ -32,9 +32,8 @@ def failure_probability(
 ) -> float:
     """``p_hat`` for command ``u``: probability under the belief that this move fails."""
     sw = belief.outcome_sweeps(u)
-    if not final and sw.clear and not goal_in_reach(goal, sw.starts, sw.max_move):
+    if not final and sw.clear and not sw.goal_in_reach(goal):
         return 0.0  # no outcome of any particle touches rock: the usual case in open water
-    first_hit, first_goal, k = move_events(belief, u, goal)
-    reached = first_goal < first_hit
-    fail = ~reached if final else (first_hit < k) & ~reached
+    reached = sw.first_goal(goal) < sw.first_hit
+    fail = ~reached if final else (sw.first_hit < sw.k) & ~reached
     return float(sw.weights @ (fail @ sw.probs))

@@ -41,6 +41,8 @@ class CollisionField:
         grid = (flat, nx, float(self.origin[0]), float(self.origin[1]), 1.0 / self.resolution,
                 nx - 1.000001, ny - 1.000001)
         object.__setattr__(self, "_grid", grid)
+        # beyond the longest move plus this from rock, a start cannot hit (sweep_first_hits)
+        object.__setattr__(self, "_margin", self.radius + 2 * self.resolution)
         object.__setattr__(self, "_scalar", (flat.tolist(), *grid[1:]))
 
     # ------------------------------------------------------------------ building
@@ -150,15 +152,9 @@ class CollisionField:
         anything, so only the starts near rock are probed: in open water this skips nearly all
         the work.
         """
-        length = np.sqrt((disp * disp).sum(-1))
-        longest = float(length.max(initial=0.0))
-        k = max(1, int(np.ceil(longest / spacing)))
-        near = longest + self.radius + 2 * self.resolution
-        first = kernels.move_first_hits(*self._grid, self.radius,
-                                        np.ascontiguousarray(starts, dtype=float),
-                                        np.ascontiguousarray(disp, dtype=float), float(spacing),
-                                        k, near)
-        return first, k, bool((first == k).all())
+        return kernels.move_first_hits(*self._grid, self.radius, self._margin,
+                                       np.ascontiguousarray(starts, dtype=float),
+                                       np.ascontiguousarray(disp, dtype=float), float(spacing))
 
     def first_hit(self, probes: np.ndarray) -> np.ndarray:
         """Index of the first colliding probe along each move (K when none collides)."""

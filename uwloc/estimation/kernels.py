@@ -63,18 +63,26 @@ def probe_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float
 
 @njit(cache=True)
 def move_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
-                    gmax_x: float, gmax_y: float, radius: float, starts: np.ndarray,
-                    disp: np.ndarray, spacing: float, k: int, near: float) -> np.ndarray:
-    """First colliding probe (U, M) of every move ``starts[u] -> + disp[m]`` (``k`` when none).
+                    gmax_x: float, gmax_y: float, radius: float, margin: float,
+                    starts: np.ndarray, disp: np.ndarray,
+                    spacing: float) -> tuple[np.ndarray, int, bool]:
+    """First colliding probe (U, M) of every move ``starts[u] -> + disp[m]``, the number of
+    probes K (the index when none collides) and whether no move hit.
 
-    Probes as ``CollisionField.probes``: ``spacing * j`` metres along the move (j = 1..k),
-    clamped to its end. Starts at least ``near`` from rock cannot hit and are not probed.
+    Probes as ``CollisionField.probes``: ``spacing * j`` metres along the move (j = 1..K),
+    clamped to its end. A start at least the longest move plus ``margin`` from rock cannot
+    hit and is not probed.
     """
     n_start, n_move = starts.shape[0], disp.shape[0]
-    first = np.full((n_start, n_move), k, dtype=np.intp)
     lengths = np.empty(n_move)
+    longest = 0.0
     for m in range(n_move):
         lengths[m] = np.sqrt(disp[m, 0] * disp[m, 0] + disp[m, 1] * disp[m, 1])
+        longest = max(longest, lengths[m])
+    k = max(1, int(np.ceil(longest / spacing)))
+    near = longest + margin
+    first = np.full((n_start, n_move), k, dtype=np.intp)
+    clear = True
     for u in range(n_start):
         sx, sy = starts[u, 0], starts[u, 1]
         if bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, sx, sy) >= near:
@@ -88,5 +96,6 @@ def move_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
                 if bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, sx + frac * dx,
                             sy + frac * dy) < radius:
                     first[u, m] = j
+                    clear = False
                     break
-    return first
+    return first, k, clear

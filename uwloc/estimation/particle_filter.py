@@ -52,6 +52,9 @@ class MoveDraw:
     ids: np.ndarray  # (N,) lineage after the move
 
 
+_UNSET = object()
+
+
 class OutcomeSweeps:
     """Every motion outcome of one command from every distinct particle position.
 
@@ -72,6 +75,9 @@ class OutcomeSweeps:
         self.first_hit, self.k, self.clear = belief.field.sweep_first_hits(
             starts, self.disp, belief.spacing)
         self._probes: np.ndarray | None = None
+        self._goal_key: object = _UNSET  # the goal the two caches below answer for
+        self._near = False
+        self._first_goal: np.ndarray | None = None
 
     @property
     def probes(self) -> np.ndarray:
@@ -81,12 +87,20 @@ class OutcomeSweeps:
                                               self._spacing)
         return self._probes
 
+    def goal_in_reach(self, goal: Goal | None) -> bool:
+        """Can any outcome from any start touch the goal region? (cached per goal)"""
+        if self._goal_key is not goal:
+            self._goal_key, self._first_goal = goal, None
+            self._near = goal_in_reach(goal, self.starts, self.max_move)
+        return self._near
+
     def first_goal(self, goal: Goal | None) -> np.ndarray:
-        """(U, M) first probe inside the goal region (K when none)."""
-        if not goal_in_reach(goal, self.starts, self.max_move):
-            return np.full(self.first_hit.shape, self.k, dtype=np.intp)
-        assert goal is not None
-        return first_goal_probe(self.probes, goal)
+        """(U, M) first probe inside the goal region (K when none; cached per goal)."""
+        near = self.goal_in_reach(goal)
+        if self._first_goal is None:
+            self._first_goal = (first_goal_probe(self.probes, goal)  # type: ignore[arg-type]
+                                if near else np.full(self.first_hit.shape, self.k, dtype=np.intp))
+        return self._first_goal
 
 
 @dataclass(frozen=True)
