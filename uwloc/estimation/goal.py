@@ -19,11 +19,16 @@ def goal_in_reach(goal: Goal | None, starts: np.ndarray, max_move: float) -> boo
     """Cheap bound: can any move of at most ``max_move`` from ``starts`` touch the goal?"""
     if goal is None:
         return False
-    reach = 1.5 * max_move + goal.radius
-    gx, gy = float(goal.position[0]), float(goal.position[1])
     if len(starts) <= 4:  # the common, collapsed case: no numpy round trips
+        reach = 1.5 * max_move + goal.radius
+        gx, gy = float(goal.position[0]), float(goal.position[1])
         return any(abs(x - gx) <= reach and abs(y - gy) <= reach for x, y in starts.tolist())
-    return bool((np.abs(starts - goal.position).max(axis=-1) <= reach).any())
+    return bool(starts_in_reach(goal, starts, max_move).any())
+
+
+def starts_in_reach(goal: Goal, starts: np.ndarray, max_move: float) -> np.ndarray:
+    """(U,) the starts from which a move of at most ``max_move`` may touch the goal."""
+    return np.abs(starts - goal.position).max(axis=-1) <= 1.5 * max_move + goal.radius
 
 
 def first_goal_probe(probes: np.ndarray, goal: Goal) -> np.ndarray:

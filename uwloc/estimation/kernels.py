@@ -14,6 +14,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# Bound on the gradient of the bilinear interpolant of 1-Lipschitz distance samples (sqrt 2),
+# with room for rounding: a point within (d - radius) / LIPSCHITZ of a point at distance d
+# cannot be in collision, so a move skips the probes that close (sphere tracing).
+LIPSCHITZ = 1.5
+
 
 @njit(cache=True, inline="always")
 def bilinear(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gmax_x: float,
@@ -71,7 +76,8 @@ def move_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
 
     Probes as ``CollisionField.probes``: ``spacing * j`` metres along the move (j = 1..K),
     clamped to its end. A start at least the longest move plus ``margin`` from rock cannot
-    hit and is not probed.
+    hit and is not probed; along a move, probes within the Lipschitz bound of the last lookup
+    are skipped (they cannot hit), so the result is that of probing every point.
     """
     n_start, n_move = starts.shape[0], disp.shape[0]
     lengths = np.empty(n_move)
@@ -85,17 +91,24 @@ def move_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
     clear = True
     for u in range(n_start):
         sx, sy = starts[u, 0], starts[u, 1]
-        if bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, sx, sy) >= near:
+        d_start = bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, sx, sy)
+        if d_start >= near:
             continue
         for m in range(n_move):
             length = lengths[m]
             denom = max(length, 1e-12)
             dx, dy = disp[m, 0], disp[m, 1]
+            safe = (d_start - radius) / LIPSCHITZ  # probes this close to the start are free
             for j in range(k):
-                frac = min(spacing * (j + 1), length) / denom
-                if bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, sx + frac * dx,
-                            sy + frac * dy) < radius:
+                at = min(spacing * (j + 1), length)
+                if at <= safe:
+                    continue
+                frac = at / denom
+                d = bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, sx + frac * dx,
+                             sy + frac * dy)
+                if d < radius:
                     first[u, m] = j
                     clear = False
                     break
+                safe = at + (d - radius) / LIPSCHITZ
     return first, k, clear

@@ -19,7 +19,7 @@ import numpy as np
 
 from uwloc.errors import UwlocError
 from uwloc.estimation.field import CollisionField
-from uwloc.estimation.goal import Goal, first_goal_probe, goal_in_reach
+from uwloc.estimation.goal import Goal, first_goal_probe, goal_in_reach, starts_in_reach
 from uwloc.estimation.noise import FixModel, MotionModel
 
 
@@ -58,8 +58,8 @@ _UNSET = object()
 class OutcomeSweeps:
     """Every motion outcome of one command from every distinct particle position.
 
-    Collision indices are computed up front (cheaply, see ``sweep_first_hits``); the full probe
-    array is built only if someone needs it (goal checks near the goal, recoveries).
+    Collision indices are computed up front (compiled, see ``sweep_first_hits``); probe points
+    are built only for the starts near the goal, and only when a goal check asks.
     """
 
     def __init__(self, belief: ParticleBelief, command: tuple[float, float], starts: np.ndarray,
@@ -74,18 +74,9 @@ class OutcomeSweeps:
         self._spacing = belief.spacing
         self.first_hit, self.k, self.clear = belief.field.sweep_first_hits(
             starts, self.disp, belief.spacing)
-        self._probes: np.ndarray | None = None
         self._goal_key: object = _UNSET  # the goal the two caches below answer for
         self._near = False
         self._first_goal: np.ndarray | None = None
-
-    @property
-    def probes(self) -> np.ndarray:
-        """(U, M, K, 2) probe points, built on first use."""
-        if self._probes is None:
-            self._probes = self._field.probes(self.starts[:, None, :], self.disp[None],
-                                              self._spacing)
-        return self._probes
 
     def goal_in_reach(self, goal: Goal | None) -> bool:
         """Can any outcome from any start touch the goal region? (cached per goal)"""
@@ -98,8 +89,14 @@ class OutcomeSweeps:
         """(U, M) first probe inside the goal region (K when none; cached per goal)."""
         near = self.goal_in_reach(goal)
         if self._first_goal is None:
-            self._first_goal = (first_goal_probe(self.probes, goal)  # type: ignore[arg-type]
-                                if near else np.full(self.first_hit.shape, self.k, dtype=np.intp))
+            first = np.full(self.first_hit.shape, self.k, dtype=np.intp)
+            if near:  # probe only the starts within reach of the goal
+                assert goal is not None
+                rows = np.flatnonzero(starts_in_reach(goal, self.starts, self.max_move))
+                first[rows] = first_goal_probe(
+                    self._field.probes(self.starts[rows, None, :], self.disp[None],
+                                       self._spacing), goal)
+            self._first_goal = first
         return self._first_goal
 
 

@@ -40,10 +40,10 @@ import numpy as np
 
 from uwloc.errors import UwlocError
 from uwloc.estimation.field import CollisionField
+from uwloc.estimation.kernels import LIPSCHITZ
 from uwloc.estimation.noise import FixModel, MotionModel
 from uwloc.sim.navigation import Route, RoutePlanner
 
-LIPSCHITZ = 1.5  # >= sqrt(2): bound on the gradient of a bilinear interpolant of a distance
 FIX_POOL = 4096  # pre-drawn fix offsets per episode, for noisy fix models
 
 
