@@ -112,3 +112,58 @@ def move_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
                     break
                 safe = at + (d - radius) / LIPSCHITZ
     return first, k, clear
+
+
+# ---------------------------------------------------------------------- particle lineages
+@njit(cache=True)
+def lineages(ids: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distinct lineage ids, numbered in increasing id order: a particle of each (U,), the
+    lineage of each particle (N,) and the total weight of each lineage (U,), summed in
+    particle order (as ``np.bincount`` sums)."""
+    n = ids.shape[0]
+    size = 0
+    for i in range(n):
+        size = max(size, ids[i] + 1)
+    remap = np.zeros(size, dtype=np.intp)
+    for i in range(n):
+        remap[ids[i]] = 1
+    count = 0
+    for v in range(size):
+        if remap[v]:
+            remap[v] = count
+            count += 1
+    first = np.empty(count, dtype=np.intp)
+    inverse = np.empty(n, dtype=np.intp)
+    totals = np.zeros(count)
+    for i in range(n):
+        j = remap[ids[i]]
+        inverse[i] = j
+        first[j] = i
+        totals[j] += weights[i]
+    return first, inverse, totals
+
+
+@njit(cache=True)
+def draw_moves(positions: np.ndarray, inverse: np.ndarray, outcome: np.ndarray,
+               disp: np.ndarray, first_hit: np.ndarray, first_goal: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each particle's drawn outcome (N,) of the outcome sweeps (U, M): its displacement
+    (N, 2), end position (N, 2), first hit and first goal probe (N,), and its new lineage id
+    (distinct position, outcome)."""
+    n, n_out = positions.shape[0], disp.shape[0]
+    moved = np.empty((n, 2))
+    ends = np.empty((n, 2))
+    first = np.empty(n, dtype=np.intp)
+    goal = np.empty(n, dtype=np.intp)
+    cell = np.empty(n, dtype=np.intp)
+    for i in range(n):
+        m = outcome[i]
+        u = inverse[i]
+        cell[i] = u * n_out + m
+        moved[i, 0] = disp[m, 0]
+        moved[i, 1] = disp[m, 1]
+        ends[i, 0] = positions[i, 0] + disp[m, 0]
+        ends[i, 1] = positions[i, 1] + disp[m, 1]
+        first[i] = first_hit[u, m]
+        goal[i] = first_goal[u, m]
+    return moved, ends, first, goal, cell

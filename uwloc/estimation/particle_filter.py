@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uwloc.errors import UwlocError
+from uwloc.estimation import kernels
 from uwloc.estimation.field import CollisionField
 from uwloc.estimation.goal import Goal, first_goal_probe, goal_in_reach, starts_in_reach
 from uwloc.estimation.noise import FixModel, MotionModel
@@ -46,6 +47,7 @@ class MoveDraw:
     """One draw of the motion model for every particle, with the sweep events of each move."""
 
     disp: np.ndarray  # (N, 2) displacements
+    ends: np.ndarray  # (N, 2) positions after the move (start + displacement)
     first: np.ndarray  # (N,) first colliding probe (k when none)
     goal_first: np.ndarray  # (N,) first probe inside the goal region (k when none)
     k: int  # probes per move
@@ -170,14 +172,7 @@ class ParticleBelief:
         if self._collapsed:  # one distinct position
             first, inverse, weights = self._first0, self._zeros, self._one
         else:  # distinct lineage ids by counting (ids are small integers), not by sorting
-            counts = np.bincount(self.ids)
-            present = np.flatnonzero(counts)
-            remap = np.zeros(len(counts), dtype=np.intp)
-            remap[present] = np.arange(len(present))
-            inverse = remap[self.ids]
-            first = np.empty(len(present), dtype=np.intp)
-            first[inverse] = self._arange
-            weights = np.bincount(inverse, weights=self.weights, minlength=len(present))
+            first, inverse, weights = kernels.lineages(self.ids, self.weights)
         self._sweeps = OutcomeSweeps(self, key, self.positions[first], inverse, weights)
         return self._sweeps
 
@@ -191,7 +186,7 @@ class ParticleBelief:
         step = (self._draw_outcomes if self.motion.discrete else self._draw_continuous)(u, goal)
         self.reached = step.goal_first < step.first
         self.collided = (step.first < step.k) & ~self.reached
-        new_positions = self.positions + step.disp
+        new_positions = step.ends
         hit = np.flatnonzero(step.first < step.k)
         self._last_free = new_positions
         if len(hit):  # the last free probe of each collided particle, for recoveries
@@ -206,9 +201,10 @@ class ParticleBelief:
         sweeps of every (distinct position, outcome) pair."""
         sw = self.outcome_sweeps(u)
         m = self.motion.sample_outcomes(sw.probs, self.n, self._rng)
-        cell = sw.inverse * len(sw.probs) + m  # (distinct position, outcome) of each particle
-        return MoveDraw(disp=sw.disp[m], first=sw.first_hit.ravel()[cell],
-                        goal_first=sw.first_goal(goal).ravel()[cell], k=sw.k, ids=cell)
+        disp, ends, first, goal_first, cell = kernels.draw_moves(
+            self.positions, sw.inverse, m, sw.disp, sw.first_hit, sw.first_goal(goal))
+        return MoveDraw(disp=disp, ends=ends, first=first, goal_first=goal_first, k=sw.k,
+                        ids=cell)
 
     def _draw_continuous(self, u: np.ndarray, goal: Goal | None) -> MoveDraw:
         """Continuous motion: every particle its own displacement, swept on its own."""
@@ -217,7 +213,7 @@ class ParticleBelief:
         k = probes.shape[-2]
         max_move = float(np.abs(disp).max(initial=0.0))
         near_goal = goal is not None and goal_in_reach(goal, self.positions, max_move)
-        return MoveDraw(disp=disp, first=self.field.first_hit(probes),
+        return MoveDraw(disp=disp, ends=self.positions + disp, first=self.field.first_hit(probes),
                         goal_first=(first_goal_probe(probes, goal) if near_goal  # type: ignore[arg-type]
                                     else np.full(self.n, k)),
                         k=k, ids=self._arange)
