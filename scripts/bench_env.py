@@ -5,9 +5,9 @@
 Through ``gym.make`` (the wrappers users get), for train and chesapeake with 100 and 10,000
 particles, under three action mixes: random play with P(localize) = 0.1 (a trained planner
 mostly moves), the ``tp:0.02`` threshold planner's own actions, and the old 50/50 random mix.
-Only the env's ``reset`` and ``step`` calls are timed (the planner's ``act`` is not). Then the
-native vector env: 16 envs in one process at P(localize) = 0.1. ``--profile`` prints cProfile's
-Python calls per step for the P(localize) = 0.1 mix on chesapeake with 100 particles.
+Rates are per second of the process's CPU time (``time.process_time``; the machine this was
+written on is shared, so wall time counts other users' work). Then the native vector env: 16
+envs in one process at P(localize) = 0.1. ``--profile`` prints cProfile's Python calls per step for the P(localize) = 0.1 mix on chesapeake with 100 particles.
 Targets (issue 13): >= 6,000 steps/s (100 particles), >= 1,500 (10,000), >= 25,000 (16 envs).
 """
 
@@ -51,22 +51,19 @@ MIXES = {"P(loc)=0.1": random_mix(0.1, 0), "tp:0.02": planner_mix("tp:0.02"),
          "50/50": random_mix(0.5, 0)}
 
 
-def steps_per_second(env: gym.Env, choose: Chooser, steps: int, seed: int = 0) -> float:
-    """Steps per second of env time (reset and step calls), resets included."""
-    clock = time.perf_counter
+def steps_per_second(env: gym.Env, choose: Chooser, steps: int, seed: int = 0,
+                     clock: Callable[[], float] = time.process_time) -> float:
+    """Steps per second of this process's CPU time (the machine is shared: wall time counts
+    other users' work), resets included; the action choice (a comparison) is inside the loop."""
     tic = clock()
     obs, info = env.reset(seed=seed)
-    spent = clock() - tic
     episode = 0
     for _ in range(steps):
-        action = choose(obs, info)
-        tic = clock()
-        obs, _, terminated, truncated, info = env.step(action)
+        obs, _, terminated, truncated, info = env.step(choose(obs, info))
         if terminated or truncated:
             episode += 1
             obs, info = env.reset(seed=seed + episode)
-        spent += clock() - tic
-    return steps / spent
+    return steps / (clock() - tic)
 
 
 def vector_steps_per_second(name: str, n_particles: int, num_envs: int, steps: int) -> float:
@@ -77,10 +74,10 @@ def vector_steps_per_second(name: str, n_particles: int, num_envs: int, steps: i
     vec.reset(seed=0)
     rounds = max(1, steps // num_envs)
     actions = (rng.random((rounds, num_envs)) < 0.1).astype(np.int64)
-    tic = time.perf_counter()
+    tic = time.process_time()
     for a in actions:
         vec.step(a)
-    rate = rounds * num_envs / (time.perf_counter() - tic)
+    rate = rounds * num_envs / (time.process_time() - tic)
     vec.close()
     return rate
 
@@ -105,7 +102,7 @@ def main() -> None:
     parser.add_argument("--profile", action="store_true")
     args = parser.parse_args()
     print(f"{'map':<12}{'particles':>10}" + "".join(f"{m:>14}" for m in MIXES)
-          + "   (steps/s, gym.make, one core)")
+          + "   (steps per CPU second, gym.make, one core)")
     for name in ("train", "chesapeake"):
         for n in (100, 10_000):
             steps = args.steps if n == 100 else max(args.steps // 5, 1000)
@@ -117,7 +114,8 @@ def main() -> None:
                 row += f"{steps_per_second(env, choose, steps):>14,.0f}"
             print(row, flush=True)
     if args.vector_envs:
-        print(f"\nvector env, {args.vector_envs} envs, P(loc)=0.1 (total steps/s, one core)")
+        print(f"\nvector env, {args.vector_envs} envs, P(loc)=0.1 "
+              "(total steps per CPU second, one core)")
         for name in ("train", "chesapeake"):
             for n in (100, 10_000):
                 steps = args.steps if n == 100 else max(args.steps // 5, 1000)
