@@ -7,7 +7,8 @@ particles, under three action mixes: random play with P(localize) = 0.1 (a train
 mostly moves), the ``tp:0.02`` threshold planner's own actions, and the old 50/50 random mix.
 Rates are per second of the process's CPU time (``time.process_time``; the machine this was
 written on is shared, so wall time counts other users' work). Then the native vector env: 16
-envs in one process at P(localize) = 0.1. ``--profile`` prints cProfile's Python calls per step for the P(localize) = 0.1 mix on chesapeake with 100 particles.
+envs in one process at P(localize) = 0.1. ``--profile`` prints
+cProfile's Python calls per step for the P(localize) = 0.1 mix on chesapeake, 100 particles.
 Targets (issue 13): >= 6,000 steps/s (100 particles), >= 1,500 (10,000), >= 25,000 (16 envs).
 """
 
