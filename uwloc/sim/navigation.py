@@ -64,7 +64,7 @@ class RoutePlanner:
         # nearest traversable cell of every cell, for beliefs that sit in or next to rock
         _, (nr, nc) = ndimage.distance_transform_edt(~self.traversable, return_indices=True)
         self._nearest_list = (nr * cols + nc).ravel().tolist()
-        self._graph, self._edge_len = self._build_graph()
+        self._graph = self._build_graph()
         self.centers = gmap.cell_centers(np.argwhere(np.ones(gmap.shape, dtype=bool)))
         self._center_list = self.centers.tolist()
         self._cached_search = lru_cache(maxsize=cache_size)(self._search)
@@ -144,7 +144,7 @@ class RoutePlanner:
         penalty = 1.0 + cfg.clearance_weight * np.clip(
             (cfg.preferred_clearance - self.clearance) / cfg.preferred_clearance, 0.0, 1.0
         )
-        src, dst, cost, length = [], [], [], []
+        src, dst, cost = [], [], []
         idx = np.arange(rows * cols).reshape(rows, cols)
         for dr, dc in _NEIGHBOURS:
             if (dr, dc) < (0, 0):
@@ -161,22 +161,21 @@ class RoutePlanner:
             src.append(idx[a][ok])
             dst.append(idx[b][ok])
             cost.append(step_len * 0.5 * (penalty[a][ok] + penalty[b][ok]))
-            length.append(np.full(int(ok.sum()), step_len))
         src_a, dst_a = np.concatenate(src), np.concatenate(dst)
         n = rows * cols
-        graph = coo_matrix((np.concatenate(cost), (src_a, dst_a)), shape=(n, n)).tocsr()
-        lengths = coo_matrix((np.concatenate(length), (src_a, dst_a)), shape=(n, n)).tocsr()
-        return graph, lengths
+        return coo_matrix((np.concatenate(cost), (src_a, dst_a)), shape=(n, n)).tocsr()
 
     def _path_lengths(self, next_hop: np.ndarray, goal: int) -> np.ndarray:
         """Geometric length (cells) along the next-hop tree, by pointer doubling."""
         n = len(next_hop)
         reach = next_hop >= 0
         ptr = np.where(reach, next_hop, np.arange(n))
-        sym = self._edge_len + self._edge_len.T
         acc = np.zeros(n)
         nodes = np.flatnonzero(reach & (ptr != np.arange(n)))
-        acc[nodes] = np.asarray(sym[nodes, ptr[nodes]]).ravel()
+        # each hop's length from the cells' offsets (1 or sqrt 2, as in the graph)
+        row, col = np.divmod(nodes, self._cols)
+        next_row, next_col = np.divmod(ptr[nodes], self._cols)
+        acc[nodes] = np.hypot(row - next_row, col - next_col)
         while True:
             nxt = ptr[ptr]
             if np.array_equal(nxt, ptr):
