@@ -34,6 +34,7 @@ def test_rgb_array_is_a_top_down_picture_of_the_episode():
     env.reset(seed=0)
     first = env.render()
     assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
+    assert first.shape[0] % 16 == 0 and first.shape[1] % 16 == 0
     assert len(np.unique(first.reshape(-1, 3), axis=0)) >= 4  # rock, water, path, markers
     env.step(MOVE)
     env.step(LOCALIZE)
@@ -79,11 +80,12 @@ def test_record_video_writes_frames(tmp_path):
     from gymnasium.wrappers import RecordVideo
 
     env = RecordVideo(gym.make(uwloc.ENV_ID, map="train", render_mode="rgb_array",
-                               max_steps=20), str(tmp_path), episode_trigger=lambda _: True)
+                               max_steps=20), str(tmp_path / "videos"),
+                      episode_trigger=lambda _: True)
     env.reset(seed=0)
     done = False
     while not done:
         _, _, terminated, truncated, _ = env.step(MOVE)
         done = terminated or truncated
     env.close()
-    assert list(tmp_path.glob("*.mp4"))
+    assert list((tmp_path / "videos").glob("*.mp4"))

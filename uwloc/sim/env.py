@@ -14,6 +14,7 @@ for the current state.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -330,7 +331,10 @@ class LocalizeEnv(gym.Env):
         if self._renderer is None:
             scale = pixels_per_metre(self.map.size_m)
             w, h = self.map.size_m
-            centres = pixel_centres((max(1, round(h * scale)), max(1, round(w * scale))), scale)
+            # sides rounded up to multiples of 16 (video encoders' macro blocks); the margin
+            # beyond the map is drawn as rock, which it is to the collision field
+            shape = (16 * max(1, math.ceil(h * scale / 16)), 16 * max(1, math.ceil(w * scale / 16)))
+            centres = pixel_centres(shape, scale)
             rock = self.assets.field.distance(centres) < 0.0
             self._renderer = TopDownRenderer(rock, scale)
         fixes = np.array(self._fixes).reshape(-1, 2)
