@@ -148,20 +148,28 @@ class MotionModel:
             sl = self.noise.sigma_lateral * self.cell * scale
             return base + (sa * z[:, :1]) * along + (sl * z[:, 1:]) * left
         disp, probs = self.outcomes(u)
+        if n == 1 and len(probs) > 1:  # the world's single draw: no index arrays
+            i = self._draw_one(probs, rng)
+            return disp[i : i + 1]
         return disp[self.sample_outcomes(probs, n, rng)]
+
+    @staticmethod
+    def _draw_one(probs: np.ndarray, rng: np.random.Generator) -> int:
+        """One index into ``probs`` by inverse CDF (one uniform), in plain Python."""
+        r, acc = float(rng.random()) * float(probs.sum()), 0.0
+        for i, p in enumerate(probs.tolist()):
+            acc += p
+            if r < acc:
+                return i
+        return len(probs) - 1
 
     @staticmethod
     def sample_outcomes(probs: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
         """Indices (n,) into :meth:`outcomes`, drawn by inverse CDF (one uniform each)."""
         if len(probs) == 1:
             return np.zeros(n, dtype=np.int64)
-        if n == 1:  # the world's single draw: plain Python is several times faster
-            r, acc = float(rng.random()) * float(probs.sum()), 0.0
-            for i, p in enumerate(probs.tolist()):
-                acc += p
-                if r < acc:
-                    return np.array([i])
-            return np.array([len(probs) - 1])
+        if n == 1:  # a single draw: plain Python is several times faster
+            return np.array([MotionModel._draw_one(probs, rng)])
         cdf = np.cumsum(probs)
         idx = np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right")
         return np.minimum(idx, len(probs) - 1)

@@ -56,6 +56,7 @@ class World:
         self.motion = motion
         self.fix = fix
         self.spacing = scene.vehicle.radius
+        self._size = scene.map.size_m
         self.data = mujoco.MjData(scene.model)  # per world: scenes are shared between envs
         self.position = np.zeros(2)
         self.heading = 0.0
@@ -97,7 +98,9 @@ class World:
         first = self.first_contact(start, disp, steps)
         # the map is a rectangle, so a straight move leaves it only if its end point does
         first_out = len(probes)
-        if not self.scene.map.in_bounds(probes[-1]):
+        w, h = self._size
+        ex, ey = float(probes[-1, 0]), float(probes[-1, 1])
+        if not (0.0 <= ex <= w and 0.0 <= ey <= h):  # GridMap.in_bounds, on two floats
             first_out = int(np.argmin(self.scene.map.in_bounds(probes)))
         first_hit = min(first, first_out)
         k = len(probes)
