@@ -257,7 +257,7 @@ class LocalizeEnv(gym.Env):
             self.navigator.replan(self.belief.mean)
             self.localizations += 1
             self._fixes.append(surf.fix)
-            extra["fix"] = surf.fix
+            extra["fix"] = surf.fix.copy()
             if heavy:
                 extra["surfacing"] = surf.trajectory
             reward = cfg.reward_localize
