@@ -1,8 +1,9 @@
 """The robot's belief: a particle filter over its 2-D position at cruise depth.
 
 Small pure functions (resampling, effective sample size) plus one stateful class in the style of
-FilterPy. Everything is vectorised over particles; nothing here knows about MuJoCo or the true
-pose: the filter sees only its own commands, its own noise models, the collision field and fixes.
+FilterPy. Everything is vectorised over particles (numpy, or the compiled per-particle passes of
+``kernels``); nothing here knows about MuJoCo or the true pose: the filter sees only its own
+commands, its own noise models, the collision field and fixes.
 
 Particles that share their whole history share their position. Each particle carries a lineage
 id (equal ids, equal positions), so collision sweeps run once per distinct position; with the
