@@ -7,6 +7,8 @@ along the navigator's route, as in the paper; the draw depends only on the gener
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from uwloc.errors import UwlocError
@@ -21,11 +23,7 @@ def draw_task(gmap: GridMap, planner: RoutePlanner, rng: np.random.Generator,
     """Start and goal for one episode (fixed ones from the map win)."""
     if gmap.start is not None and gmap.goal is not None:
         return gmap.start, gmap.goal
-    pool = planner.traversable & gmap.main_component()
-    spacious = pool & (planner.clearance >= open_clearance)
-    if spacious.sum() >= 2:
-        pool = spacious
-    cells = np.argwhere(pool)
+    cells = _candidate_cells(planner, open_clearance)
     for _ in range(MAX_TRIES):
         goal = gmap.goal or tuple(int(v) for v in cells[rng.integers(len(cells))])
         if gmap.start is not None:
@@ -39,3 +37,16 @@ def draw_task(gmap: GridMap, planner: RoutePlanner, rng: np.random.Generator,
         f"{gmap.source}: found no start and goal at least {min_steps:g} steps apart "
         f"in {MAX_TRIES} draws; lower min_path_steps or use a larger map"
     )
+
+
+@lru_cache(maxsize=32)
+def _candidate_cells(planner: RoutePlanner, open_clearance: float) -> np.ndarray:
+    """(k, 2) cells tasks are drawn from: traversable water of the planner's map's largest
+    water body, away from rock where there is room (once per map, not per episode)."""
+    pool = planner.traversable & planner.map.main_component()
+    spacious = pool & (planner.clearance >= open_clearance)
+    if spacious.sum() >= 2:
+        pool = spacious
+    cells = np.argwhere(pool)
+    cells.flags.writeable = False  # shared by every episode
+    return cells
