@@ -1,8 +1,9 @@
 """The robot's belief: a particle filter over its 2-D position at cruise depth.
 
 Small pure functions (resampling, effective sample size) plus one stateful class in the style of
-FilterPy. Everything is vectorised over particles; nothing here knows about MuJoCo or the true
-pose: the filter sees only its own commands, its own noise models, the collision field and fixes.
+FilterPy. Everything is vectorised over particles (numpy, or the compiled per-particle passes of
+``kernels``); nothing here knows about MuJoCo or the true pose: the filter sees only its own
+commands, its own noise models, the collision field and fixes.
 
 Particles that share their whole history share their position. Each particle carries a lineage
 id (equal ids, equal positions), so collision sweeps run once per distinct position; with the
@@ -18,8 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from uwloc.errors import UwlocError
+from uwloc.estimation import kernels
 from uwloc.estimation.field import CollisionField
-from uwloc.estimation.goal import Goal, first_goal_probe, goal_in_reach
+from uwloc.estimation.goal import Goal, first_goal_probe, goal_in_reach, starts_in_reach
 from uwloc.estimation.noise import FixModel, MotionModel
 
 
@@ -41,11 +43,26 @@ def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.nda
     return np.minimum(np.searchsorted(cdf, positions, side="right"), n - 1)
 
 
+@dataclass(frozen=True)
+class MoveDraw:
+    """One draw of the motion model for every particle, with the sweep events of each move."""
+
+    disp: np.ndarray  # (N, 2) displacements
+    ends: np.ndarray  # (N, 2) positions after the move (start + displacement)
+    first: np.ndarray  # (N,) first colliding probe (k when none)
+    goal_first: np.ndarray  # (N,) first probe inside the goal region (k when none)
+    k: int  # probes per move
+    ids: np.ndarray  # (N,) lineage after the move
+
+
+_UNSET = object()
+
+
 class OutcomeSweeps:
     """Every motion outcome of one command from every distinct particle position.
 
-    Collision indices are computed up front (cheaply, see ``sweep_first_hits``); the full probe
-    array is built only if someone needs it (goal checks near the goal, recoveries).
+    Collision indices are computed up front (compiled, see ``sweep_first_hits``); probe points
+    are built only for the starts near the goal, and only when a goal check asks.
     """
 
     def __init__(self, belief: ParticleBelief, command: tuple[float, float], starts: np.ndarray,
@@ -60,22 +77,30 @@ class OutcomeSweeps:
         self._spacing = belief.spacing
         self.first_hit, self.k, self.clear = belief.field.sweep_first_hits(
             starts, self.disp, belief.spacing)
-        self._probes: np.ndarray | None = None
+        self._goal_key: object = _UNSET  # the goal the two caches below answer for
+        self._near = False
+        self._first_goal: np.ndarray | None = None
 
-    @property
-    def probes(self) -> np.ndarray:
-        """(U, M, K, 2) probe points, built on first use."""
-        if self._probes is None:
-            self._probes = self._field.probes(self.starts[:, None, :], self.disp[None],
-                                              self._spacing)
-        return self._probes
+    def goal_in_reach(self, goal: Goal | None) -> bool:
+        """Can any outcome from any start touch the goal region? (cached per goal)"""
+        if self._goal_key is not goal:
+            self._goal_key, self._first_goal = goal, None
+            self._near = goal_in_reach(goal, self.starts, self.max_move)
+        return self._near
 
     def first_goal(self, goal: Goal | None) -> np.ndarray:
-        """(U, M) first probe inside the goal region (K when none)."""
-        if not goal_in_reach(goal, self.starts, self.max_move):
-            return np.full(self.first_hit.shape, self.k, dtype=np.intp)
-        assert goal is not None
-        return first_goal_probe(self.probes, goal)
+        """(U, M) first probe inside the goal region (K when none; cached per goal)."""
+        near = self.goal_in_reach(goal)
+        if self._first_goal is None:
+            first = np.full(self.first_hit.shape, self.k, dtype=np.intp)
+            if near:  # probe only the starts within reach of the goal
+                assert goal is not None
+                rows = np.flatnonzero(starts_in_reach(goal, self.starts, self.max_move))
+                first[rows] = first_goal_probe(
+                    self._field.probes(self.starts[rows, None, :], self.disp[None],
+                                       self._spacing), goal)
+            self._first_goal = first
+        return self._first_goal
 
 
 @dataclass(frozen=True)
@@ -148,14 +173,7 @@ class ParticleBelief:
         if self._collapsed:  # one distinct position
             first, inverse, weights = self._first0, self._zeros, self._one
         else:  # distinct lineage ids by counting (ids are small integers), not by sorting
-            counts = np.bincount(self.ids)
-            present = np.flatnonzero(counts)
-            remap = np.zeros(len(counts), dtype=np.intp)
-            remap[present] = np.arange(len(present))
-            inverse = remap[self.ids]
-            first = np.empty(len(present), dtype=np.intp)
-            first[inverse] = self._arange
-            weights = np.bincount(inverse, weights=self.weights, minlength=len(present))
+            first, inverse, weights = kernels.lineages(self.ids, self.weights)
         self._sweeps = OutcomeSweeps(self, key, self.positions[first], inverse, weights)
         return self._sweeps
 
@@ -166,46 +184,40 @@ class ParticleBelief:
         the same probe points as the world uses; :meth:`condition_on_survival` then uses them.
         """
         u = np.asarray(u, dtype=float)
-        if self.motion.discrete:
-            sw = self.outcome_sweeps(u)
-            m = self.motion.sample_outcomes(sw.probs, self.n, self._rng)
-            cell = sw.inverse * len(sw.probs) + m  # (distinct position, outcome) of each particle
-            k = sw.k
-            first = sw.first_hit.ravel()[cell]
-            goal_first = sw.first_goal(goal).ravel()[cell]
-            disp = sw.disp[m]
-
-            def probes_of(rows: np.ndarray) -> np.ndarray:
-                return sw.probes.reshape(-1, k, 2)[cell[rows]]
-        else:
-            disp = self.motion.sample(u, self.n, self._rng)
-            all_probes = self.field.probes(self.positions, disp, self.spacing)
-            k = all_probes.shape[-2]
-            cell = self._arange
-            first = self.field.first_hit(all_probes)
-            max_move = float(np.abs(disp).max(initial=0.0))
-            goal_first = (first_goal_probe(all_probes, goal)
-                          if goal is not None and goal_in_reach(goal, self.positions, max_move)
-                          else np.full(self.n, k))
-
-            def probes_of(rows: np.ndarray) -> np.ndarray:
-                return all_probes[rows]
-        self.reached = goal_first < first
-        self.collided = (first < k) & ~self.reached
-        new_positions = self.positions + disp
-        hit = first < k
-        # Where a particle hit rock, remember its last free probe for degenerate recoveries.
-        last_free = new_positions
-        if hit.any():
-            rows = np.flatnonzero(hit)
-            last_free = new_positions.copy()
-            before = first[rows] - 1
-            last_free[rows] = np.where((before >= 0)[:, None],
-                                       probes_of(rows)[np.arange(len(rows)), before],
-                                       self.positions[rows])
-        self._last_free = last_free
+        step = (self._draw_outcomes if self.motion.discrete else self._draw_continuous)(u, goal)
+        self.reached = step.goal_first < step.first
+        self.collided = (step.first < step.k) & ~self.reached
+        new_positions = step.ends
+        hit = np.flatnonzero(step.first < step.k)
+        self._last_free = new_positions
+        if len(hit):  # the last free probe of each collided particle, for recoveries
+            self._last_free = new_positions.copy()
+            self._last_free[hit] = self.field.probe_before(
+                self.positions[hit], step.disp[hit], step.first[hit], self.spacing)
         self.positions = new_positions
-        self._set_ids(cell)
+        self._set_ids(step.ids)
+
+    def _draw_outcomes(self, u: np.ndarray, goal: Goal | None) -> MoveDraw:
+        """Discrete motion: each particle draws one outcome; collisions come from the cached
+        sweeps of every (distinct position, outcome) pair."""
+        sw = self.outcome_sweeps(u)
+        m = self.motion.sample_outcomes(sw.probs, self.n, self._rng)
+        disp, ends, first, goal_first, cell = kernels.draw_moves(
+            self.positions, sw.inverse, m, sw.disp, sw.first_hit, sw.first_goal(goal))
+        return MoveDraw(disp=disp, ends=ends, first=first, goal_first=goal_first, k=sw.k,
+                        ids=cell)
+
+    def _draw_continuous(self, u: np.ndarray, goal: Goal | None) -> MoveDraw:
+        """Continuous motion: every particle its own displacement, swept on its own."""
+        disp = self.motion.sample(u, self.n, self._rng)
+        probes = self.field.probes(self.positions, disp, self.spacing)
+        k = probes.shape[-2]
+        max_move = float(np.abs(disp).max(initial=0.0))
+        near_goal = goal is not None and goal_in_reach(goal, self.positions, max_move)
+        return MoveDraw(disp=disp, ends=self.positions + disp, first=self.field.first_hit(probes),
+                        goal_first=(first_goal_probe(probes, goal) if near_goal  # type: ignore[arg-type]
+                                    else np.full(self.n, k)),
+                        k=k, ids=self._arange)
 
     def condition_on_survival(self) -> None:
         """The robot is alive and has not yet reached the goal (either would have ended the
@@ -265,11 +277,6 @@ class ParticleBelief:
             self._mean = self.positions[0].copy() if self._collapsed else (
                 self.weights @ self.positions)
         return self._mean
-
-    @property
-    def covariance(self) -> np.ndarray:
-        centred = self.positions - self.mean
-        return (centred * self.weights[:, None]).T @ centred
 
     @property
     def ess(self) -> float:

@@ -10,8 +10,8 @@ collision field (the one geometry), sampled at cell centres and handed in by the
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy import ndimage
@@ -64,17 +64,16 @@ class RoutePlanner:
         # nearest traversable cell of every cell, for beliefs that sit in or next to rock
         _, (nr, nc) = ndimage.distance_transform_edt(~self.traversable, return_indices=True)
         self._nearest_list = (nr * cols + nc).ravel().tolist()
-        self._graph, self._edge_len = self._build_graph()
+        self._graph = self._build_graph()
         self.centers = gmap.cell_centers(np.argwhere(np.ones(gmap.shape, dtype=bool)))
         self._center_list = self.centers.tolist()
-        self._routes: OrderedDict[Cell, Route] = OrderedDict()
-        self._cache_size = cache_size
+        self._cached_search = lru_cache(maxsize=cache_size)(self._search)
 
     def route_to(self, goal: Cell) -> Route:
-        """The shortest-path tree to ``goal`` (cached per goal)."""
-        if goal in self._routes:
-            self._routes.move_to_end(goal)
-            return self._routes[goal]
+        """The shortest-path tree to ``goal`` (the ``cache_size`` most recent goals cached)."""
+        return self._cached_search((int(goal[0]), int(goal[1])))
+
+    def _search(self, goal: Cell) -> Route:
         if not self.traversable[goal]:
             raise UwlocError(f"{self.map.source}: goal cell {goal} is not open water")
         g = goal[0] * self._cols + goal[1]
@@ -82,12 +81,8 @@ class RoutePlanner:
         next_hop = np.where(pred < 0, -1, pred)
         next_hop[g] = g
         steps = self._path_lengths(next_hop, g)
-        route = Route(goal=goal, next_hop=next_hop.tolist(), steps=steps.reshape(self.map.shape),
-                      steps_list=steps.tolist())
-        self._routes[goal] = route
-        if len(self._routes) > self._cache_size:
-            self._routes.popitem(last=False)
-        return route
+        return Route(goal=goal, next_hop=next_hop.tolist(), steps=steps.reshape(self.map.shape),
+                     steps_list=steps.tolist())
 
     def steps_to_goal(self, route: Route, xy: np.ndarray) -> float:
         """Steps from ``xy`` to the route's goal along the route."""
@@ -149,7 +144,7 @@ class RoutePlanner:
         penalty = 1.0 + cfg.clearance_weight * np.clip(
             (cfg.preferred_clearance - self.clearance) / cfg.preferred_clearance, 0.0, 1.0
         )
-        src, dst, cost, length = [], [], [], []
+        src, dst, cost = [], [], []
         idx = np.arange(rows * cols).reshape(rows, cols)
         for dr, dc in _NEIGHBOURS:
             if (dr, dc) < (0, 0):
@@ -166,22 +161,21 @@ class RoutePlanner:
             src.append(idx[a][ok])
             dst.append(idx[b][ok])
             cost.append(step_len * 0.5 * (penalty[a][ok] + penalty[b][ok]))
-            length.append(np.full(int(ok.sum()), step_len))
         src_a, dst_a = np.concatenate(src), np.concatenate(dst)
         n = rows * cols
-        graph = coo_matrix((np.concatenate(cost), (src_a, dst_a)), shape=(n, n)).tocsr()
-        lengths = coo_matrix((np.concatenate(length), (src_a, dst_a)), shape=(n, n)).tocsr()
-        return graph, lengths
+        return coo_matrix((np.concatenate(cost), (src_a, dst_a)), shape=(n, n)).tocsr()
 
     def _path_lengths(self, next_hop: np.ndarray, goal: int) -> np.ndarray:
         """Geometric length (cells) along the next-hop tree, by pointer doubling."""
         n = len(next_hop)
         reach = next_hop >= 0
         ptr = np.where(reach, next_hop, np.arange(n))
-        sym = self._edge_len + self._edge_len.T
         acc = np.zeros(n)
         nodes = np.flatnonzero(reach & (ptr != np.arange(n)))
-        acc[nodes] = np.asarray(sym[nodes, ptr[nodes]]).ravel()
+        # each hop's length from the cells' offsets (1 or sqrt 2, as in the graph)
+        row, col = np.divmod(nodes, self._cols)
+        next_row, next_col = np.divmod(ptr[nodes], self._cols)
+        acc[nodes] = np.hypot(row - next_row, col - next_col)
         while True:
             nxt = ptr[ptr]
             if np.array_equal(nxt, ptr):

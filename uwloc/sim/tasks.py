@@ -9,6 +9,8 @@ generator passed in; a map that cannot offer the minimum is refused, never given
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from uwloc.errors import UwlocError
@@ -23,11 +25,7 @@ def draw_task(gmap: GridMap, planner: RoutePlanner, rng: np.random.Generator,
     """Start and goal for one episode (fixed ones from the map win)."""
     if gmap.start is not None and gmap.goal is not None:
         return gmap.start, gmap.goal
-    pool = planner.traversable & gmap.main_component()
-    spacious = pool & (planner.clearance >= open_clearance)
-    if spacious.sum() >= 2:
-        pool = spacious
-    cells = np.argwhere(pool)
+    cells = _candidate_cells(planner, open_clearance)
     fixed = gmap.start if gmap.start is not None else gmap.goal
     for _ in range(MAX_TRIES):
         # the fixed end, or a random one; the other end among cells far enough from it
@@ -57,3 +55,16 @@ def draw_task(gmap: GridMap, planner: RoutePlanner, rng: np.random.Generator,
 
 def _cell(rc: np.ndarray) -> Cell:
     return int(rc[0]), int(rc[1])
+
+
+@lru_cache(maxsize=32)
+def _candidate_cells(planner: RoutePlanner, open_clearance: float) -> np.ndarray:
+    """(k, 2) cells tasks are drawn from: traversable water of the planner's map's largest
+    water body, away from rock where there is room (once per map, not per episode)."""
+    pool = planner.traversable & planner.map.main_component()
+    spacious = pool & (planner.clearance >= open_clearance)
+    if spacious.sum() >= 2:
+        pool = spacious
+    cells = np.argwhere(pool)
+    cells.flags.writeable = False  # shared by every episode
+    return cells
