@@ -82,3 +82,16 @@ def test_eval_planner_lists_keep_parameters_with_their_planner():
 
     assert _split("ccpomcp:sims=500,depth=30,m3xl,tp:0.02", "--planners") == [
         "ccpomcp:sims=500,depth=30", "m3xl", "tp:0.02"]
+
+
+def test_a_planner_that_never_arrives_is_flagged(capsys):
+    """``always`` localizes forever: every episode times out, and rollout says it stalls."""
+    assert main(["rollout", "--planner", "always", "--map", "train", "--episodes", "2",
+                 "--max-steps", "30", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["timeout_rate"] == 1.0 and out["stalls"] is True
+    assert main(["rollout", "--planner", "always", "--map", "train", "--episodes", "2",
+                 "--max-steps", "30"]) == 0
+    assert "stalls" in capsys.readouterr().out
+    assert main(["rollout", "--planner", "m3xl", "--episodes", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stalls"] is False

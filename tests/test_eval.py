@@ -217,3 +217,14 @@ def test_pool_workers_exit_when_eval_is_killed(tmp_path: Path) -> None:
         for child in children:  # never leave orphans behind, even when the test fails
             if _alive(child):
                 os.kill(child, signal.SIGKILL)
+
+
+def test_a_planner_that_stalls_is_flagged_in_the_table(tmp_path: Path) -> None:
+    stall = Setting("train", {"map": "train", "n_particles": 20, "max_steps": 120})
+    report = evaluate(small_plan(["always", "m3xl"], episodes=3, settings=[stall]), tmp_path,
+                      progress=False, plots=False)
+    by = {a["spec"]: a for a in report.aggregates}
+    assert by["always"]["stalls"] and not by["m3xl"]["stalls"]
+    table = (tmp_path / "results.md").read_text()
+    line = next(row for row in table.splitlines() if "| always" in row)
+    assert "1.00 !" in line

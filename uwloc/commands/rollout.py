@@ -30,7 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uwloc.eval.metrics import ledger
+    from uwloc.eval.metrics import STALL_TIMEOUT_RATE, ledger, stalls
     from uwloc.eval.rollout import run_episodes, summarize
     from uwloc.planners.base import make_planner
     from uwloc.sim.env import LocalizeEnv
@@ -45,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
                            progress=not args.json)
     summary = summarize(results)
     summary.update(ledger([r.risk_spent for r in results], [bool(r.failure) for r in results]))
+    summary["stalls"] = stalls(summary["timeout_rate"])
     if args.json:
         timing = {key: summary.pop(key) for key in TIMING_KEYS}
         print(json.dumps({**summary, "timing": timing}))
@@ -56,6 +57,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"  predicted failure {summary['predicted_failure_rate']:.3f}  "
           f"(the ledger: mean p_hat summed over the moves){flag}")
     print(f"  timeout rate      {summary['timeout_rate']:.3f}")
+    if summary["stalls"]:
+        print(f"  warning: more than {100 * STALL_TIMEOUT_RATE:g}% of episodes timed out: the "
+              "planner stalls (a policy that never arrives is not feasible)")
     print(f"  localizations     {summary['mean_localizations']:.2f} "
           f"(sd {summary['std_localizations']:.2f})")
     print(f"  steps             {summary['mean_steps']:.1f}")

@@ -27,6 +27,14 @@ EPISODE_COLUMNS = ("setting", "map", "spec", "planner", "episode", "seed", "succ
                    "risk_spent", "decision_ms_median", "decision_ms_max")
 FLOOR_SPEC = "static:1"  # localize before every move: the least failure any planner can have
 LEDGER_Z = 1.959963984540054  # two-sided 95 %
+# a planner that runs out of steps this often stalls rather than plans: flagged in tables and
+# rollouts (the training selection refuses such a policy at the same rate)
+STALL_TIMEOUT_RATE = 0.05
+
+
+def stalls(timeout_rate: float) -> bool:
+    """Does a planner with this timeout rate stall (more than a few per cent of episodes)?"""
+    return timeout_rate > STALL_TIMEOUT_RATE
 
 
 def to_result(row: dict[str, Any]) -> EpisodeResult:
@@ -93,6 +101,7 @@ def aggregate(cell: Cell, rows: list[dict[str, Any]]) -> dict[str, Any]:
         "constraint_verdict": check.verdict,
         "constraint_confidence": check.confidence,
         "failure_ucb95": check.upper_bound,
+        "stalls": stalls(base["timeout_rate"]),
         **ledger([float(r.get("risk_spent", math.nan)) for r in rows],
                  [bool(r["failure"]) for r in rows]),
     }
@@ -123,7 +132,7 @@ AGGREGATE_COLUMNS = ("setting", "map", "spec", "planner", "episodes", "success_r
                      "mean_return", "mean_sim_time", "decision_ms_median", "decision_ms_p99",
                      "c_hat", "constraint_verdict", "constraint_confidence", "failure_ucb95",
                      "predicted_failure_rate", "ledger_gap", "ledger_flag",
-                     "floor_failure_rate", "budget_feasible")
+                     "floor_failure_rate", "budget_feasible", "stalls")
 
 
 def aggregate_row(agg: dict[str, Any]) -> dict[str, Any]:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from uwloc.eval.metrics import STALL_TIMEOUT_RATE, stalls
+
 HEADER = ("setting", "planner", "n", "success [95% CI]", "failure", "ledger", "timeout",
           "localizations (sd)", "steps", "risk c_hat", "decision ms (median / p99)")
 TABLE_NOTE = (
@@ -14,7 +16,8 @@ TABLE_NOTE = (
     "the filter predicted (mean over episodes of the p_hat summed over the moves made), '!' where "
     "it disagrees with the measured failure beyond their paired 95% interval. 'infeasible (floor "
     "x)': c_hat lies below the 95% interval of the failure of static:1 (localize before every "
-    "move) on the same seeds, so no planner can keep it there."
+    "move) on the same seeds, so no planner can keep it there. timeout '!': more than "
+    f"{100 * STALL_TIMEOUT_RATE:g}% of episodes ran out of steps: the planner stalls."
 )
 
 
@@ -45,7 +48,7 @@ def _row(agg: dict[str, Any]) -> tuple[str, ...]:
         f"{agg['success_rate']:.2f} [{lo:.2f}, {hi:.2f}]",
         f"{agg['failure_rate']:.2f}",
         ledger_text(agg),
-        f"{agg['timeout_rate']:.2f}",
+        f"{agg['timeout_rate']:.2f}" + (" !" if stalls(agg["timeout_rate"]) else ""),
         f"{agg['mean_localizations']:.1f} ({agg['std_localizations']:.1f})",
         f"{agg['mean_steps']:.1f}",
         constraint_text(agg),
