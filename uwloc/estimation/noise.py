@@ -134,6 +134,31 @@ class MotionModel:
         probs = np.outer(_GH_WEIGHTS, _GH_WEIGHTS).ravel()
         return disp, probs
 
+    def outcomes_many(self, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`outcomes` of many commands (n, 2) at once: displacements (n, M, 2) and the
+        probabilities (M,), which do not depend on the command (a route's lookahead)."""
+        u = np.asarray(commands, dtype=float).reshape(-1, 2)
+        length = np.hypot(u[:, 0], u[:, 1])
+        safe = np.where(length > 0, length, 1.0)
+        along = u / safe[:, None]
+        left = np.stack([-along[:, 1], along[:, 0]], axis=1)
+        scale = (length / self.step if self.step > 0 else np.zeros_like(length))[:, None]
+        base = u + self._current * scale  # (n, 2)
+        kind = self.noise.kind
+        if kind == "none":
+            return base[:, None, :], np.ones(1)
+        if kind == "paper":
+            lateral = self.noise.drift * self.cell * scale * left  # (n, 2)
+            disp = np.stack([base, base + lateral, base - lateral], axis=1)
+            side = (1.0 - self.noise.forward_prob) / 2.0
+            return disp, np.array([self.noise.forward_prob, side, side])
+        sa = self.noise.sigma_along * self.cell * scale  # (n, 1)
+        sl = self.noise.sigma_lateral * self.cell * scale
+        na, nl = np.meshgrid(_GH_NODES, _GH_NODES, indexing="ij")
+        disp = (base[:, None, :] + (sa * na.ravel())[:, :, None] * along[:, None, :]
+                + (sl * nl.ravel())[:, :, None] * left[:, None, :])
+        return disp, np.outer(_GH_WEIGHTS, _GH_WEIGHTS).ravel()
+
     def sample(self, u: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` executed displacements (n, 2) for command ``u``."""
         u = np.asarray(u, dtype=float)

@@ -1,0 +1,51 @@
+"""The route's floor: the risk a fresh fix before every move still leaves, from the belief side."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uwloc.estimation.lookahead import RouteRisk, route_fix_risk
+from uwloc.estimation.noise import MotionModel, MotionNoise
+from uwloc.sim.env import LOCALIZE, MOVE, LocalizeEnv
+from uwloc.stats import wilson_interval
+
+
+@pytest.mark.parametrize("kind", ["paper", "gaussian", "none"])
+def test_outcomes_of_many_commands_match_one_at_a_time(kind):
+    model = MotionModel(MotionNoise(kind=kind, current=(0.1, -0.05)), 2.0, 2.0)
+    commands = np.random.default_rng(0).normal(size=(7, 2)) * 2
+    commands[3] = 0.0  # a zero-length command stays put
+    disp, probs = model.outcomes_many(commands)
+    for u, d in zip(commands, disp, strict=True):
+        one_d, one_p = model.outcomes(u)
+        if not u.any():  # one outcome for a zero move; the batch repeats it M times
+            np.testing.assert_allclose(d, np.repeat(one_d, len(d), axis=0), atol=1e-12)
+            continue
+        np.testing.assert_allclose(d, one_d, atol=1e-12)
+        np.testing.assert_allclose(probs, one_p)
+
+
+def test_suffix_sums_read_at_the_navigator_index():
+    ahead = RouteRisk(np.array([0.1, 0.0, 0.2]))
+    assert [ahead.floor_ahead(i) for i in range(5)] == pytest.approx([0.3, 0.2, 0.2, 0.0, 0.0])
+
+
+def test_floor_at_the_start_predicts_the_failure_of_localizing_before_every_move():
+    env = LocalizeEnv(map="chesapeake", n_particles=20)
+    floors, failures = [], 0
+    n = 80
+    for seed in range(n):
+        env.reset(seed=500 + seed)
+        b = env.belief
+        risk = route_fix_risk(b.field, b.motion, env.navigator.waypoints, b.spacing, env.goal)
+        assert risk.shape == (len(env.navigator.waypoints) - 1,) and (risk >= 0).all()
+        floors.append(RouteRisk(risk).floor_ahead(0))
+        done, last = False, MOVE
+        while not done:
+            last = LOCALIZE if last == MOVE else MOVE
+            _, _, term, trunc, info = env.step(last)
+            done = term or trunc
+        failures += bool(info["failure"])
+    low, high = wilson_interval(failures, n)
+    assert 0.05 < np.mean(floors) and low <= np.mean(floors) <= high
