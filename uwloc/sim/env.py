@@ -16,6 +16,7 @@ import numpy as np
 from uwloc.config import from_dict
 from uwloc.errors import UwlocError
 from uwloc.estimation.features import Goal, failure_probability
+from uwloc.estimation.lookahead import RouteRisk, route_fix_risk
 from uwloc.estimation.noise import FixModel, FixNoise, MotionModel, MotionNoise
 from uwloc.estimation.particle_filter import FilterConfig, ParticleBelief
 from uwloc.sim.assembly import GeometryConfig, MapAssets, load_assets
@@ -141,6 +142,9 @@ class LocalizeEnv(gym.Env):
         self.steps = 0
         self.localizations = 0
         self.max_steps = 1
+        self.risk_spent = 0.0  # the ledger: p_hat summed over the moves made
+        self._route_risk = RouteRisk(np.zeros(0))
+        self._risk_route: np.ndarray | None = None  # the waypoints _route_risk belongs to
         self._done = True
 
     # ------------------------------------------------------------------ gymnasium API
@@ -169,6 +173,7 @@ class LocalizeEnv(gym.Env):
         self.max_steps = self.config.max_steps or 3 * self.navigator.path_steps + 20
         self.steps = 0
         self.localizations = 0
+        self.risk_spent = 0.0
         self._done = False
         self._observe()
         return self._obs.copy(), self._info()
@@ -184,6 +189,7 @@ class LocalizeEnv(gym.Env):
         success = False
         if int(action) == MOVE:
             u, final = self._command
+            self.risk_spent += float(self._obs[0])  # the p_hat this move was chosen on
             move = self.world.move(u)
             self.belief.predict(u, self.goal)
             extra["sweep"] = move.probes.tolist()
@@ -232,6 +238,17 @@ class LocalizeEnv(gym.Env):
         p_hat = failure_probability(self.belief, u, self.goal, final)
         d_hat = self.navigator.steps_to_goal(mean)
         self._obs = np.array([p_hat, d_hat], dtype=np.float32)
+        if self.navigator.waypoints is not self._risk_route:  # replanned: a new route's floor
+            self._risk_route = self.navigator.waypoints
+            b = self.belief
+            self._route_risk = RouteRisk(route_fix_risk(b.field, b.motion, self._risk_route,
+                                                        b.spacing, self.goal))
+
+    @property
+    def floor_ahead(self) -> float:
+        """The least risk still to spend on the planned route (fresh-fix risk of each move
+        ahead, summed; :mod:`uwloc.estimation.lookahead`), from the belief side only."""
+        return self._route_risk.floor_ahead(self.navigator.index)
 
     def _reached_goal(self, move: MoveResult) -> bool:
         free = move.probes[: move.first_hit]
@@ -266,6 +283,8 @@ class LocalizeEnv(gym.Env):
             "final_approach": final,
             "p_hat": float(self._obs[0]),
             "d_hat": float(self._obs[1]),
+            "risk_spent": self.risk_spent,
+            "floor_ahead": self.floor_ahead,
             "start": self.map.cell_center(self.start_cell),
             "goal": self.goal.position.copy(),
             "sim_time": self.world.time,
