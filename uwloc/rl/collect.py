@@ -1,9 +1,10 @@
 """Running a recurrent policy on several envs at once, one batched forward pass per step.
 
 Envs are duck-typed (``reset(seed=...) -> (obs, info)``, ``step(a) -> (obs, reward,
-terminated, truncated, info)`` with ``info["cost"]`` and ``info["success"]``), so ``uwloc.rl``
-never imports the simulator. Each episode is fully determined by its seed and by the policy's
-draws from the one generator passed in, which is what makes a resumed run repeat exactly.
+terminated, truncated, info)`` with ``info["cost"]`` and ``info["success"]``, and
+``info["floor_ahead"]`` for the budget inputs), so ``uwloc.rl`` never imports the simulator.
+Each episode is fully determined by its seed and by the policy's draws from
+the one generator passed in, which is what makes a resumed run repeat exactly.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from uwloc.rl.features import FLOOR_KEY, observation
 from uwloc.rl.policy import RecurrentPolicy, choose
 from uwloc.rl.replay import Episode
 
@@ -33,17 +35,25 @@ class _Slot:
     actions: list[int]
     rewards: list[float]
     costs: list[float]
+    floor0: float  # info["floor_ahead"] at the start (0 where the env does not give it)
+    ledger: float = 0.0  # p_hat summed over the moves made
 
 
 def collect(envs: Sequence[EnvLike], seeds: Sequence[int], policy: RecurrentPolicy,
             greedy: Sequence[bool] | np.ndarray, rng: np.random.Generator | None = None,
-            max_steps: int | None = None) -> list[Episode]:
+            max_steps: int | None = None,
+            budgets: Sequence[float] | np.ndarray | None = None) -> list[Episode]:
     """One episode per seed (in seed order), at most ``len(envs)`` running at a time;
     ``greedy[i]`` says whether episode i takes the policy's most likely action (at its
-    decision threshold) or samples from it."""
+    decision threshold) or samples from it; ``budgets[i]`` is episode i's c_hat (what the
+    budget inputs see, recorded in the episode; None: no budget, recorded as NaN)."""
     greedy = np.asarray(greedy, dtype=bool)
+    c_hats = (np.full(len(seeds), np.nan) if budgets is None
+              else np.asarray(budgets, dtype=float))
     n = min(len(envs), len(seeds))
     state = policy.initial_state(n)
+    features = policy.features
+    blank = np.zeros(features.obs_dim, np.float32)
     slots: list[_Slot | None] = [None] * n
     done: dict[int, Episode] = {}
     queue = iter(range(len(seeds)))
@@ -53,17 +63,19 @@ def collect(envs: Sequence[EnvLike], seeds: Sequence[int], policy: RecurrentPoli
         if k is None:
             slots[i] = None
             return
-        obs, _ = envs[i].reset(seed=int(seeds[k]))
-        slots[i] = _Slot(k, np.asarray(obs, np.float32), [], [], [], [])
+        obs, info = envs[i].reset(seed=int(seeds[k]))
+        slots[i] = _Slot(k, observation(obs, info, features), [], [], [], [],
+                         float(info.get(FLOOR_KEY, 0.0)))
         nonlocal state
         mask = np.zeros(n, dtype=bool)
         mask[i] = True
         state = policy.reset_state(state, mask)
+        state.tracker.set_budget(i, c_hats[k])
 
     for i in range(n):
         start(i)
     while any(s is not None for s in slots):
-        obs = np.stack([s.obs if s is not None else np.zeros(2, np.float32) for s in slots])
+        obs = np.stack([s.obs if s is not None else blank for s in slots])
         flags = np.array([greedy[s.seed_index] if s is not None else True for s in slots])
         feats = state.tracker.features(obs)
         p, state = policy.probabilities(obs, state)
@@ -79,7 +91,9 @@ def collect(envs: Sequence[EnvLike], seeds: Sequence[int], policy: RecurrentPoli
             slot.actions.append(a)
             slot.rewards.append(float(reward))
             slot.costs.append(float(info["cost"]))
-            slot.obs = np.asarray(obs_i, np.float32)
+            if a == 0:
+                slot.ledger += float(slot.obs[0])
+            slot.obs = observation(obs_i, info, features)
             too_long = max_steps is not None and len(slot.actions) >= max_steps
             if terminated or truncated or too_long:
                 ended.append((i, bool(terminated), bool(info["success"])))
@@ -87,7 +101,7 @@ def collect(envs: Sequence[EnvLike], seeds: Sequence[int], policy: RecurrentPoli
             continue
         # the tracker already counts the last action: these are the final observations' inputs
         final = state.tracker.features(np.stack([
-            s.obs if s is not None else np.zeros(2, np.float32) for s in slots]))
+            s.obs if s is not None else blank for s in slots]))
         for i, terminated, success in ended:
             slot = slots[i]
             assert slot is not None
@@ -99,6 +113,9 @@ def collect(envs: Sequence[EnvLike], seeds: Sequence[int], policy: RecurrentPoli
                 terminated=terminated,
                 success=success,
                 greedy=bool(greedy[slot.seed_index]),
+                budget=float(c_hats[slot.seed_index]),
+                floor0=slot.floor0,
+                ledger=slot.ledger,
             )
             start(i)
     return [done[k] for k in range(len(seeds))]

@@ -38,6 +38,11 @@ MOVED = {"final_candidates": "pool",
          "final_margin": "margin"}
 
 
+# the budget-aware inputs, in column order (uwloc.rl.features)
+BUDGET_INPUTS = ("p_hat", "d_hat", "moves_since_fix", "risk_since_fix", "c_hat", "budget_left",
+                 "floor_ahead", "slack")
+
+
 def _check(cond: bool, where: str, value: Any, must: str) -> None:
     if not cond:
         raise UwlocError(f"{where} = {value!r}: must be {must}")
@@ -54,17 +59,35 @@ class FeatureConfig:
     # sin/cos of d_hat at these periods (steps): lets the networks resolve where along the
     # route they are, which is where the best fixes are (docs/rl.md); () = d_hat alone
     d_periods: tuple[float, ...] = (4.0, 8.0, 16.0, 32.0, 64.0)
+    # the budget-aware input set (docs/rl.md): every input bounded on any map, the episode's
+    # c_hat, what is left of it and the route's floor ahead (``info["floor_ahead"]``);
+    # replaces the inputs above (p_scale and since_scale still apply, d_hat is squashed)
+    budget: bool = False
+    d_half: float = 50.0  # budget inputs: d_hat / (d_hat + d_half), in [0, 1) on any route
 
     def __post_init__(self) -> None:
-        for name in ("p_scale", "d_scale", "since_scale"):
+        for name in ("p_scale", "d_scale", "since_scale", "d_half"):
             value = getattr(self, name)
             _check(value > 0, f"features.{name}", value, "positive")
         _check(all(float(x) > 0 for x in self.d_periods), "features.d_periods",
                self.d_periods, "positive periods")
+        if self.budget:
+            _check(not self.d_periods, "features.d_periods", self.d_periods,
+                   "[] with features.budget = true (route-specific; docs/rl.md)")
+            _check(self.history, "features.history", self.history,
+                   "true with features.budget = true (its counters are budget inputs)")
 
     @property
     def dim(self) -> int:
+        if self.budget:
+            return len(BUDGET_INPUTS)
         return (4 if self.history else 2) + 2 * len(self.d_periods)
+
+    @property
+    def obs_dim(self) -> int:
+        """Columns of the observation the inputs read: ``[p_hat, d_hat]``, plus
+        ``floor_ahead`` for the budget inputs."""
+        return 3 if self.budget else 2
 
 
 @dataclass(frozen=True)

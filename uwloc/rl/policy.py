@@ -45,39 +45,47 @@ class RecurrentPolicy:
 
     ``threshold`` is the deterministic policy's decision rule: LOCALIZE when P(localize)
     exceeds it. 0.5 is the most likely action; the final selection may move it to place a
-    policy on its own trade-off curve (``docs/rl.md``).
+    policy on its own trade-off curve (``docs/rl.md``). ``mask_repeat_localize``: a LOCALIZE
+    right after a LOCALIZE has probability 0 (exact fixes: it would change nothing).
     """
 
     def __init__(self, actor: RecurrentNet, features: FeatureConfig, net: NetConfig,
-                 threshold: float = 0.5) -> None:
+                 threshold: float = 0.5, mask_repeat_localize: bool = False) -> None:
         if not 0.0 < threshold < 1.0:
             raise ValueError(f"decision threshold {threshold!r} must be in (0, 1)")
         self.actor = actor
         self.features = features
         self.net = net
         self.threshold = float(threshold)
+        self.mask_repeat_localize = mask_repeat_localize
 
-    def initial_state(self, n: int = 1) -> PolicyState:
+    def initial_state(self, n: int = 1, c_hat: float | None = None) -> PolicyState:
+        """A fresh state for ``n`` episodes; ``c_hat``: their budget (budget inputs)."""
         h = torch.zeros(1, n, self.net.lstm_hidden)
-        return PolicyState((h, h.clone()), torch.zeros(n, N_ACTIONS),
-                           FeatureTracker(self.features, n))
+        tracker = FeatureTracker(self.features, n)
+        if c_hat is not None:
+            tracker.set_budget(slice(None), c_hat)
+        return PolicyState((h, h.clone()), torch.zeros(n, N_ACTIONS), tracker)
 
     def probabilities(self, obs: np.ndarray, state: PolicyState) -> tuple[np.ndarray, PolicyState]:
-        """P(LOCALIZE) per episode for ``obs`` (n, 2), and the state after the forward pass
-        (previous action and counters are updated by :meth:`commit`)."""
+        """P(LOCALIZE) per episode for ``obs`` (n, obs_dim), and the state after the forward
+        pass (previous action and counters are updated by :meth:`commit`)."""
         feats = torch.from_numpy(state.tracker.features(obs))
         with torch.inference_mode():
             logits, hidden = self.actor(feats[:, None, :], state.prev_actions[:, None, :],
                                         state.hidden)
             p = torch.softmax(logits[0, :, 0], dim=-1)[:, 1].numpy()
+        if self.mask_repeat_localize:
+            p = np.where(state.prev_actions[:, 1].numpy() > 0, 0.0, p)
         return p, PolicyState(hidden, state.prev_actions, state.tracker)
 
     def predict(self, obs: np.ndarray, state: PolicyState | None = None,
                 episode_start: np.ndarray | bool | None = None,
                 deterministic: np.ndarray | bool = True,
                 rng: np.random.Generator | None = None) -> tuple[np.ndarray, PolicyState]:
-        """Actions (n,) for observations (n, 2); ``deterministic`` may differ per episode."""
-        obs = np.asarray(obs, dtype=np.float32).reshape(-1, 2)
+        """Actions (n,) for observations (n, obs_dim); ``deterministic`` may differ per
+        episode."""
+        obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.features.obs_dim)
         n = len(obs)
         if state is None:
             state = self.initial_state(n)

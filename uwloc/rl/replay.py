@@ -28,6 +28,9 @@ class Episode:
     terminated: bool  # absorbing end (success or failure), not a timeout
     success: bool
     greedy: bool
+    budget: float = float("nan")  # the episode's c_hat (NaN: a fixed budget, not recorded)
+    floor0: float = 0.0  # the route's floor at the start (info["floor_ahead"])
+    ledger: float = 0.0  # p_hat summed over its moves: E[ledger] = P(failure)
 
     @property
     def length(self) -> int:
@@ -53,6 +56,7 @@ class Batch:
     costs: torch.Tensor  # (B, T)
     terminal: torch.Tensor  # (B, T) 1.0 where the step enters an absorbing state
     mask: torch.Tensor  # (B, T) 1.0 on real steps, 0.0 on padding
+    budgets: torch.Tensor | None = None  # (B,) each episode's c_hat (NaN: not recorded)
 
 
 class EpisodeReplay:
@@ -66,6 +70,7 @@ class EpisodeReplay:
         self.costs = np.zeros((capacity, max_len), dtype=np.float32)
         self.lengths = np.zeros(capacity, dtype=np.int32)
         self.terminated = np.zeros(capacity, dtype=bool)
+        self.budgets = np.full(capacity, np.nan, dtype=np.float32)
         self.pos = 0
         self.size = 0
 
@@ -88,6 +93,7 @@ class EpisodeReplay:
             row[:n] = getattr(ep, name)
         self.lengths[i] = n
         self.terminated[i] = ep.terminated
+        self.budgets[i] = ep.budget
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
@@ -115,6 +121,7 @@ class EpisodeReplay:
             costs=torch.from_numpy(self.costs[idx, :t_max]),
             terminal=torch.from_numpy(terminal),
             mask=torch.from_numpy(mask),
+            budgets=torch.from_numpy(self.budgets[idx]),
         )
 
     def state_dict(self) -> dict[str, object]:
@@ -128,6 +135,7 @@ class EpisodeReplay:
             "costs": torch.from_numpy(self.costs[:n].copy()),
             "lengths": torch.from_numpy(self.lengths[:n].copy()),
             "terminated": torch.from_numpy(self.terminated[:n].copy()),
+            "budgets": torch.from_numpy(self.budgets[:n].copy()),
         }
 
     def load_state_dict(self, state: dict[str, object]) -> None:
@@ -139,4 +147,6 @@ class EpisodeReplay:
         n = int(state["size"])  # type: ignore[arg-type]
         for name in ("features", "actions", "rewards", "costs", "lengths", "terminated"):
             getattr(self, name)[:n] = state[name].numpy()  # type: ignore[attr-defined]
+        if "budgets" in state:  # replays saved before budgets per episode: NaN
+            self.budgets[:n] = state["budgets"].numpy()  # type: ignore[attr-defined]
         self.size, self.pos = n, int(state["pos"])  # type: ignore[arg-type]

@@ -4,7 +4,11 @@ The vehicle makes ``length`` moves to the goal; each move drifts its lateral off
 +1 cell (probabilities ``drift``, ``1 - 2 drift``, ``drift``) and it fails when the offset
 leaves ``[-width, width]``. LOCALIZE resets the offset to 0 for -1. The agent sees what the
 real env gives it: ``p_hat`` (the exact filter's probability that the next move fails) and
-``d_hat`` (moves to go). Fast learning tests and quick experiments use it (``docs/rl.md``).
+``d_hat`` (moves to go), and in ``info`` the ledger ``risk_spent`` and the route's floor
+``floor_ahead`` (the risk of the remaining moves were each made after a fresh fix) as the real
+env does. ``drifts`` alternates between corridors of different risk per step by seed (episode
+``seed`` plays ``drifts[seed % len(drifts)]``), a family in miniature. Fast learning tests and
+quick experiments use it (``docs/rl.md``).
 """
 
 from __future__ import annotations
@@ -21,18 +25,24 @@ class Corridor:
     """Duck-typed like ``LocalizeEnv``: ``reset(seed=...)``, ``step(a)``, ``info["cost"]``."""
 
     def __init__(self, length: int = 12, width: int = 1, drift: float = 0.2,
-                 reward_fail: float = 0.0, max_steps: int | None = None) -> None:
+                 reward_fail: float = 0.0, max_steps: int | None = None,
+                 drifts: tuple[float, ...] | None = None) -> None:
         self.length, self.width, self.drift = length, width, drift
+        self.drifts = drifts
         self.reward_fail = reward_fail
         self.max_steps = max_steps or 3 * length
         self._rng = np.random.default_rng()
         self._belief = np.zeros(2 * width + 1)
         self._offset = self._togo = self._steps = self._locs = 0
+        self._spent = 0.0
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         self._rng = np.random.default_rng(seed)
+        if self.drifts:
+            self.drift = self.drifts[(seed or 0) % len(self.drifts)]
         self._offset, self._togo, self._steps, self._locs = 0, self.length, 0, 0
+        self._spent = 0.0
         self._fix()
         return self._obs(), self._info()
 
@@ -45,6 +55,7 @@ class Corridor:
             self._offset = 0
             self._fix()
         else:
+            self._spent += float(self._obs()[0])
             u = self._rng.random()
             self._offset += -1 if u < self.drift else (1 if u < 2 * self.drift else 0)
             self._togo -= 1
@@ -76,9 +87,16 @@ class Corridor:
         p_fail = 0.0 if self._togo == 0 else 1.0 - float(self._spread().sum())
         return np.array([p_fail, self._togo], dtype=np.float32)
 
+    @property
+    def floor_ahead(self) -> float:
+        """The remaining moves' failure probability, each made right after a fix."""
+        fresh = 0.0 if self.width >= 1 else 2 * self.drift  # one move from offset 0
+        return fresh * self._togo
+
     def _info(self, failed: bool = False, success: bool = False) -> dict[str, Any]:
         return {"cost": 1.0 if failed else 0.0, "success": success,
-                "timeout": False, "localizations": self._locs}
+                "timeout": False, "localizations": self._locs,
+                "risk_spent": self._spent, "floor_ahead": self.floor_ahead}
 
 
 def toy_config(algo: str = "riskrl", **overrides: Any) -> RunConfig:
