@@ -101,4 +101,6 @@ def load_policy(path: str | Path) -> tuple[RecurrentPolicy, RunConfig, dict[str,
     threshold = float(meta.get("threshold", 0.5))  # the decision rule it was selected with
     if not 0.0 < threshold < 1.0:
         raise UwlocError(f"{path}: decision threshold {threshold!r} is not in (0, 1)")
-    return RecurrentPolicy(actor, config.features, config.net, threshold), config, meta
+    policy = RecurrentPolicy(actor, config.features, config.net, threshold,
+                             config.sac.mask_repeat_localize)
+    return policy, config, meta

@@ -21,6 +21,7 @@ RESUMABLE = ("train.steps", "train.minutes", "selection.final_episodes",
              "selection.margin", "selection.max_timeout_rate")
 ConstraintMode = Literal["cost_critic", "shaped", "none"]
 DualSource = Literal["greedy", "all"]
+DualSignal = Literal["failure", "ledger"]
 # options measured, rejected and removed (docs/rl.md): a saved config that holds one at the
 # value that was kept loads without it; any other value is refused, naming the last commit
 # that had the option. ANY: an option that never changed the trajectory or the final choice
@@ -41,6 +42,32 @@ MOVED = {"final_candidates": "pool",
 # the budget-aware inputs, in column order (uwloc.rl.features)
 BUDGET_INPUTS = ("p_hat", "d_hat", "moves_since_fix", "risk_since_fix", "c_hat", "budget_left",
                  "floor_ahead", "slack")
+
+
+# maps nothing may train or select on (DESIGN.md "Worlds to learn from"): the harbours and
+# the generator's test seeds
+TEST_MAPS = ("chesapeake", "st_thomas")
+TEST_SEEDS = (2000, 2999)
+
+
+def check_not_test_maps(maps: tuple[str, ...] | list[str], where: str) -> None:
+    """Refuse the test maps by name (``uwloc.rl`` never imports the simulator): the harbours
+    and any ``gen:A`` or ``gen:A-B`` touching the test seeds."""
+    for name in maps:
+        text = str(name).strip().lower()
+        stem = text.rsplit("/", 1)[-1].removesuffix(".txt")
+        bad = stem in TEST_MAPS
+        if text.startswith("gen:"):
+            lo, _, hi = text[4:].partition("-")
+            try:
+                a, b = int(lo), int(hi or lo)
+            except ValueError:
+                continue  # not a seed range: the env factory judges it
+            bad = a <= TEST_SEEDS[1] and b >= TEST_SEEDS[0]
+        if bad:
+            raise UwlocError(f"{where}: {name!r} is a test map (chesapeake, st_thomas and "
+                             f"gen:{TEST_SEEDS[0]}-{TEST_SEEDS[1]} are never trained or "
+                             f"selected on; training seeds gen:0-999, validation gen:1000-1999)")
 
 
 def _check(cond: bool, where: str, value: Any, must: str) -> None:
@@ -126,6 +153,9 @@ class SACConfig:
     # n-step targets of the undiscounted failure critic (docs/rl.md); the reward critic's
     # targets are one-step
     cost_n_step: int = 8
+    # exact fixes: a second LOCALIZE in a row gives the same observation again, so it is
+    # masked in acting and in the losses (set by ``uwloc train`` from the env's fix noise)
+    mask_repeat_localize: bool = False
 
     def __post_init__(self) -> None:
         _check(self.lr > 0, "sac.lr", self.lr, "positive")
@@ -154,6 +184,15 @@ class ConstraintConfig:
     actor minimises ``-Q_r + lambda Q_c``, lambda follows the measured episode failure rate.
     ``shaped``: the paper's shaped reward ``r + lambda (I(alive) - c (1 - gamma))`` with the
     survival threshold ``c`` derived from ``c_hat``. ``none``: BaseRL.
+
+    ``c_range`` (cost_critic only): one policy for any budget. Each training episode draws its
+    c_hat uniformly from the range, and lambda is one multiplier per budget bin (``bins``
+    centres spread over the range, lambda(c) interpolated linearly between them). With
+    ``floor_margin`` an episode's target is ``max(c - margin, floor0 + floor_margin)``, floor0
+    being the route's floor at its start: a budget no planner can keep there does not drive
+    lambda to its maximum. ``dual_signal``: what the dual ascent averages per episode, the
+    failure indicator or the ledger (``p_hat`` summed over its moves; the same expectation,
+    far less variance; docs/rl.md).
     """
 
     mode: ConstraintMode = "cost_critic"
@@ -164,11 +203,31 @@ class ConstraintConfig:
     lambda_max: float = 200.0
     window: int = 100  # episodes in the smoothed constraint estimate
     source: DualSource = "greedy"  # which training episodes drive lambda
+    c_range: tuple[float, float] | None = None  # None: every episode at c_hat
+    bins: int = 5  # multipliers over c_range
+    floor_margin: float | None = None  # None: the target ignores the route's floor
+    dual_signal: DualSignal = "failure"
 
     def __post_init__(self) -> None:
         _check(0 < self.c_hat < 1, "constraint.c_hat", self.c_hat, "in (0, 1)")
         _check(0 <= self.margin < self.c_hat, "constraint.margin", self.margin,
                "in [0, c_hat)")
+        if self.c_range is not None:
+            object.__setattr__(self, "c_range", tuple(float(c) for c in self.c_range))
+            lo, hi = self.c_range if len(self.c_range) == 2 else (0.0, 0.0)
+            _check(len(self.c_range) == 2 and 0 < lo < hi < 1, "constraint.c_range",
+                   self.c_range, "[low, high] with 0 < low < high < 1")
+            _check(self.margin < lo, "constraint.margin", self.margin, "below c_range's low")
+            _check(self.mode == "cost_critic", "constraint.mode", self.mode,
+                   "cost_critic with constraint.c_range (one multiplier per budget bin)")
+        _check(isinstance(self.bins, int) and self.bins >= 1, "constraint.bins", self.bins,
+               "an integer >= 1")
+        _check(self.floor_margin is None or self.floor_margin >= 0, "constraint.floor_margin",
+               self.floor_margin, ">= 0 or null")
+        _check(self.dual_signal in ("failure", "ledger"), "constraint.dual_signal",
+               self.dual_signal, "failure or ledger")
+        _check(self.dual_signal == "failure" or self.mode == "cost_critic",
+               "constraint.dual_signal", self.dual_signal, "failure in shaped mode")
         _check(self.lambda_init >= 0, "constraint.lambda_init", self.lambda_init, ">= 0")
         _check(self.lambda_lr >= 0, "constraint.lambda_lr", self.lambda_lr, ">= 0")
         _check(self.lambda_max >= self.lambda_init, "constraint.lambda_max", self.lambda_max,
@@ -179,6 +238,24 @@ class ConstraintConfig:
     def target(self) -> float:
         """The failure rate the dual drives towards."""
         return self.c_hat - self.margin
+
+    def episode_target(self, c: float, floor0: float = 0.0) -> float:
+        """The failure rate the dual drives an episode of budget ``c`` towards, on a route
+        whose floor at the start is ``floor0``."""
+        target = c - self.margin
+        if self.floor_margin is not None:
+            target = max(target, floor0 + self.floor_margin)
+        return target
+
+    @property
+    def bin_centres(self) -> tuple[float, ...]:
+        """The budgets the multipliers sit at: ``bins`` points over ``c_range``, or c_hat."""
+        if self.c_range is None:
+            return (self.c_hat,)
+        lo, hi = self.c_range
+        if self.bins == 1:
+            return ((lo + hi) / 2,)
+        return tuple(lo + (hi - lo) * k / (self.bins - 1) for k in range(self.bins))
 
     @property
     def enabled(self) -> bool:
@@ -206,8 +283,11 @@ class TrainConfig:
     checkpoint_first_s: float = 60.0
     checkpoint_every_s: float = 180.0
     torch_threads: int = 1
+    # maps of the n_envs training slots, assigned cyclically; () = the env's map
+    maps: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        check_not_test_maps(self.maps, "train.maps")
         _check(self.steps is None or self.steps > 0, "train.steps", self.steps, "positive")
         _check(self.minutes is None or self.minutes > 0, "train.minutes", self.minutes,
                "positive")
@@ -249,8 +329,18 @@ class SelectionConfig:
     # a policy that does not arrive is not a solution: above this timeout rate a candidate is
     # never within budget, whatever its failure rate
     max_timeout_rate: float = 0.05
+    # a policy for any budget is scored at each of these (episodes split evenly across
+    # them); () = at constraint.c_hat alone
+    budgets: tuple[float, ...] = ()
+    floor_slack: float = 0.03  # within budget at c below a route's floor f: failure <= f + this
+    maps: tuple[str, ...] = ()  # the screening and final selection's envs; () = the env's map
 
     def __post_init__(self) -> None:
+        _check(all(0 < c < 1 for c in self.budgets) and len(set(self.budgets))
+               == len(self.budgets), "selection.budgets", self.budgets,
+               "distinct values in (0, 1)")
+        _check(self.floor_slack >= 0, "selection.floor_slack", self.floor_slack, ">= 0")
+        check_not_test_maps(self.maps, "selection.maps")
         for name in ("pool", "final_episodes"):
             value = getattr(self, name)
             _check(isinstance(value, int) and value >= 1, f"selection.{name}", value,
@@ -294,6 +384,8 @@ class RunConfig:
             raise UwlocError("algo = 'baserl' takes constraint.mode = 'none' (it has no lambda)")
         if self.algo == "riskrl" and not self.constraint.enabled:
             raise UwlocError("algo = 'riskrl' needs constraint.mode cost_critic or shaped")
+        if self.features.budget and not self.constraint.enabled:
+            raise UwlocError("features.budget = true needs a failure budget (algo riskrl)")
 
 
 def riskrl_config(**env: Any) -> RunConfig:

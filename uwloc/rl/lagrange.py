@@ -1,14 +1,21 @@
-"""The Lagrange multiplier lambda >= 0 of P(failure) <= c_hat, by dual ascent on episodes.
+"""The Lagrange multipliers lambda >= 0 of P(failure) <= c_hat, by dual ascent on episodes.
 
 Plain gradient steps on a smoothed estimate (the mean over a window of recent episodes), one
 small step per finished episode: no Adam, whose normalised steps would move lambda by a fixed
 amount whatever the size of the violation. The estimate the step follows depends on the mode:
 
-- ``cost_critic``: the measured episode failure rate, against ``c_hat - margin``.
+- ``cost_critic``: per episode a signal (the failure indicator, or the ledger: ``p_hat``
+  summed over its moves, the same expectation with far less variance) against its target
+  ``c - margin`` (or the route's floor plus ``floor_margin`` where that is higher).
 - ``shaped`` (the paper): the discounted survival ``U = sum_t gamma^t I(alive_t)`` against the
   threshold ``c = (1 - c_hat gamma^T) / (1 - gamma)``, which is what ``U >= c`` means when every
   failure happens at step T (T: the window's mean failure step). The gap ``(c - U)`` is rescaled
   by ``(1 - gamma) / gamma^T`` into failure-probability units, so one step size serves both.
+
+One policy for a range of budgets (``constraint.c_range``) gets one multiplier per budget bin:
+lambda(c) interpolates linearly between the bins' centres, and each bin's step follows the
+window's episodes weighted by the same interpolation weights (an episode at c counts for the
+two bins around c, in proportion to how near it is to each).
 """
 
 from __future__ import annotations
@@ -21,22 +28,46 @@ from uwloc.rl.config import ConstraintConfig
 
 
 class DualVariable:
-    """lambda and the window of recent episodes it is estimated from."""
+    """The multipliers (one per budget bin) and the window of recent episodes."""
 
     def __init__(self, config: ConstraintConfig, gamma: float) -> None:
         self.config = config
         self.gamma = gamma
-        self.lam = config.lambda_init if config.enabled else 0.0
-        # per episode: the step at which it failed, or -1
+        self.centres = np.asarray(config.bin_centres, dtype=float)  # (K,)
+        self.lams = np.full(len(self.centres), config.lambda_init if config.enabled else 0.0)
+        # per episode: the step at which it failed, or -1 (the shaped mode's horizon)
         self.episodes: deque[float] = deque(maxlen=config.window)
+        # per episode: (its c_hat, its signal, its target)
+        self.records: deque[tuple[float, float, float]] = deque(maxlen=config.window)
 
-    def observe(self, failed: bool, length: int) -> None:
-        """One finished episode (``length`` steps; a failure happens on the last one)."""
-        if not self.config.enabled:
+    @property
+    def lam(self) -> float:
+        """lambda at the config's c_hat (the one multiplier without a c_range)."""
+        return float(self.at(np.array([self.config.c_hat]))[0])
+
+    def at(self, c: np.ndarray) -> np.ndarray:
+        """lambda(c) for budgets ``c`` (n,): linear between the bins, flat beyond them."""
+        return np.interp(np.asarray(c, dtype=float), self.centres, self.lams)
+
+    def weights(self, c: np.ndarray) -> np.ndarray:
+        """(n, K) interpolation weights of budgets ``c`` (n,) on the bins; rows sum to 1."""
+        c = np.asarray(c, dtype=float)
+        return np.stack([np.interp(c, self.centres, np.eye(len(self.centres))[k])
+                         for k in range(len(self.centres))], axis=1)
+
+    def observe(self, failed: bool, length: int, c: float | None = None, floor0: float = 0.0,
+                ledger: float | None = None) -> None:
+        """One finished episode (``length`` steps; a failure happens on the last one) of
+        budget ``c`` (None or NaN: c_hat), route floor ``floor0`` and ledger ``ledger``."""
+        cfg = self.config
+        if not cfg.enabled:
             return
+        c = cfg.c_hat if c is None or np.isnan(c) else float(c)
+        signal = float(failed) if cfg.dual_signal == "failure" else float(ledger or 0.0)
         self.episodes.append(float(length - 1) if failed else -1.0)
-        self.lam = float(np.clip(self.lam + self.config.lambda_lr * self.violation(), 0.0,
-                                 self.config.lambda_max))
+        self.records.append((c, signal, cfg.episode_target(c, floor0)))
+        self.lams = np.clip(self.lams + cfg.lambda_lr * self.violations(), 0.0,
+                            cfg.lambda_max)
 
     def _fail_steps(self) -> np.ndarray:
         steps = np.asarray(self.episodes, dtype=float)
@@ -58,19 +89,36 @@ class DualVariable:
         g = self.gamma
         return (1.0 - self.config.target * g**self.horizon) / (1.0 - g)
 
-    def violation(self) -> float:
-        """The smoothed constraint estimate minus its target (positive: violated)."""
-        if not self.episodes:
-            return 0.0
+    def violations(self) -> np.ndarray:
+        """Per bin (K,): the smoothed constraint estimate minus its target (positive:
+        violated); 0 for a bin no episode in the window touches."""
+        if not self.records:
+            return np.zeros(len(self.centres))
         if self.config.mode == "shaped":
             # E[1_fail gamma^(tau - T)] - target  ==  (c - U)(1 - gamma) / gamma^T
             weighted = self.gamma ** (self._fail_steps() - self.horizon)
-            return float(weighted.sum()) / len(self.episodes) - self.config.target
-        return self.failure_rate - self.config.target
+            return np.array([float(weighted.sum()) / len(self.episodes) - self.config.target])
+        c, signal, target = np.asarray(self.records, dtype=float).T  # (n,) each
+        w = self.weights(c)  # (n, K)
+        mass = w.sum(0)  # (K,)
+        gap = (w * (signal - target)[:, None]).sum(0)  # (K,)
+        return np.where(mass > 0, gap / np.maximum(mass, 1e-12), 0.0)
+
+    def violation(self) -> float:
+        """The violation at the config's c_hat."""
+        return float(np.interp(self.config.c_hat, self.centres, self.violations()))
 
     def state_dict(self) -> dict[str, object]:
-        return {"lam": self.lam, "episodes": list(self.episodes)}
+        return {"lam": self.lams.tolist(), "episodes": list(self.episodes),
+                "records": [list(r) for r in self.records]}
 
     def load_state_dict(self, state: dict[str, object]) -> None:
-        self.lam = float(state["lam"])  # type: ignore[arg-type]
+        lams = np.atleast_1d(np.asarray(state["lam"], dtype=float))
+        self.lams = np.broadcast_to(lams, self.centres.shape).copy()
         self.episodes = deque(state["episodes"], maxlen=self.config.window)  # type: ignore[call-overload]
+        # checkpoints from before the per-episode records: the fail steps say it all
+        records = state.get("records")
+        if records is None:
+            target = self.config.target
+            records = [(self.config.c_hat, float(s >= 0), target) for s in self.episodes]
+        self.records = deque((tuple(r) for r in records), maxlen=self.config.window)  # type: ignore[misc, union-attr]

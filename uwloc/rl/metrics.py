@@ -15,7 +15,7 @@ from typing import Protocol, runtime_checkable
 
 EPISODE_FIELDS = ("episode", "return", "success", "failure", "timeout", "localizations", "steps",
                   "env_steps", "wall_time", "lambda", "success_rate", "failure_rate",
-                  "localizations_mean", "greedy")
+                  "localizations_mean", "greedy", "c_hat", "ledger")
 UPDATE_FIELDS = ("update", "env_steps", "wall_time", "critic_loss", "actor_loss", "alpha_loss",
                  "cost_loss", "alpha", "entropy", "lambda", "q", "q_target", "q_cost",
                  "q_cost_start", "p_localize", "update_ms")

@@ -35,10 +35,30 @@ class NonFiniteError(RuntimeError):
 
 @dataclass(frozen=True)
 class Multiplier:
-    """What the update needs to know about the constraint at this moment."""
+    """What the update needs to know about the constraint at this moment: lambda, one for
+    the batch or one per episode (B,) (a policy trained for a range of budgets)."""
 
-    lam: float = 0.0
+    lam: float | torch.Tensor = 0.0
     threshold: float = 0.0  # survival threshold c of the shaped reward
+
+    def per_episode(self, b: int) -> torch.Tensor:
+        """lambda as a (B, 1) tensor."""
+        lam = torch.as_tensor(self.lam, dtype=torch.float32).reshape(-1, 1)
+        return lam.expand(b, 1)
+
+
+def policy_terms(logits: torch.Tensor, prev: torch.Tensor, mask_repeat: bool
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``pi``, ``log pi`` and the allowed actions (all ``(..., 2)``) from actor logits and the
+    previous actions (one-hot). With ``mask_repeat`` a LOCALIZE right after a LOCALIZE is not
+    allowed: probability 0 and log-probability 0 (so ``pi log pi`` and ``pi Q`` ignore it)."""
+    allowed = torch.ones_like(logits, dtype=torch.bool)
+    if mask_repeat:
+        allowed = torch.stack([allowed[..., 0], prev[..., 1] == 0], dim=-1)
+        logits = logits.masked_fill(~allowed, -1e9)
+    logp = F.log_softmax(logits, dim=-1)
+    pi = logp.exp()
+    return pi, torch.where(allowed, logp, torch.zeros_like(logp)), allowed
 
 
 def masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -128,7 +148,8 @@ class DiscreteSAC:
     def policy(self, features: FeatureConfig) -> RecurrentPolicy:
         """The actor as a policy: it samples while training and acts greedily when evaluated,
         selected and shipped."""
-        return RecurrentPolicy(self.actor, features, self.net)
+        return RecurrentPolicy(self.actor, features, self.net,
+                               mask_repeat_localize=self.sac.mask_repeat_localize)
 
     # ------------------------------------------------------------------ the update
     def update(self, batch: Batch, mult: Multiplier) -> dict[str, float]:
@@ -146,9 +167,10 @@ class DiscreteSAC:
         feats, prev = batch.features, batch.prev_actions  # (B, T + 1, F), (B, T + 1, 2)
         alpha = self.log_alpha.exp().detach()
         logits = self.actor(feats, prev)[0][0]  # (B, T + 1, 2)
-        logp = F.log_softmax(logits, dim=-1)  # (B, T + 1, 2)
-        pi = logp.exp()
-        metrics: dict[str, float] = {"lambda_": mult.lam}
+        # pi, log pi (B, T + 1, 2) over the allowed actions only (sac.mask_repeat_localize)
+        pi, logp, allowed = policy_terms(logits, prev, sac.mask_repeat_localize)
+        lam = mult.per_episode(feats.shape[0])  # (B, 1)
+        metrics: dict[str, float] = {"lambda_": lam.mean().item()}
         losses: dict[str, torch.Tensor] = {}
 
         # 1. reward critic: twin Q, one-step soft targets from the Polyak target (clipped double Q)
@@ -169,7 +191,7 @@ class DiscreteSAC:
         # 2. failure critic: undiscounted P(fail from here), n-step targets (cost_critic mode)
         if self.cost is not None and self.cost_target is not None:
             with torch.no_grad():
-                greedy = logits.argmax(-1)  # (B, T + 1): the actions of the shipped policy
+                greedy = pi.argmax(-1)  # (B, T + 1): the actions of the shipped policy
                 deviates = (batch.actions != greedy[:, :-1]) & (mask > 0)  # (B, T)
                 qc_next = self.cost_target(feats, prev)[0][0]  # (B, T + 1, 2)
                 yc = mixed_targets(batch.costs, qc_next, pi, greedy, steps_to_deviation(deviates),
@@ -179,7 +201,8 @@ class DiscreteSAC:
             cost_loss = masked_mean((qc_taken - yc) ** 2, mask)
             assert self.cost_opt is not None
             losses["cost"] = self._backward("cost", cost_loss, self.cost_opt, self.cost)
-            q_actor = q_actor - mult.lam * qc.detach()  # the Lagrangian: -Q_r + lambda Q_c
+            # the Lagrangian -Q_r + lambda Q_c, each episode at its own budget's lambda
+            q_actor = q_actor - lam[..., None] * qc.detach()  # (B, T, 2)
             metrics.update(q_cost=masked_mean(qc_taken.detach(), mask).item(),
                            q_cost_start=qc_taken.detach()[:, 0].mean().item())
 
@@ -188,8 +211,10 @@ class DiscreteSAC:
         actor_loss = masked_mean((pi_t * (alpha * logp_t - q_actor)).sum(-1), mask)
         losses["actor"] = self._backward("actor", actor_loss, self.actor_opt, self.actor)
 
-        # 4. temperature: log alpha moves the mean policy entropy towards its target
-        entropy = masked_mean(-(pi_t * logp_t).sum(-1), mask).detach()  # scalar
+        # 4. temperature: log alpha moves the mean policy entropy towards its target, on the
+        # steps with a choice (a masked step has entropy 0 by construction)
+        free = mask * allowed[:, :-1].all(-1).float()  # (B, T)
+        entropy = masked_mean(-(pi_t * logp_t).sum(-1), free).detach()  # scalar
         alpha_loss = self.log_alpha * (entropy - sac.target_entropy)
         losses["alpha"] = self._backward("alpha", alpha_loss, self.alpha_opt, None)
         metrics.update(entropy=entropy.item(),

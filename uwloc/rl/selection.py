@@ -12,6 +12,12 @@ made on those pooled episodes by the same rule with the final margin. Picking th
 noisy estimates favours points that were lucky; scoring each stage on episodes that played no
 part in the stage before is what shrinks that bias (``docs/rl.md``). BaseRL has no budget: the
 rule ranks it by mean return (``failure_reward`` on failure, -1 per fix), timeouts still count.
+
+A policy for any budget (``selection.budgets``) is scored with its episodes split across the
+budgets: it is within budget when at every budget c its failure rate is at most
+``max(c, floor + floor_slack)`` less the margin (``floor``: the mean floor of those episodes'
+routes; where no planner can keep c, getting near the floor is all it can do), and it
+minimises the localizations averaged over the budgets.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ from __future__ import annotations
 import csv
 import io
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +34,7 @@ import torch
 from uwloc.atomic import atomic_write_text
 from uwloc.config import to_dict
 from uwloc.rl.config import ConstraintConfig, SelectionConfig
-from uwloc.rl.evaluate import EvalResult
+from uwloc.rl.evaluate import BudgetScore, EvalResult
 from uwloc.stats import wilson_interval
 
 
@@ -46,6 +52,11 @@ class Candidate:
     timeouts: int = 0
     lam: float | None = None  # the Lagrange multiplier when the actor was screened
     threshold: float = 0.5  # LOCALIZE when P(localize) exceeds it (0.5: the likeliest action)
+    budgets: list[BudgetScore] = field(default_factory=list)  # per budget (selection.budgets)
+
+    def __post_init__(self) -> None:
+        self.budgets = [b if isinstance(b, BudgetScore) else BudgetScore(**b)
+                        for b in self.budgets]
 
     @classmethod
     def scored(cls, result: EvalResult, actor: dict[str, torch.Tensor], **where: Any
@@ -53,7 +64,7 @@ class Candidate:
         """An actor as ``result`` scored it; ``where``: eval, env_steps, wall_time, lam."""
         return cls(episodes=result.episodes, failures=result.failures,
                    timeouts=result.timeouts, localizations=result.localizations, actor=actor,
-                   **where)
+                   budgets=list(result.by_budget), **where)
 
     @property
     def failure_rate(self) -> float:
@@ -66,20 +77,27 @@ class Candidate:
     def pooled(self, more: EvalResult) -> Candidate:
         n = self.episodes + more.episodes
         locs = (self.localizations * self.episodes + more.localizations * more.episodes) / n
+        by_c = {b.c: b for b in self.budgets}
+        for b in more.by_budget:
+            by_c[b.c] = by_c[b.c].pooled(b) if b.c in by_c else b
         return replace(self, episodes=n, failures=self.failures + more.failures,
-                       timeouts=self.timeouts + more.timeouts, localizations=locs)
+                       timeouts=self.timeouts + more.timeouts, localizations=locs,
+                       budgets=[by_c[c] for c in sorted(by_c)])
 
     def at_threshold(self, threshold: float, result: EvalResult) -> Candidate:
         """The same actor with another decision threshold, scored only by ``result``."""
         unscored = replace(self, threshold=threshold, episodes=0, failures=0, timeouts=0,
-                           localizations=0.0)
+                           localizations=0.0, budgets=[])
         return unscored.pooled(result)
 
     def summary(self) -> dict[str, Any]:
         low, high = wilson_interval(self.failures, self.episodes)
-        row = {k: v for k, v in asdict(self).items() if k != "actor"}
+        row = {k: v for k, v in asdict(self).items() if k not in ("actor", "budgets")}
+        per_budget = {f"failure_c{b.c:g}": b.failures / b.episodes for b in self.budgets
+                      if b.episodes}
+        per_budget.update({f"floor_c{b.c:g}": b.floor for b in self.budgets})
         return {**row, "failure_rate": self.failure_rate, "failure_low": low,
-                "failure_high": high, "timeout_rate": self.timeout_rate}
+                "failure_high": high, "timeout_rate": self.timeout_rate, **per_budget}
 
     @classmethod
     def from_summary(cls, summary: dict[str, Any]) -> Candidate:
@@ -96,10 +114,20 @@ class Rule:
     limit: float | None
     max_timeout_rate: float
     failure_reward: float = 0.0  # without a budget: the reward on failure (BaseRL: -256)
+    margin: float = 0.0  # below each budget, for candidates scored at several
+    floor_slack: float = 0.03  # a budget below a route's floor: within the floor plus this
 
     def feasible(self, c: Candidate) -> bool:
         return c.episodes > 0 and c.timeout_rate <= self.max_timeout_rate and (
-            self.limit is None or c.failure_rate <= self.limit)
+            self.limit is None or self.excess(c) <= 0)
+
+    def excess(self, c: Candidate) -> float:
+        """How far the failure rate lies above what is allowed (the worst budget's)."""
+        assert self.limit is not None
+        if not c.budgets:
+            return c.failure_rate - self.limit
+        return max((b.failures / b.episodes if b.episodes else 1.0)
+                   - (max(b.c, b.floor + self.floor_slack) - self.margin) for b in c.budgets)
 
     def cost(self, c: Candidate) -> float:
         """What a feasible candidate minimises: localizations (minus the mean return)."""
@@ -112,7 +140,7 @@ class Rule:
             return 0, self.cost(c), c.failure_rate
         if self.limit is None:
             return 1, self.cost(c), c.timeout_rate
-        return 1, c.failure_rate + c.timeout_rate, self.cost(c)  # the least failing or stalling
+        return 1, self.excess(c) + c.timeout_rate, self.cost(c)  # the least failing or stalling
 
     def ranked(self, candidates: Sequence[Candidate]) -> list[Candidate]:
         return sorted(candidates, key=self.key)
@@ -122,7 +150,8 @@ def rule(constraint: ConstraintConfig, selection: SelectionConfig, margin: float
          failure_reward: float) -> Rule:
     """The run's rule at ``margin`` below its budget."""
     limit = constraint.c_hat - margin if constraint.enabled else None
-    return Rule(limit, selection.max_timeout_rate, 0.0 if constraint.enabled else failure_reward)
+    return Rule(limit, selection.max_timeout_rate, 0.0 if constraint.enabled else failure_reward,
+                margin, selection.floor_slack)
 
 
 Scorer = Callable[[dict[str, torch.Tensor], float, Sequence[int]], EvalResult]

@@ -22,7 +22,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,13 +35,13 @@ from uwloc.config import to_dict
 from uwloc.errors import UwlocError
 from uwloc.rl import checkpoint
 from uwloc.rl.collect import EnvLike, collect
-from uwloc.rl.config import RESUMABLE, RunConfig
-from uwloc.rl.evaluate import EvalResult, evaluate
+from uwloc.rl.config import RESUMABLE, RunConfig, check_not_test_maps
+from uwloc.rl.evaluate import EvalResult, budgets_for, evaluate
 from uwloc.rl.lagrange import DualVariable
 from uwloc.rl.metrics import CsvSink, MetricsSink
 from uwloc.rl.networks import RecurrentNet
 from uwloc.rl.policy import RecurrentPolicy
-from uwloc.rl.replay import Episode, EpisodeReplay
+from uwloc.rl.replay import Batch, Episode, EpisodeReplay
 from uwloc.rl.sac import DiscreteSAC, Multiplier, NonFiniteError
 from uwloc.rl.selection import Candidate, Selection, write_rows
 
@@ -83,10 +83,11 @@ class Trainer:
     """Builds or restores everything a run needs from ``config`` (or ``run_dir/last.pt``).
 
     A fresh run refuses a non-empty ``run_dir`` unless ``overwrite`` (which removes the files
-    of the run that was there); ``resume`` continues the run in it.
+    of the run that was there); ``resume`` continues the run in it. ``env_factory()`` makes
+    one env; with ``train.maps`` or ``selection.maps`` it is called with a map name.
     """
 
-    def __init__(self, config: RunConfig, env_factory: Callable[[], EnvLike], run_dir: Path,
+    def __init__(self, config: RunConfig, env_factory: Callable[..., EnvLike], run_dir: Path,
                  sinks: Sequence[MetricsSink] = (), resume: bool = False,
                  overwrite: bool = False, progress: bool = True) -> None:
         self.config, self.run_dir, self.progress = config, Path(run_dir), progress
@@ -102,7 +103,12 @@ class Trainer:
         # recent episodes' (success, failure, localizations): the smoothed rates in
         # episodes.csv, over the same window as the constraint's estimate
         self.window: deque[tuple[float, float, float]] = deque(maxlen=config.constraint.window)
-        self.envs = [env_factory() for _ in range(tc.n_envs)]
+        for maps, where in ((tc.maps, "train.maps"), (config.selection.maps, "selection.maps"),
+                            ((config.env["map"],) if "map" in config.env else (), "env.map")):
+            check_not_test_maps(maps, where)
+        self.envs = make_envs(env_factory, tc.maps, tc.n_envs)
+        self.select_envs = (make_envs(env_factory, config.selection.maps, tc.n_envs)
+                            if config.selection.maps else self.envs)
         self.eval_seeds = list(range(tc.eval_seed, tc.eval_seed + tc.eval_episodes))
         self.selection = Selection(config.selection, config.constraint,
                                    tc.eval_seed + tc.eval_episodes,
@@ -175,17 +181,29 @@ class Trainer:
         tc, c = self.config.train, self.counters
         seeds = self.rng.integers(SEED_LOW, SEED_HIGH, size=tc.n_envs)
         greedy = np.arange(tc.n_envs) < tc.greedy_envs
+        budgets = self._draw_budgets(tc.n_envs)
         torch.set_num_threads(1)  # batch-of-8 forward passes: threads only add overhead
         episodes = collect(self.envs, seeds, self.policy, greedy, self.rng,
-                           max_steps=tc.max_episode_steps)
+                           max_steps=tc.max_episode_steps, budgets=budgets)
         torch.set_num_threads(tc.torch_threads)
         for ep in episodes:
             c.episodes += 1
             c.env_steps += ep.length
             self.replay.add(ep)
             if self.config.constraint.source == "all" or ep.greedy:
-                self.dual.observe(ep.failed, ep.length)
+                self.dual.observe(ep.failed, ep.length, ep.budget, ep.floor0, ep.ledger)
             self._log_episode(ep, start)
+
+    def _draw_budgets(self, n: int) -> np.ndarray | None:
+        """Each episode's c_hat: drawn uniformly from ``constraint.c_range`` with the run's
+        generator (so a resumed run draws the same), else the fixed c_hat (None without a
+        constraint: no budget)."""
+        cc = self.config.constraint
+        if not cc.enabled:
+            return None
+        if cc.c_range is None:
+            return np.full(n, cc.c_hat)
+        return self.rng.uniform(*cc.c_range, size=n)
 
     def _log_episode(self, ep: Episode, start: float) -> None:
         c = self.counters
@@ -195,6 +213,7 @@ class Trainer:
                "timeout": not ep.terminated, "localizations": ep.localizations,
                "steps": ep.length, "env_steps": c.env_steps,
                "wall_time": time.perf_counter() - start, "lambda": self.dual.lam,
+               "c_hat": ep.budget, "ledger": ep.ledger,
                "success_rate": float(w[:, 0].mean()), "failure_rate": float(w[:, 1].mean()),
                "localizations_mean": float(w[:, 2].mean()), "greedy": ep.greedy}
         for sink in self.sinks:
@@ -210,7 +229,7 @@ class Trainer:
         done = 0
         for _ in range(tc.updates_per_round):
             batch = self.replay.sample(self.config.sac.batch_episodes, self.rng)
-            mult = Multiplier(self.dual.lam, self.dual.threshold)
+            mult = Multiplier(self._lambdas(batch), self.dual.threshold)
             try:
                 m = self.agent.update(batch, mult)
             except NonFiniteError as exc:
@@ -233,12 +252,20 @@ class Trainer:
             for sink in self.sinks:
                 sink.log_update(c.updates, row)
 
+    def _lambdas(self, batch: Batch) -> float | torch.Tensor:
+        """lambda for the batch: one, or each episode's lambda(c) (B,) over budget bins."""
+        if self.config.constraint.c_range is None or batch.budgets is None:
+            return self.dual.lam
+        c = batch.budgets.numpy().astype(float)
+        c = np.where(np.isnan(c), self.config.constraint.c_hat, c)
+        return torch.from_numpy(self.dual.at(c).astype(np.float32))
+
     # ------------------------------------------------------------------ evaluate
     def _evaluate(self) -> EvalResult:
         """Screen the greedy policy on the held-out screening seeds; offer it for selection."""
-        tc, c = self.config.train, self.counters
+        c = self.counters
         tic = time.perf_counter()
-        result = evaluate(self.envs, self.policy, self.eval_seeds, tc.max_episode_steps)
+        result = self._score(self.policy, self.eval_seeds)
         c.eval_seconds = (time.perf_counter() - tic) / len(self.eval_seeds)
         c.last_eval_steps = c.env_steps
         c.evals += 1
@@ -256,16 +283,28 @@ class Trainer:
             self._save_choice(candidate, "the best screening so far (the run is not finished)")
         return result
 
+    def _score(self, policy: RecurrentPolicy, seeds: Sequence[int]) -> EvalResult:
+        """The greedy ``policy`` on the selection envs, its episodes split across
+        ``selection.budgets`` (scored per budget), or all at c_hat."""
+        cfg = self.config
+        if not cfg.constraint.enabled:
+            return evaluate(self.select_envs, policy, seeds, cfg.train.max_episode_steps)
+        budgets = budgets_for(cfg.selection.budgets or (cfg.constraint.c_hat,), len(seeds))
+        result = evaluate(self.select_envs, policy, seeds, cfg.train.max_episode_steps,
+                          budgets)
+        return result if cfg.selection.budgets else replace(result, by_budget=())
+
     def _choose(self) -> None:
         """The final selection; ``best.pt`` and ``selection.csv`` become its choice."""
-        cfg, tc = self.config, self.config.train
+        cfg = self.config
         scratch = RecurrentNet(self.features.dim, cfg.net, cfg.net.actor_layers, heads=1)
 
         def score(actor: dict[str, torch.Tensor], threshold: float,
                   seeds: Sequence[int]) -> EvalResult:
             scratch.load_state_dict(actor)
-            policy = RecurrentPolicy(scratch, self.features, cfg.net, threshold)
-            return evaluate(self.envs, policy, seeds, tc.max_episode_steps)
+            policy = RecurrentPolicy(scratch, self.features, cfg.net, threshold,
+                                     cfg.sac.mask_repeat_localize)
+            return self._score(policy, seeds)
 
         rows = self.selection.choose(score)
         write_rows(self.run_dir / "selection.csv", rows)
@@ -416,6 +455,14 @@ class Trainer:
         finally:
             for sig, old in previous.items():
                 signal.signal(sig, old)
+
+
+def make_envs(factory: Callable[..., EnvLike], maps: Sequence[str], n: int) -> list[EnvLike]:
+    """``n`` envs: ``factory()`` each, or with ``maps`` ``factory(map)`` cycling through them
+    (the factory takes a map name then)."""
+    if not maps:
+        return [factory() for _ in range(n)]
+    return [factory(maps[i % len(maps)]) for i in range(n)]
 
 
 def _crossed(before: int, after: int, every: int) -> bool:
