@@ -5,6 +5,12 @@
 policy or trainer checkpoint, or the folder of one (an exported policy, a run directory).
 Planners act greedily (the most likely action), on one CPU thread: a batch-of-one LSTM step is
 faster without thread hand-offs, and evaluation runs many workers.
+
+Keyword specs: ``riskrl:c=0.2`` runs a budget-aware policy at c_hat 0.2 (plain ``riskrl``:
+0.4, or the ``c_hat`` of ``make_planner``'s context, which ``uwloc eval --c-hat`` sets);
+``shield=1`` applies :func:`~uwloc.planners.shield.shielded` before the action is committed to
+the policy's memory; ``name=paper`` picks ``riskrl_paper``. A budget-blind policy takes ``c``
+only with the shield (which is what uses it).
 """
 
 from __future__ import annotations
@@ -17,46 +23,86 @@ import numpy as np
 import torch
 
 from uwloc.errors import UwlocError
-from uwloc.planners.base import register
+from uwloc.planners.base import MOVE, parse_kwargs, register
+from uwloc.planners.shield import check_budget, shielded
 from uwloc.rl.checkpoint import load_policy, resolve
-from uwloc.rl.policy import PolicyState, RecurrentPolicy
+from uwloc.rl.features import observation
+from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
 
 POLICIES_DIR = Path(__file__).resolve().parent.parent / "assets" / "policies"
 POLICY_FILE = "policy.pt"
+DEFAULT_C = 0.4  # plain ``riskrl``: the paper's c_hat
+SPEC_KEYS = ("name", "c", "shield")
 
 
 class RLPlanner:
     """A recurrent policy that keeps its own LSTM state between ``act`` calls.
 
     ``lagrange_multiplier`` is the lambda the policy was selected at (RiskRL; None for BaseRL
-    and for checkpoints that did not record it), so recordings can plot it.
+    and for checkpoints that did not record it), so recordings can plot it. ``c_hat``: the
+    budget a budget-aware policy is given and the shield keeps (None: neither applies).
     """
 
     def __init__(self, policy: RecurrentPolicy, name: str,
-                 lagrange_multiplier: float | None = None) -> None:
+                 lagrange_multiplier: float | None = None, c_hat: float | None = None,
+                 shield: bool = False) -> None:
+        if (policy.features.budget or shield) and c_hat is None:
+            raise UwlocError(f"{name}: a budget-aware or shielded policy needs a c_hat")
         self.policy = policy
         self.name = name
         self.lagrange_multiplier = lagrange_multiplier
+        self.c_hat = c_hat
+        self.shield = shield
         self._state: PolicyState | None = None
+        self._last = MOVE
 
     def reset(self, seed: int | None = None) -> None:
-        self._state = self.policy.initial_state(1)
+        self._state = self.policy.initial_state(1, self.c_hat)
+        self._last = MOVE
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
-        actions, self._state = self.policy.predict(obs, self._state, deterministic=True)
-        return int(actions[0])
+        if self._state is None:
+            self.reset()
+        assert self._state is not None
+        x = observation(obs, info, self.policy.features)[None]  # (1, obs_dim)
+        p, state = self.policy.probabilities(x, self._state)
+        action = int(choose(p, np.ones(1, dtype=bool), None, self.policy.threshold)[0])
+        if self.shield:
+            assert self.c_hat is not None
+            spent = float(info.get("risk_spent", state.tracker.spent[0]))
+            action = shielded(action, float(x[0, 0]), spent, self.c_hat, self._last)
+        # the action really taken is what the policy's memory records
+        self._state = RecurrentPolicy.commit(x, np.array([action]), state)
+        self._last = action
+        return action
 
 
 def shipped_policy_path(algo: str, name: str | None = None) -> Path:
     return POLICIES_DIR / f"{algo}_{name or 'train'}" / POLICY_FILE
 
 
-def planner_from_checkpoint(path: str | Path, name: str | None = None) -> RLPlanner:
+def planner_from_checkpoint(path: str | Path, name: str | None = None,
+                            c_hat: float | None = None, shield: bool = False,
+                            context_c_hat: float | None = None) -> RLPlanner:
+    """The policy in ``path`` as a planner. ``c_hat`` (the spec's) is refused for a
+    budget-blind policy without the shield; ``context_c_hat`` (``uwloc eval --c-hat``) goes
+    to budget-aware policies and the shield, and is ignored by the others."""
     torch.set_num_threads(1)
     file = resolve(path)
     policy, config, meta = load_policy(file)
+    name = name or f"{config.algo}:{Path(path).name}"
+    if c_hat is not None and not (policy.features.budget or shield):
+        raise UwlocError(f"planner {name!r}: c={c_hat:g} given to a budget-blind policy "
+                         f"(trained at c_hat {config.constraint.c_hat:g}, features.budget "
+                         f"false): it cannot take a budget; add shield=1 to keep c with the "
+                         f"shield, or drop c")
+    if policy.features.budget or shield:
+        c_hat = c_hat if c_hat is not None else (
+            context_c_hat if context_c_hat is not None else DEFAULT_C)
+    else:
+        c_hat = None
     lam = _selected_lambda(file, meta) if config.constraint.enabled else None
-    return RLPlanner(policy, name or f"{config.algo}:{Path(path).name}", lam)
+    return RLPlanner(policy, name, lam, c_hat, shield)
 
 
 def _selected_lambda(path: Path, meta: dict[str, Any]) -> float | None:
@@ -75,28 +121,58 @@ def _selected_lambda(path: Path, meta: dict[str, Any]) -> float | None:
     return None
 
 
-def _shipped(algo: str, arg: str | None) -> RLPlanner:
-    path = shipped_policy_path(algo, arg)
+def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, bool]:
+    """``(name, c, shield)`` from ``NAME`` or ``name=NAME,c=C,shield=0|1``; one clear error
+    for an unknown key or a value out of range."""
+    where = f"planner {algo}:{arg}"
+    if not arg or "=" not in arg:
+        return arg or None, None, False
+    kwargs = parse_kwargs(arg, where)
+    unknown = sorted(set(kwargs) - set(SPEC_KEYS))
+    if unknown:
+        raise UwlocError(f"{where}: unknown key {unknown[0]!r} (keys: {', '.join(SPEC_KEYS)})")
+    c = None
+    if "c" in kwargs:
+        try:
+            c = float(kwargs["c"])
+        except ValueError:
+            raise UwlocError(f"{where}: c must be a number, got {kwargs['c']!r}") from None
+        c = check_budget(c, where)
+    shield = kwargs.get("shield", "0")
+    if shield not in ("0", "1"):
+        raise UwlocError(f"{where}: shield must be 0 or 1, got {shield!r}")
+    return kwargs.get("name") or None, c, shield == "1"
+
+
+def _context_c_hat(ctx: dict[str, Any]) -> float | None:
+    c = ctx.get("c_hat")
+    return None if c is None else check_budget(float(c), "c_hat")
+
+
+def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
+    name, c, shield = parse_spec(algo, arg)
+    path = shipped_policy_path(algo, name)
     if not path.is_file():
         have = sorted(p.name for p in POLICIES_DIR.glob(f"{algo}_*") if p.is_dir())
         raise UwlocError(f"no shipped {algo} policy {path.parent.name!r} (have: "
                          f"{', '.join(have) or 'none'}); train one with `uwloc train --algo "
                          f"{algo} --export {path.parent}`")
-    return planner_from_checkpoint(path, algo if arg is None else f"{algo}:{arg}")
+    return planner_from_checkpoint(path, algo if arg is None else f"{algo}:{arg}", c, shield,
+                                   _context_c_hat(ctx))
 
 
 @register("riskrl")
 def _riskrl(arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
-    return _shipped("riskrl", arg)
+    return _shipped("riskrl", arg, ctx)
 
 
 @register("baserl")
 def _baserl(arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
-    return _shipped("baserl", arg)
+    return _shipped("baserl", arg, ctx)
 
 
 @register("rl")
 def _rl(arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
     if not arg:
         raise UwlocError("planner 'rl' needs a checkpoint path: rl:runs/NAME/best.pt")
-    return planner_from_checkpoint(arg)
+    return planner_from_checkpoint(arg, context_c_hat=_context_c_hat(ctx))

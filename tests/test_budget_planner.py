@@ -1,0 +1,102 @@
+"""``riskrl:c=...,shield=1``: parsing, range errors, budgets from the spec or the context, and
+the shield committed to the policy's memory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uwloc.errors import UwlocError
+from uwloc.planners.base import LOCALIZE, MOVE, make_planner
+from uwloc.planners.rl_policy import RLPlanner, parse_spec
+from uwloc.rl.sac import DiscreteSAC
+from uwloc.rl.toy import Corridor, toy_config
+from uwloc.rl.trainer import Trainer
+
+
+def test_spec_parsing() -> None:
+    assert parse_spec("riskrl", None) == (None, None, False)
+    assert parse_spec("riskrl", "paper") == ("paper", None, False)
+    assert parse_spec("riskrl", "c=0.2") == (None, 0.2, False)
+    assert parse_spec("riskrl", "name=paper,c=0.3") == ("paper", 0.3, False)
+    assert parse_spec("riskrl", "c=0.2,shield=1") == (None, 0.2, True)
+
+
+@pytest.mark.parametrize(("arg", "message"), [
+    ("c=0", "c must lie in"), ("c=1.5", "c must lie in"), ("c=-0.1", "c must lie in"),
+    ("c=abc", "c must be a number"), ("budget=0.2", "unknown key 'budget'"),
+    ("shield=2", "shield must be 0 or 1"), ("c=0.2,shield", "key=value")])
+def test_spec_errors_are_one_line(arg: str, message: str) -> None:
+    with pytest.raises(UwlocError, match=message) as err:
+        make_planner(f"riskrl:{arg}")
+    assert "\n" not in str(err.value)
+
+
+def test_a_budget_blind_shipped_policy_takes_c_only_with_the_shield() -> None:
+    with pytest.raises(UwlocError, match="budget-blind"):
+        make_planner("riskrl:c=0.2")
+    plain = make_planner("riskrl", c_hat=0.3)  # the context's c_hat: ignored without shield
+    assert isinstance(plain, RLPlanner) and plain.c_hat is None and not plain.shield
+    shielded = make_planner("riskrl:c=0.2,shield=1")
+    assert isinstance(shielded, RLPlanner) and shielded.c_hat == 0.2 and shielded.shield
+    from_context = make_planner("baserl:shield=1", c_hat=0.3)
+    assert isinstance(from_context, RLPlanner) and from_context.c_hat == 0.3
+    with pytest.raises(UwlocError, match="c must lie in"):
+        make_planner("riskrl", c_hat=1.2)
+
+
+@pytest.fixture(scope="module")
+def budget_policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    run = tmp_path_factory.mktemp("budget")
+    cfg = toy_config(**{"train.steps": 200, "features.budget": True, "features.d_periods": [],
+                        "constraint.c_range": [0.05, 0.5]})
+    Trainer(cfg, Corridor, run, progress=False).train()
+    return run / "final.pt"
+
+
+def test_a_budget_aware_policy_takes_c_from_the_spec_or_the_context(budget_policy: Path
+                                                                     ) -> None:
+    assert make_planner(str(budget_policy)).c_hat == 0.4  # type: ignore[attr-defined]
+    assert make_planner(str(budget_policy), c_hat=0.1).c_hat == 0.1  # type: ignore[attr-defined]
+    planner = make_planner(f"rl:{budget_policy}", c_hat=0.25)
+    assert isinstance(planner, RLPlanner) and planner.c_hat == 0.25
+    env = Corridor()
+    obs, info = env.reset(seed=0)
+    planner.reset(0)
+    assert planner.act(obs, info) in (MOVE, LOCALIZE)
+    assert planner._state is not None and planner._state.tracker.c_hat[0] == np.float32(0.25)
+
+
+def test_once_the_budget_is_spent_the_shield_localizes_before_every_move() -> None:
+    """A policy that never localizes, shielded at c = 0.05 in a corridor where every move
+    risks 0.1: the first move already overspends, so from then on every MOVE comes right after
+    a LOCALIZE and no LOCALIZE follows a LOCALIZE; the policy's memory holds the shielded
+    actions and its ledger is the env's."""
+    cfg = toy_config(**{"sac.init_localize_prob": 0.01})
+    agent = DiscreteSAC(cfg.features.dim, cfg.net, cfg.sac, cfg.constraint)
+    planner = RLPlanner(agent.policy(cfg.features), "never", c_hat=0.05, shield=True)
+    env = Corridor(width=0, drift=0.05, length=20)
+    for seed in range(5):
+        obs, info = env.reset(seed=seed)
+        planner.reset(seed)
+        actions = []
+        while True:
+            a = planner.act(obs, info)
+            actions.append(a)
+            assert planner._state is not None
+            assert planner._state.prev_actions[0, a] == 1.0  # what was done is remembered
+            obs, _, terminated, truncated, info = env.step(a)
+            if terminated or truncated:
+                break
+        assert planner._state.tracker.spent[0] == pytest.approx(info["risk_spent"])
+        a = np.array(actions)
+        assert a[0] == LOCALIZE  # 0.1 > 0.05 left
+        assert not ((a[1:] == LOCALIZE) & (a[:-1] == LOCALIZE)).any()
+        moves = np.flatnonzero(a == MOVE)
+        assert len(moves) and (a[moves - 1] == LOCALIZE).all()
+    unshielded = RLPlanner(agent.policy(cfg.features), "never")
+    obs, info = env.reset(seed=0)
+    unshielded.reset(0)
+    assert unshielded.act(obs, info) == MOVE
