@@ -26,6 +26,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--algo", choices=("riskrl", "baserl"), default=None,
                    help="default riskrl")
     add_env_args(p)
+    p.add_argument("--preset", choices=("default", "budget", "paper"), default=None,
+                   help="a fresh run's starting config (docs/rl.md): default; budget (one "
+                   "RiskRL policy for any c_hat, bounded budget-aware inputs); paper (the "
+                   "paper's inputs p_hat, d_hat, previous action; map train; one c_hat)")
     p.add_argument("--risk", type=float, default=None,
                    help="allowed failure probability c_hat (default 0.4)")
     p.add_argument("--seed", type=int, default=None, help="default 0")
@@ -56,11 +60,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def build_config(args: argparse.Namespace) -> Any:
-    from uwloc.rl.config import preset, run_config_from_dict
+    from uwloc.rl.config import preset, preset_overrides, run_config_from_dict
 
     budget = _budget(args)
     overrides = dict(parse_override(o) for o in args.set)
     if args.resume:
+        if args.preset is not None:
+            raise UwlocError("--preset starts a run; a resumed run keeps its own config")
         path = Path(args.out) / "config.json"
         if not path.is_file():
             raise UwlocError(f"--resume: {path} does not exist")
@@ -74,12 +80,41 @@ def build_config(args: argparse.Namespace) -> Any:
     for name, value in FRESH.items():
         if getattr(args, name) is None:
             setattr(args, name, value)
+    name = args.preset or "default"
+    if name == "paper" and args.map not in ("train", None):
+        raise UwlocError(f"--preset paper trains on map train only, not --map {args.map!r}")
     base = preset(args.algo)
-    fresh: dict[str, Any] = {"env": {**base.env, **env_kwargs(args)}, "train.seed": args.seed,
-                             **budget}
+    env = {**base.env, **env_kwargs(args)}
+    fresh: dict[str, Any] = {"env": env, "train.seed": args.seed, **budget,
+                             **preset_overrides(name, args.algo)}
+    if name != "paper":  # the paper's protocol had no mask
+        fresh["sac.mask_repeat_localize"] = exact_fixes(env)
     if args.algo == "riskrl":
         fresh["constraint.c_hat"] = args.risk
-    return apply_overrides(base, {**fresh, **overrides})
+    config = apply_overrides(base, {**fresh, **overrides})
+    check_training_maps(config)
+    return config
+
+
+def exact_fixes(env: dict[str, Any]) -> bool:
+    """Whether a fix gives the exact position, in the world and in the filter's model (a
+    second fix in a row then changes nothing): the env's ``world_fix`` and ``filter_fix``
+    kinds, exact by default."""
+    def kind(value: Any) -> str:
+        if value is None:
+            return "exact"
+        return str(value.get("kind", "exact") if isinstance(value, dict) else value)
+
+    return kind(env.get("world_fix")) == "exact" and kind(env.get("filter_fix")) == "exact"
+
+
+def check_training_maps(config: Any) -> None:
+    """Refuse to train or select on the test maps (the harbours, the test seeds)."""
+    from uwloc.rl.config import check_not_test_maps
+
+    check_not_test_maps((config.env.get("map", "train"),), "--map")
+    check_not_test_maps(config.train.maps, "train.maps")
+    check_not_test_maps(config.selection.maps, "selection.maps")
 
 
 def _refuse_disagreements(args: argparse.Namespace, config: Any,
@@ -141,10 +176,11 @@ def run(args: argparse.Namespace) -> int:
 
     config = build_config(args)
     env_config = dict(config.env)
-    LocalizeEnv(**env_config)  # fail fast on a bad map or env override
+    for name in {env_config.get("map", "train"), *config.train.maps, *config.selection.maps}:
+        LocalizeEnv(**{**env_config, "map": name})  # fail fast on a bad map or env override
 
-    def factory() -> LocalizeEnv:
-        return LocalizeEnv(**env_config)
+    def factory(map_name: str | None = None) -> LocalizeEnv:
+        return LocalizeEnv(**{**env_config, **({"map": map_name} if map_name else {})})
 
     trainer = Trainer(config, factory, Path(args.out), sinks=_sinks(args), resume=args.resume,
                       overwrite=args.overwrite, progress=not args.quiet)
@@ -169,7 +205,8 @@ def member_argv(args: argparse.Namespace, seed: int, out: Path) -> list[str]:
     """A member's ``uwloc train`` arguments: those given to the parent, with its own seed and
     directory (population, export and recording stay with the parent)."""
     argv = ["--seed", str(seed), "--out", str(out), "--quiet"]
-    for flag, value in (("--algo", args.algo), ("--risk", args.risk), ("--map", args.map),
+    for flag, value in (("--algo", args.algo), ("--preset", args.preset),
+                        ("--risk", args.risk), ("--map", args.map),
                         ("--particles", args.particles), ("--max-steps", args.max_steps),
                         ("--steps", args.steps), ("--minutes", args.minutes)):
         if value is not None:

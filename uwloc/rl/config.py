@@ -416,6 +416,32 @@ def preset(algo: str) -> RunConfig:
     raise UwlocError(f"unknown algo {algo!r}: riskrl or baserl")
 
 
+# ``uwloc train --preset NAME``: dotted overrides on top of the algo's config (docs/rl.md).
+# paper: the paper's protocol (inputs p_hat, d_hat and the previous action, map train, one
+# c_hat). budget: the budget-aware learner (RiskRL) for any c_hat in [0.05, 0.5], selected at
+# four budgets; BaseRL takes its budget-free part (nothing route-specific, long routes)
+NO_ROUTE_INPUTS = {"features.d_periods": [], "train.max_episode_steps": 1000}
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "default": {"riskrl": {}, "baserl": {}},
+    "paper": {algo: {"features.history": False, "features.d_periods": [],
+                     "features.budget": False, "constraint.c_range": None, "train.maps": [],
+                     "selection.maps": [], "selection.budgets": []}
+              for algo in ("riskrl", "baserl")},
+    "budget": {"riskrl": {**NO_ROUTE_INPUTS, "features.budget": True,
+                          "constraint.c_range": [0.05, 0.5], "constraint.floor_margin": 0.03,
+                          "constraint.dual_signal": "ledger",
+                          "selection.budgets": [0.1, 0.2, 0.3, 0.4]},
+               "baserl": dict(NO_ROUTE_INPUTS)},
+}
+
+
+def preset_overrides(name: str, algo: str) -> dict[str, Any]:
+    """The overrides of preset ``name`` for ``algo``."""
+    if name not in PRESETS:
+        raise UwlocError(f"unknown preset {name!r}: {', '.join(PRESETS)}")
+    return dict(PRESETS[name][algo])
+
+
 def run_config_from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
     """A saved config, also one saved before the current schema: without
     ``features.d_periods`` it used ``d_hat`` alone; selection fields under ``train`` moved to
