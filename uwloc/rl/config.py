@@ -22,6 +22,7 @@ RESUMABLE = ("train.steps", "train.minutes", "selection.final_episodes",
 ConstraintMode = Literal["cost_critic", "shaped", "none"]
 DualSource = Literal["greedy", "all"]
 DualSignal = Literal["failure", "ledger"]
+CostKind = Literal["failure", "overspend"]
 # options measured, rejected and removed (docs/rl.md): a saved config that holds one at the
 # value that was kept loads without it; any other value is refused, naming the last commit
 # that had the option. ANY: an option that never changed the trajectory or the final choice
@@ -193,6 +194,13 @@ class ConstraintConfig:
     lambda to its maximum. ``dual_signal``: what the dual ascent averages per episode, the
     failure indicator or the ledger (``p_hat`` summed over its moves; the same expectation,
     far less variance; docs/rl.md).
+
+    ``cost = "overspend"`` (with the budget inputs) makes the budget hold per episode, as in
+    Saute RL: the failure critic learns the risk spent beyond c_hat (each move's ``p_hat``
+    above what is left of the budget, summed: ``max(0, ledger - c)``), and lambda drives its
+    mean towards ``overspend_tolerance`` (plus what the route's floor makes unavoidable,
+    ``max(0, floor0 - c)``). An average constraint lets a policy overspend on hard routes and
+    save on easy ones; this one does not (docs/rl.md).
     """
 
     mode: ConstraintMode = "cost_critic"
@@ -207,6 +215,8 @@ class ConstraintConfig:
     bins: int = 5  # multipliers over c_range
     floor_margin: float | None = None  # None: the target ignores the route's floor
     dual_signal: DualSignal = "failure"
+    cost: CostKind = "failure"
+    overspend_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
         _check(0 < self.c_hat < 1, "constraint.c_hat", self.c_hat, "in (0, 1)")
@@ -228,6 +238,12 @@ class ConstraintConfig:
                self.dual_signal, "failure or ledger")
         _check(self.dual_signal == "failure" or self.mode == "cost_critic",
                "constraint.dual_signal", self.dual_signal, "failure in shaped mode")
+        _check(self.cost in ("failure", "overspend"), "constraint.cost", self.cost,
+               "failure or overspend")
+        _check(self.cost == "failure" or self.mode == "cost_critic", "constraint.cost",
+               self.cost, "failure in shaped mode")
+        _check(self.overspend_tolerance > 0, "constraint.overspend_tolerance",
+               self.overspend_tolerance, "positive")
         _check(self.lambda_init >= 0, "constraint.lambda_init", self.lambda_init, ">= 0")
         _check(self.lambda_lr >= 0, "constraint.lambda_lr", self.lambda_lr, ">= 0")
         _check(self.lambda_max >= self.lambda_init, "constraint.lambda_max", self.lambda_max,
@@ -240,8 +256,10 @@ class ConstraintConfig:
         return self.c_hat - self.margin
 
     def episode_target(self, c: float, floor0: float = 0.0) -> float:
-        """The failure rate the dual drives an episode of budget ``c`` towards, on a route
-        whose floor at the start is ``floor0``."""
+        """The failure rate (or overspend) the dual drives an episode of budget ``c``
+        towards, on a route whose floor at the start is ``floor0``."""
+        if self.cost == "overspend":
+            return max(0.0, floor0 - c) + self.overspend_tolerance
         target = c - self.margin
         if self.floor_margin is not None:
             target = max(target, floor0 + self.floor_margin)
@@ -386,6 +404,9 @@ class RunConfig:
             raise UwlocError("algo = 'riskrl' needs constraint.mode cost_critic or shaped")
         if self.features.budget and not self.constraint.enabled:
             raise UwlocError("features.budget = true needs a failure budget (algo riskrl)")
+        if self.constraint.cost == "overspend" and not self.features.budget:
+            raise UwlocError("constraint.cost = 'overspend' needs features.budget = true (it "
+                             "reads the budget left from the inputs)")
 
 
 def riskrl_config(**env: Any) -> RunConfig:

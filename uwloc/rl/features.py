@@ -25,11 +25,24 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import torch
 
-from uwloc.rl.config import FeatureConfig
+from uwloc.rl.config import BUDGET_INPUTS, FeatureConfig
 
 MOVE, LOCALIZE = 0, 1
 FLOOR_KEY = "floor_ahead"  # the info key of the route's floor from here
+
+
+def overspend(features: torch.Tensor, actions: torch.Tensor, config: FeatureConfig
+              ) -> torch.Tensor:
+    """Per decision (B, T): the part of each MOVE's ``p_hat`` beyond what was left of the
+    budget, read back from the budget inputs ``features`` (B, T, F) (exact: ``p_hat`` <= 1
+    and the budget left is clipped only below -0.5 or above 0.5 >= c_hat). Summed over an
+    episode it is ``max(0, ledger - c_hat)``."""
+    k = config.p_scale
+    p = features[..., BUDGET_INPUTS.index("p_hat")] / k
+    left = features[..., BUDGET_INPUTS.index("budget_left")].clamp_min(0.0) / k
+    return (p - left).clamp_min(0.0) * (actions == MOVE).float()
 
 
 def observation(obs: np.ndarray, info: Mapping[str, Any], config: FeatureConfig) -> np.ndarray:

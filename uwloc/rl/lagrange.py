@@ -64,6 +64,8 @@ class DualVariable:
             return
         c = cfg.c_hat if c is None or np.isnan(c) else float(c)
         signal = float(failed) if cfg.dual_signal == "failure" else float(ledger or 0.0)
+        if cfg.cost == "overspend":  # the risk spent beyond the episode's budget
+            signal = max(0.0, float(ledger or 0.0) - c)
         self.episodes.append(float(length - 1) if failed else -1.0)
         self.records.append((c, signal, cfg.episode_target(c, floor0)))
         self.lams = np.clip(self.lams + cfg.lambda_lr * self.violations(), 0.0,

@@ -24,6 +24,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from uwloc.rl.config import ConstraintConfig, FeatureConfig, NetConfig, SACConfig
+from uwloc.rl.features import overspend
 from uwloc.rl.networks import RecurrentNet
 from uwloc.rl.policy import RecurrentPolicy, init_actor_bias
 from uwloc.rl.replay import Batch
@@ -123,8 +124,9 @@ class DiscreteSAC:
     """Actor, critics, their targets, optimisers and the temperature."""
 
     def __init__(self, feature_dim: int, net: NetConfig, sac: SACConfig,
-                 constraint: ConstraintConfig) -> None:
+                 constraint: ConstraintConfig, features: FeatureConfig | None = None) -> None:
         self.net, self.sac, self.constraint = net, sac, constraint
+        self.features = features  # the overspend cost reads the budget inputs
         self.actor = RecurrentNet(feature_dim, net, net.actor_layers, heads=1)
         init_actor_bias(self.actor, sac.init_localize_prob)
         self.critic = RecurrentNet(feature_dim, net, net.critic_layers, heads=2)
@@ -194,7 +196,8 @@ class DiscreteSAC:
                 greedy = pi.argmax(-1)  # (B, T + 1): the actions of the shipped policy
                 deviates = (batch.actions != greedy[:, :-1]) & (mask > 0)  # (B, T)
                 qc_next = self.cost_target(feats, prev)[0][0]  # (B, T + 1, 2)
-                yc = mixed_targets(batch.costs, qc_next, pi, greedy, steps_to_deviation(deviates),
+                costs = self._costs(batch)  # (B, T)
+                yc = mixed_targets(costs, qc_next, pi, greedy, steps_to_deviation(deviates),
                                    lengths, terminated, sac.cost_n_step)  # (B, T)
             qc = self.cost(feats[:, :-1], prev[:, :-1])[0][0]  # (B, T, 2)
             qc_taken = qc.gather(-1, batch.actions[..., None]).squeeze(-1)  # (B, T)
@@ -239,6 +242,14 @@ class DiscreteSAC:
             if not torch.isfinite(norm):
                 raise NonFiniteError(f"non-finite gradient norm in the {name} network")
         return loss
+
+    def _costs(self, batch: Batch) -> torch.Tensor:
+        """What the failure critic counts per decision (B, T): the failure indicator, or the
+        risk spent beyond the budget (``constraint.cost = "overspend"``)."""
+        if self.constraint.cost == "failure":
+            return batch.costs
+        assert self.features is not None and self.features.budget
+        return overspend(batch.features[:, :-1], batch.actions, self.features) * batch.mask
 
     def _reward_terms(self, batch: Batch, mult: Multiplier) -> tuple[torch.Tensor, torch.Tensor]:
         """Rewards the reward critic learns and the value of the absorbing end states."""

@@ -94,7 +94,8 @@ class Trainer:
         tc = config.train
         torch.manual_seed(tc.seed)
         self.features = config.features
-        self.agent = DiscreteSAC(self.features.dim, config.net, config.sac, config.constraint)
+        self.agent = DiscreteSAC(self.features.dim, config.net, config.sac, config.constraint,
+                                 self.features)
         self.policy = self.agent.policy(self.features)
         self.dual = DualVariable(config.constraint, config.sac.gamma)
         self.replay = EpisodeReplay(tc.buffer_episodes, tc.max_episode_steps, self.features.dim)
