@@ -5,8 +5,9 @@ Never localizing fails about 0.04 of the easy corridor's episodes and 0.7 of the
 An average constraint (P(failure) <= c over the mix) is met by saving on the easy corridor
 and overspending on the hard one; the budget-aware agent (budget inputs, the overspend cost:
 the budget per episode, Saute-style) must keep c on both. The budget-blind agent, trained on
-the same steps, is the contrast (``slow``: at this budget it overspends on the hard corridor
-for some seeds and is over-cautious for others; docs/rl.md).
+the same steps, is the contrast (``slow``: at the fast test's budget of steps it is not yet
+converged, overspending on the hard corridor for some seeds and over-cautious for others; at
+40,000 steps it overspends on three seeds in four; docs/rl.md).
 """
 
 from __future__ import annotations
@@ -46,9 +47,13 @@ def test_a_budget_aware_agent_keeps_the_same_budget_on_both_corridors(tmp_path: 
 
 @pytest.mark.slow
 def test_a_budget_blind_agent_overspends_on_the_hard_corridor(tmp_path: Path) -> None:
-    """Seed 1 (measured: blind 0.04 / 0.26, aware 0.04 / 0.06); at this budget of steps the
-    blind agent is not reliably converged on other seeds, hence ``slow``."""
-    blind = per_corridor_failure(BLIND, 1, tmp_path / "blind")
-    aware = per_corridor_failure(AWARE, 1, tmp_path / "aware")
-    assert max(aware) <= C + 0.07
-    assert blind[1] > C + 0.05
+    """Four seeds of each at 40,000 steps (about 6 min on 2 cores). Measured: hard-corridor
+    failure 0.49, 0.16, 0.57, 0.33 blind against 0.14, 0.22, 0.13, 0.23 aware (easy: 0.04
+    for all); one blind seed in four is still over-cautious, so the claim is on the mean."""
+    steps = {"train.steps": 40_000}
+    blind, aware = [], []
+    for seed in range(4):
+        blind.append(per_corridor_failure({**BLIND, **steps}, seed, tmp_path / f"b{seed}"))
+        aware.append(per_corridor_failure({**AWARE, **steps}, seed, tmp_path / f"a{seed}"))
+    assert max(max(a) for a in aware) <= C + 0.07  # every seed keeps c on both corridors
+    assert np.mean([b[1] for b in blind]) > C + 0.1  # the blind agents overspend on the hard one

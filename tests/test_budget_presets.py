@@ -31,6 +31,7 @@ def test_the_budget_preset_and_its_baserl_part(tmp_path: Path) -> None:
     assert cfg.features.budget and cfg.features.d_periods == ()  # type: ignore[attr-defined]
     assert cfg.constraint.c_range == (0.05, 0.5)  # type: ignore[attr-defined]
     assert cfg.constraint.dual_signal == "ledger"  # type: ignore[attr-defined]
+    assert cfg.constraint.cost == "overspend"  # type: ignore[attr-defined]
     assert cfg.selection.budgets == (0.1, 0.2, 0.3, 0.4)  # type: ignore[attr-defined]
     assert cfg.train.max_episode_steps == 1000  # type: ignore[attr-defined]
     assert cfg.sac.mask_repeat_localize  # type: ignore[attr-defined]

@@ -439,8 +439,9 @@ def preset(algo: str) -> RunConfig:
 
 # ``uwloc train --preset NAME``: dotted overrides on top of the algo's config (docs/rl.md).
 # paper: the paper's protocol (inputs p_hat, d_hat and the previous action, map train, one
-# c_hat). budget: the budget-aware learner (RiskRL) for any c_hat in [0.05, 0.5], selected at
-# four budgets; BaseRL takes its budget-free part (nothing route-specific, long routes)
+# c_hat). budget: the budget-aware learner (RiskRL) for any c_hat in [0.05, 0.5], its budget
+# kept per episode (the overspend cost), selected at four budgets; BaseRL takes its
+# budget-free part (nothing route-specific, long routes)
 NO_ROUTE_INPUTS = {"features.d_periods": [], "train.max_episode_steps": 1000}
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "default": {"riskrl": {}, "baserl": {}},
@@ -450,7 +451,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
               for algo in ("riskrl", "baserl")},
     "budget": {"riskrl": {**NO_ROUTE_INPUTS, "features.budget": True,
                           "constraint.c_range": [0.05, 0.5], "constraint.floor_margin": 0.03,
-                          "constraint.dual_signal": "ledger",
+                          "constraint.dual_signal": "ledger", "constraint.cost": "overspend",
+                          "constraint.overspend_tolerance": 0.02,
                           "selection.budgets": [0.1, 0.2, 0.3, 0.4]},
                "baserl": dict(NO_ROUTE_INPUTS)},
 }
