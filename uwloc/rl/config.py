@@ -21,6 +21,8 @@ RESUMABLE = ("train.steps", "train.minutes", "selection.final_episodes",
              "selection.margin", "selection.max_timeout_rate")
 ConstraintMode = Literal["cost_critic", "shaped", "none"]
 DualSource = Literal["greedy", "all"]
+DualSignal = Literal["failure", "ledger"]
+CostKind = Literal["failure", "overspend"]
 # options measured, rejected and removed (docs/rl.md): a saved config that holds one at the
 # value that was kept loads without it; any other value is refused, naming the last commit
 # that had the option. ANY: an option that never changed the trajectory or the final choice
@@ -36,6 +38,37 @@ MOVED = {"final_candidates": "pool",
          "final_episodes": "final_episodes", "final_thresholds": "final_thresholds",
          "confirm_candidates": "shortlist", "confirm_episodes": "confirm_episodes",
          "final_margin": "margin"}
+
+
+# the budget-aware inputs, in column order (uwloc.rl.features)
+BUDGET_INPUTS = ("p_hat", "d_hat", "moves_since_fix", "risk_since_fix", "c_hat", "budget_left",
+                 "floor_ahead", "slack")
+
+
+# maps nothing may train or select on (DESIGN.md "Worlds to learn from"): the harbours and
+# the generator's test seeds
+TEST_MAPS = ("chesapeake", "st_thomas")
+TEST_SEEDS = (2000, 2999)
+
+
+def check_not_test_maps(maps: tuple[str, ...] | list[str], where: str) -> None:
+    """Refuse the test maps by name (``uwloc.rl`` never imports the simulator): the harbours
+    and any ``gen:A`` or ``gen:A-B`` touching the test seeds."""
+    for name in maps:
+        text = str(name).strip().lower()
+        stem = text.rsplit("/", 1)[-1].removesuffix(".txt")
+        bad = stem in TEST_MAPS
+        if text.startswith("gen:"):
+            lo, _, hi = text[4:].partition("-")
+            try:
+                a, b = int(lo), int(hi or lo)
+            except ValueError:
+                continue  # not a seed range: the env factory judges it
+            bad = a <= TEST_SEEDS[1] and b >= TEST_SEEDS[0]
+        if bad:
+            raise UwlocError(f"{where}: {name!r} is a test map (chesapeake, st_thomas and "
+                             f"gen:{TEST_SEEDS[0]}-{TEST_SEEDS[1]} are never trained or "
+                             f"selected on; training seeds gen:0-999, validation gen:1000-1999)")
 
 
 def _check(cond: bool, where: str, value: Any, must: str) -> None:
@@ -54,17 +87,35 @@ class FeatureConfig:
     # sin/cos of d_hat at these periods (steps): lets the networks resolve where along the
     # route they are, which is where the best fixes are (docs/rl.md); () = d_hat alone
     d_periods: tuple[float, ...] = (4.0, 8.0, 16.0, 32.0, 64.0)
+    # the budget-aware input set (docs/rl.md): every input bounded on any map, the episode's
+    # c_hat, what is left of it and the route's floor ahead (``info["floor_ahead"]``);
+    # replaces the inputs above (p_scale and since_scale still apply, d_hat is squashed)
+    budget: bool = False
+    d_half: float = 50.0  # budget inputs: d_hat / (d_hat + d_half), in [0, 1) on any route
 
     def __post_init__(self) -> None:
-        for name in ("p_scale", "d_scale", "since_scale"):
+        for name in ("p_scale", "d_scale", "since_scale", "d_half"):
             value = getattr(self, name)
             _check(value > 0, f"features.{name}", value, "positive")
         _check(all(float(x) > 0 for x in self.d_periods), "features.d_periods",
                self.d_periods, "positive periods")
+        if self.budget:
+            _check(not self.d_periods, "features.d_periods", self.d_periods,
+                   "[] with features.budget = true (route-specific; docs/rl.md)")
+            _check(self.history, "features.history", self.history,
+                   "true with features.budget = true (its counters are budget inputs)")
 
     @property
     def dim(self) -> int:
+        if self.budget:
+            return len(BUDGET_INPUTS)
         return (4 if self.history else 2) + 2 * len(self.d_periods)
+
+    @property
+    def obs_dim(self) -> int:
+        """Columns of the observation the inputs read: ``[p_hat, d_hat]``, plus
+        ``floor_ahead`` for the budget inputs."""
+        return 3 if self.budget else 2
 
 
 @dataclass(frozen=True)
@@ -103,6 +154,9 @@ class SACConfig:
     # n-step targets of the undiscounted failure critic (docs/rl.md); the reward critic's
     # targets are one-step
     cost_n_step: int = 8
+    # exact fixes: a second LOCALIZE in a row gives the same observation again, so it is
+    # masked in acting and in the losses (set by ``uwloc train`` from the env's fix noise)
+    mask_repeat_localize: bool = False
 
     def __post_init__(self) -> None:
         _check(self.lr > 0, "sac.lr", self.lr, "positive")
@@ -131,6 +185,22 @@ class ConstraintConfig:
     actor minimises ``-Q_r + lambda Q_c``, lambda follows the measured episode failure rate.
     ``shaped``: the paper's shaped reward ``r + lambda (I(alive) - c (1 - gamma))`` with the
     survival threshold ``c`` derived from ``c_hat``. ``none``: BaseRL.
+
+    ``c_range`` (cost_critic only): one policy for any budget. Each training episode draws its
+    c_hat uniformly from the range, and lambda is one multiplier per budget bin (``bins``
+    centres spread over the range, lambda(c) interpolated linearly between them). With
+    ``floor_margin`` an episode's target is ``max(c - margin, floor0 + floor_margin)``, floor0
+    being the route's floor at its start: a budget no planner can keep there does not drive
+    lambda to its maximum. ``dual_signal``: what the dual ascent averages per episode, the
+    failure indicator or the ledger (``p_hat`` summed over its moves; the same expectation,
+    far less variance; docs/rl.md).
+
+    ``cost = "overspend"`` (with the budget inputs) makes the budget hold per episode, as in
+    Saute RL: the failure critic learns the risk spent beyond c_hat (each move's ``p_hat``
+    above what is left of the budget, summed: ``max(0, ledger - c)``), and lambda drives its
+    mean towards ``overspend_tolerance`` (plus what the route's floor makes unavoidable,
+    ``max(0, floor0 - c)``). An average constraint lets a policy overspend on hard routes and
+    save on easy ones; this one does not (docs/rl.md).
     """
 
     mode: ConstraintMode = "cost_critic"
@@ -141,11 +211,39 @@ class ConstraintConfig:
     lambda_max: float = 200.0
     window: int = 100  # episodes in the smoothed constraint estimate
     source: DualSource = "greedy"  # which training episodes drive lambda
+    c_range: tuple[float, float] | None = None  # None: every episode at c_hat
+    bins: int = 5  # multipliers over c_range
+    floor_margin: float | None = None  # None: the target ignores the route's floor
+    dual_signal: DualSignal = "failure"
+    cost: CostKind = "failure"
+    overspend_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
         _check(0 < self.c_hat < 1, "constraint.c_hat", self.c_hat, "in (0, 1)")
         _check(0 <= self.margin < self.c_hat, "constraint.margin", self.margin,
                "in [0, c_hat)")
+        if self.c_range is not None:
+            object.__setattr__(self, "c_range", tuple(float(c) for c in self.c_range))
+            lo, hi = self.c_range if len(self.c_range) == 2 else (0.0, 0.0)
+            _check(len(self.c_range) == 2 and 0 < lo < hi < 1, "constraint.c_range",
+                   self.c_range, "[low, high] with 0 < low < high < 1")
+            _check(self.margin < lo, "constraint.margin", self.margin, "below c_range's low")
+            _check(self.mode == "cost_critic", "constraint.mode", self.mode,
+                   "cost_critic with constraint.c_range (one multiplier per budget bin)")
+        _check(isinstance(self.bins, int) and self.bins >= 1, "constraint.bins", self.bins,
+               "an integer >= 1")
+        _check(self.floor_margin is None or self.floor_margin >= 0, "constraint.floor_margin",
+               self.floor_margin, ">= 0 or null")
+        _check(self.dual_signal in ("failure", "ledger"), "constraint.dual_signal",
+               self.dual_signal, "failure or ledger")
+        _check(self.dual_signal == "failure" or self.mode == "cost_critic",
+               "constraint.dual_signal", self.dual_signal, "failure in shaped mode")
+        _check(self.cost in ("failure", "overspend"), "constraint.cost", self.cost,
+               "failure or overspend")
+        _check(self.cost == "failure" or self.mode == "cost_critic", "constraint.cost",
+               self.cost, "failure in shaped mode")
+        _check(self.overspend_tolerance > 0, "constraint.overspend_tolerance",
+               self.overspend_tolerance, "positive")
         _check(self.lambda_init >= 0, "constraint.lambda_init", self.lambda_init, ">= 0")
         _check(self.lambda_lr >= 0, "constraint.lambda_lr", self.lambda_lr, ">= 0")
         _check(self.lambda_max >= self.lambda_init, "constraint.lambda_max", self.lambda_max,
@@ -156,6 +254,26 @@ class ConstraintConfig:
     def target(self) -> float:
         """The failure rate the dual drives towards."""
         return self.c_hat - self.margin
+
+    def episode_target(self, c: float, floor0: float = 0.0) -> float:
+        """The failure rate (or overspend) the dual drives an episode of budget ``c``
+        towards, on a route whose floor at the start is ``floor0``."""
+        if self.cost == "overspend":
+            return max(0.0, floor0 - c) + self.overspend_tolerance
+        target = c - self.margin
+        if self.floor_margin is not None:
+            target = max(target, floor0 + self.floor_margin)
+        return target
+
+    @property
+    def bin_centres(self) -> tuple[float, ...]:
+        """The budgets the multipliers sit at: ``bins`` points over ``c_range``, or c_hat."""
+        if self.c_range is None:
+            return (self.c_hat,)
+        lo, hi = self.c_range
+        if self.bins == 1:
+            return ((lo + hi) / 2,)
+        return tuple(lo + (hi - lo) * k / (self.bins - 1) for k in range(self.bins))
 
     @property
     def enabled(self) -> bool:
@@ -183,8 +301,11 @@ class TrainConfig:
     checkpoint_first_s: float = 60.0
     checkpoint_every_s: float = 180.0
     torch_threads: int = 1
+    # maps of the n_envs training slots, assigned cyclically; () = the env's map
+    maps: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        check_not_test_maps(self.maps, "train.maps")
         _check(self.steps is None or self.steps > 0, "train.steps", self.steps, "positive")
         _check(self.minutes is None or self.minutes > 0, "train.minutes", self.minutes,
                "positive")
@@ -226,8 +347,18 @@ class SelectionConfig:
     # a policy that does not arrive is not a solution: above this timeout rate a candidate is
     # never within budget, whatever its failure rate
     max_timeout_rate: float = 0.05
+    # a policy for any budget is scored at each of these (episodes split evenly across
+    # them); () = at constraint.c_hat alone
+    budgets: tuple[float, ...] = ()
+    floor_slack: float = 0.03  # within budget at c below a route's floor f: failure <= f + this
+    maps: tuple[str, ...] = ()  # the screening and final selection's envs; () = the env's map
 
     def __post_init__(self) -> None:
+        _check(all(0 < c < 1 for c in self.budgets) and len(set(self.budgets))
+               == len(self.budgets), "selection.budgets", self.budgets,
+               "distinct values in (0, 1)")
+        _check(self.floor_slack >= 0, "selection.floor_slack", self.floor_slack, ">= 0")
+        check_not_test_maps(self.maps, "selection.maps")
         for name in ("pool", "final_episodes"):
             value = getattr(self, name)
             _check(isinstance(value, int) and value >= 1, f"selection.{name}", value,
@@ -271,6 +402,11 @@ class RunConfig:
             raise UwlocError("algo = 'baserl' takes constraint.mode = 'none' (it has no lambda)")
         if self.algo == "riskrl" and not self.constraint.enabled:
             raise UwlocError("algo = 'riskrl' needs constraint.mode cost_critic or shaped")
+        if self.features.budget and not self.constraint.enabled:
+            raise UwlocError("features.budget = true needs a failure budget (algo riskrl)")
+        if self.constraint.cost == "overspend" and not self.features.budget:
+            raise UwlocError("constraint.cost = 'overspend' needs features.budget = true (it "
+                             "reads the budget left from the inputs)")
 
 
 def riskrl_config(**env: Any) -> RunConfig:
@@ -299,6 +435,34 @@ def preset(algo: str) -> RunConfig:
     if algo == "baserl":
         return baserl_config()
     raise UwlocError(f"unknown algo {algo!r}: riskrl or baserl")
+
+
+# ``uwloc train --preset NAME``: dotted overrides on top of the algo's config (docs/rl.md).
+# paper: the paper's protocol (inputs p_hat, d_hat and the previous action, map train, one
+# c_hat). budget: the budget-aware learner (RiskRL) for any c_hat in [0.05, 0.5], its budget
+# kept per episode (the overspend cost), selected at four budgets; BaseRL takes its
+# budget-free part (nothing route-specific, long routes)
+NO_ROUTE_INPUTS = {"features.d_periods": [], "train.max_episode_steps": 1000}
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "default": {"riskrl": {}, "baserl": {}},
+    "paper": {algo: {"features.history": False, "features.d_periods": [],
+                     "features.budget": False, "constraint.c_range": None, "train.maps": [],
+                     "selection.maps": [], "selection.budgets": []}
+              for algo in ("riskrl", "baserl")},
+    "budget": {"riskrl": {**NO_ROUTE_INPUTS, "features.budget": True,
+                          "constraint.c_range": [0.05, 0.5], "constraint.floor_margin": 0.03,
+                          "constraint.dual_signal": "ledger", "constraint.cost": "overspend",
+                          "constraint.overspend_tolerance": 0.02,
+                          "selection.budgets": [0.1, 0.2, 0.3, 0.4]},
+               "baserl": dict(NO_ROUTE_INPUTS)},
+}
+
+
+def preset_overrides(name: str, algo: str) -> dict[str, Any]:
+    """The overrides of preset ``name`` for ``algo``."""
+    if name not in PRESETS:
+        raise UwlocError(f"unknown preset {name!r}: {', '.join(PRESETS)}")
+    return dict(PRESETS[name][algo])
 
 
 def run_config_from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:

@@ -26,6 +26,7 @@ import numpy as np
 from uwloc.config import from_dict
 from uwloc.errors import UwlocError
 from uwloc.estimation.features import Goal, failure_probability
+from uwloc.estimation.lookahead import RouteRisk, route_fix_risk
 from uwloc.estimation.noise import FixModel, FixNoise, MotionModel, MotionNoise
 from uwloc.estimation.particle_filter import FilterConfig, ParticleBelief
 from uwloc.sim.assembly import GeometryConfig, MapAssets, load_assets
@@ -42,7 +43,8 @@ RENDER_FPS = 10
 # What every step's info carries ("fix" only after a LOCALIZE) ...
 LIGHT_INFO = ("cost", "collided", "success", "failure", "timeout", "localizations", "steps",
               "max_steps", "true_pose", "belief_mean", "belief_recovered", "command",
-              "final_approach", "p_hat", "d_hat", "risk_spent", "start", "goal", "sim_time")
+              "final_approach", "p_hat", "d_hat", "risk_spent", "floor_ahead", "start", "goal",
+              "sim_time")
 # ... and what it adds on demand ("sweep" after a MOVE, "surfacing" after a LOCALIZE).
 HEAVY_INFO = ("particles", "weights", "particles_collided", "path", "sweep", "surfacing")
 
@@ -174,8 +176,10 @@ class LocalizeEnv(gym.Env):
         self.goal_cell: Cell = (0, 0)
         self.steps = 0
         self.localizations = 0
-        self.risk_spent = 0.0
+        self.risk_spent = 0.0  # the ledger: p_hat summed over the moves made
         self.max_steps = 1
+        self._route_risk = RouteRisk(np.zeros(0))
+        self._risk_route: np.ndarray | None = None  # the waypoints _route_risk belongs to
         self._done = True
         self._start_xy = np.zeros(2)
         self._fixes: list[np.ndarray] = []
@@ -375,6 +379,17 @@ class LocalizeEnv(gym.Env):
         p_hat = failure_probability(self.belief, u, self.goal, final)
         d_hat = self.navigator.steps_to_goal(mean)
         self._obs = np.array([p_hat, d_hat], dtype=np.float32)
+        if self.navigator.waypoints is not self._risk_route:  # replanned: a new route's floor
+            self._risk_route = self.navigator.waypoints
+            b = self.belief
+            self._route_risk = RouteRisk(route_fix_risk(b.field, b.motion, self._risk_route,
+                                                        b.spacing, self.goal))
+
+    @property
+    def floor_ahead(self) -> float:
+        """The least risk still to spend on the planned route (fresh-fix risk of each move
+        ahead, summed; :mod:`uwloc.estimation.lookahead`), from the belief side only."""
+        return self._route_risk.floor_ahead(self.navigator.index)
 
     def _reached_goal(self, move: MoveResult) -> bool:
         free = move.probes[: move.first_hit]
@@ -405,6 +420,7 @@ class LocalizeEnv(gym.Env):
             "final_approach": final,
             "p_hat": float(self._obs[0]),
             "d_hat": float(self._obs[1]),
+            "floor_ahead": self.floor_ahead,
             "start": self._start_xy.copy(),
             "goal": self.goal.position.copy(),
             "sim_time": self.world.time,

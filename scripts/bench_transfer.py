@@ -1,0 +1,173 @@
+"""Does RiskRL keep its failure budget on maps it never saw, for any budget (issue 16)?
+
+    python scripts/bench_transfer.py --episodes 200 --workers 2 --out results/transfer
+
+Three stages, each an ordinary ``uwloc.eval`` run (resumable, paired seeds 0..N-1):
+
+1. *validation*: a grid of fixed thresholds on the validation maps (``uwloc.seeds``), which is
+   how a deployed robot would choose its threshold for a budget: the threshold with the
+   fewest localizations whose failure is within c_hat there;
+2. *test*: on the harbours and five generated TEST maps, the one shipped policy at every
+   c_hat (``riskrl:c=X``, and with the shield), the baselines, the threshold grid (whose best
+   member per map and budget is an oracle no deployed robot has) and each map's floor;
+3. a verdict per map and budget against the issue's bars, as a Markdown table, a JSON summary
+   and a plot of measured failure against c_hat with the diagonal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from uwloc.seeds import family
+
+BUDGETS = (0.1, 0.2, 0.3, 0.4)
+TEST_MAPS = ("chesapeake", "st_thomas", "gen:2000", "gen:2001", "gen:2002", "gen:2003",
+             "gen:2004")
+THRESHOLDS = (0.002, 0.004, 0.008, 0.012, 0.02, 0.03, 0.05)
+FLOOR_MARGIN = 0.03  # the issue's bar: failure <= max(c_hat, floor + 0.03)
+
+
+def budget_specs(template: str, budgets: tuple[float, ...]) -> list[tuple[str, float]]:
+    return [(template.format(c=f"{c:g}"), c) for c in budgets]
+
+
+def run_cells(cells: list[tuple[str, str, float]], episodes: int, out: Path, workers: int,
+              particles: int) -> list[dict[str, Any]]:
+    """Evaluate (map, spec, c_hat) cells; each map's floor too; the aggregates."""
+    from uwloc.eval.evaluate import evaluate
+    from uwloc.eval.plan import Cell, EvalPlan, Setting
+
+    settings = {m: Setting(m.replace(":", "_"), {"map": m, "n_particles": particles})
+                for m, _, _ in cells}
+    plan = EvalPlan(tuple(Cell(settings[m], spec, c) for m, spec, c in cells), episodes, 0)
+    report = evaluate(plan, out, workers=workers, resume=(out / "plan.json").exists(),
+                      plots=False, floor=True)
+    return report.aggregates
+
+
+def choose_threshold(aggs: list[dict[str, Any]], c_hat: float) -> str:
+    """The threshold spec with the fewest localizations within ``c_hat`` (else the safest)."""
+    tps = [a for a in aggs if a["spec"].startswith("tp:")]
+    within = [a for a in tps if a["failure_rate"] <= c_hat]
+    if within:
+        return min(within, key=lambda a: a["mean_localizations"])["spec"]
+    return min(tps, key=lambda a: a["failure_rate"])["spec"]
+
+
+def verdicts(test: list[dict[str, Any]], chosen: dict[float, str], rl: str,
+             budgets: tuple[float, ...]) -> list[dict[str, Any]]:
+    """Per map and budget: the policy against the bars of issue 16."""
+    by = {(a["map"], a["spec"]): a for a in test}
+    rows = []
+    for m in dict.fromkeys(a["map"] for a in test):
+        floor = by[m, "static:1"]["failure_rate"]
+        for spec, c in budget_specs(rl, budgets):
+            a = by[m, spec]
+            bound = max(c, floor + FLOOR_MARGIN)
+            meets = lambda x, b=bound: x["failure_rate"] <= b  # noqa: E731
+            rivals = {s: by[m, s] for s in ("m2xl", "m3xl", f"bp:2,c={c:g}", chosen[c])}
+            beaten = [s for s, x in rivals.items()
+                      if meets(x) and x["mean_localizations"] < a["mean_localizations"]]
+            oracle = [x for (mm, s), x in by.items()
+                      if mm == m and s.startswith("tp:") and meets(x)]
+            best = min(oracle, key=lambda x: x["mean_localizations"]) if oracle else None
+            rows.append({
+                "map": m, "c_hat": c, "floor": floor, "bound": bound, "spec": spec,
+                "failure": a["failure_rate"], "failure_ucb95": a["failure_ucb95"],
+                "localizations": a["mean_localizations"], "ledger": a["predicted_failure_rate"],
+                "shielded": by[m, f"{spec},shield=1"]["failure_rate"],
+                "shielded_localizations": by[m, f"{spec},shield=1"]["mean_localizations"],
+                "budget_kept": bool(a["failure_rate"] <= bound
+                                    and a["failure_ucb95"] <= bound + 0.05),
+                "fewer_than_baselines": not beaten, "beaten_by": beaten,
+                "oracle": best["spec"] if best else None,
+                "oracle_localizations": best["mean_localizations"] if best else None,
+                "within_10pct_of_oracle": bool(best is None or a["mean_localizations"]
+                                               <= 1.1 * best["mean_localizations"]),
+            })
+    return rows
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    head = ("| map | c_hat | floor | failure (bound) | ucb95 | ledger | locs | shield: failure "
+            "/ locs | kept | fewest | oracle (locs) |")
+    lines = [head, "|---" * 11 + "|"]
+    for r in rows:
+        oracle = f"{r['oracle']} ({r['oracle_localizations']:.1f})" if r["oracle"] else "-"
+        lines.append(
+            f"| {r['map']} | {r['c_hat']:g} | {r['floor']:.2f} | {r['failure']:.2f} "
+            f"({r['bound']:.2f}) | {r['failure_ucb95']:.2f} | {r['ledger']:.2f} | "
+            f"{r['localizations']:.1f} | {r['shielded']:.2f} / {r['shielded_localizations']:.1f}"
+            f" | {'yes' if r['budget_kept'] else 'NO'} | "
+            f"{'yes' if r['fewer_than_baselines'] else 'no: ' + ', '.join(r['beaten_by'])} | "
+            f"{oracle} |")
+    return "\n".join(lines)
+
+
+def plot(rows: list[dict[str, Any]], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from uwloc.atomic import atomic_path
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for m in dict.fromkeys(r["map"] for r in rows):
+        mine = [r for r in rows if r["map"] == m]
+        ax.plot([r["c_hat"] for r in mine], [r["failure"] for r in mine], "o-", label=m)
+    cs = sorted({r["c_hat"] for r in rows})
+    ax.plot([0, max(cs) + 0.05], [0, max(cs) + 0.05], "k--", lw=1, label="failure = c_hat")
+    ax.set_xlabel("c_hat (the budget the policy is given)")
+    ax.set_ylabel("measured failure rate")
+    ax.set_title("One RiskRL policy on maps it never saw")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    with atomic_path(out, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--particles", type=int, default=100)
+    p.add_argument("--riskrl", default="riskrl:c={c}", help="the budget-aware policy's spec")
+    p.add_argument("--maps", default=",".join(TEST_MAPS))
+    p.add_argument("--budgets", default=",".join(f"{c:g}" for c in BUDGETS))
+    p.add_argument("--validation", default=family("validation", 16))
+    p.add_argument("--out", type=Path, default=Path("results/transfer"))
+    p.add_argument("--plot", type=Path, default=Path("docs/images/transfer_failure_vs_budget.png"))
+    args = p.parse_args()
+    budgets = tuple(float(c) for c in args.budgets.split(","))
+    tps = [f"tp:{t:g}" for t in THRESHOLDS]
+
+    val = run_cells([(args.validation, s, 0.4) for s in tps], args.episodes,
+                    args.out / "validation", args.workers, args.particles)
+    chosen = {c: choose_threshold(val, c) for c in budgets}
+    print("thresholds chosen on the validation maps:", chosen)
+
+    cells: list[tuple[str, str, float]] = []
+    for m in args.maps.split(","):
+        for spec, c in budget_specs(args.riskrl, budgets):
+            cells += [(m, spec, c), (m, f"{spec},shield=1", c), (m, f"bp:2,c={c:g}", c)]
+        cells += [(m, s, 0.4) for s in ("m2xl", "m3xl", *tps)]
+    test = run_cells(cells, args.episodes, args.out / "test", args.workers, args.particles)
+    rows = verdicts(test, chosen, args.riskrl, budgets)
+    table = markdown(rows)
+    print(table)
+    summary = {"episodes": args.episodes, "seeds": f"0..{args.episodes - 1}",
+               "validation": args.validation, "chosen_thresholds": chosen, "rows": rows,
+               "all_kept": all(r["budget_kept"] for r in rows)}
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
+    (args.out / "summary.md").write_text(table + "\n")
+    plot(rows, args.plot)
+    print(f"budget kept in {sum(r['budget_kept'] for r in rows)} of {len(rows)} (map, c_hat)")
+
+
+if __name__ == "__main__":
+    main()
