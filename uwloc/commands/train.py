@@ -26,10 +26,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--algo", choices=("riskrl", "baserl"), default=None,
                    help="default riskrl")
     add_env_args(p)
-    p.add_argument("--preset", choices=("default", "budget", "paper"), default=None,
-                   help="a fresh run's starting config (docs/rl.md): default; budget (one "
-                   "RiskRL policy for any c_hat, bounded budget-aware inputs); paper (the "
-                   "paper's inputs p_hat, d_hat, previous action; map train; one c_hat)")
+    p.add_argument("--preset", choices=("budget", "paper"), default=None,
+                   help="a fresh run's starting config (docs/rl.md): budget (the default: one "
+                   "RiskRL policy for any c_hat, bounded budget-aware inputs, trained on "
+                   "train and gen:0-63, selected on gen:1000-1015); paper (the paper's inputs "
+                   "p_hat, d_hat, previous action; map train; one c_hat)")
     p.add_argument("--risk", type=float, default=None,
                    help="allowed failure probability c_hat (default 0.4)")
     p.add_argument("--seed", type=int, default=None, help="default 0")
@@ -60,7 +61,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def build_config(args: argparse.Namespace) -> Any:
-    from uwloc.rl.config import preset, preset_overrides, run_config_from_dict
+    from uwloc.rl.config import DEFAULT_PRESET, preset, preset_overrides, run_config_from_dict
 
     budget = _budget(args)
     overrides = dict(parse_override(o) for o in args.set)
@@ -80,7 +81,7 @@ def build_config(args: argparse.Namespace) -> Any:
     for name, value in FRESH.items():
         if getattr(args, name) is None:
             setattr(args, name, value)
-    name = args.preset or "default"
+    name = args.preset or DEFAULT_PRESET
     if name == "paper" and args.map not in ("train", None):
         raise UwlocError(f"--preset paper trains on map train only, not --map {args.map!r}")
     base = preset(args.algo)

@@ -438,24 +438,27 @@ def preset(algo: str) -> RunConfig:
 
 
 # ``uwloc train --preset NAME``: dotted overrides on top of the algo's config (docs/rl.md).
-# paper: the paper's protocol (inputs p_hat, d_hat and the previous action, map train, one
-# c_hat). budget: the budget-aware learner (RiskRL) for any c_hat in [0.05, 0.5], its budget
-# kept per episode (the overspend cost), selected at four budgets; BaseRL takes its
-# budget-free part (nothing route-specific, long routes)
-NO_ROUTE_INPUTS = {"features.d_periods": [], "train.max_episode_steps": 1000}
+# budget (the default): the budget-aware learner (RiskRL) for any c_hat in [0.05, 0.5], its
+# budget kept per episode (the overspend cost), trained on `train` and the generated training
+# maps, selected at four budgets on validation maps; BaseRL takes its budget-free part
+# (nothing route-specific, long routes, the same maps). paper: the paper's protocol (inputs
+# p_hat, d_hat and the previous action, map train, one c_hat).
+FAMILY = {"features.d_periods": [], "train.max_episode_steps": 1000,
+          # one slot in eight plays `train`, the others the training family (uwloc.seeds)
+          "train.maps": ["train", *["gen:0-63"] * 7], "selection.maps": ["gen:1000-1015"]}
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
-    "default": {"riskrl": {}, "baserl": {}},
-    "paper": {algo: {"features.history": False, "features.d_periods": [],
-                     "features.budget": False, "constraint.c_range": None, "train.maps": [],
-                     "selection.maps": [], "selection.budgets": []}
-              for algo in ("riskrl", "baserl")},
-    "budget": {"riskrl": {**NO_ROUTE_INPUTS, "features.budget": True,
+    "budget": {"riskrl": {**FAMILY, "features.budget": True,
                           "constraint.c_range": [0.05, 0.5], "constraint.floor_margin": 0.03,
                           "constraint.dual_signal": "ledger", "constraint.cost": "overspend",
                           "constraint.overspend_tolerance": 0.02,
                           "selection.budgets": [0.1, 0.2, 0.3, 0.4]},
-               "baserl": dict(NO_ROUTE_INPUTS)},
+               "baserl": dict(FAMILY)},
+    "paper": {algo: {"features.history": False, "features.d_periods": [],
+                     "features.budget": False, "constraint.c_range": None, "train.maps": [],
+                     "selection.maps": [], "selection.budgets": []}
+              for algo in ("riskrl", "baserl")},
 }
+DEFAULT_PRESET = "budget"
 
 
 def preset_overrides(name: str, algo: str) -> dict[str, Any]:
