@@ -8,37 +8,86 @@ import pytest
 
 import uwloc
 from uwloc.errors import UwlocError
-from uwloc.sim.vector_env import LocalizeVectorEnv
+from uwloc.sim.vector_env import LocalizeVectorEnv, batch_infos
 
 
-def _make(mode: str, n: int, **kwargs) -> gym.vector.VectorEnv:
-    return gym.make_vec(uwloc.ENV_ID, num_envs=n, vectorization_mode=mode, map="train",
+def _make(mode: str, n: int, map: str = "train", **kwargs) -> gym.vector.VectorEnv:
+    return gym.make_vec(uwloc.ENV_ID, num_envs=n, vectorization_mode=mode, map=map,
                         n_particles=40, **kwargs)
 
 
-def test_same_episodes_as_single_envs_with_autoreset():
-    native, sync = _make("vector_entry_point", 3, max_steps=25), _make("sync", 3, max_steps=25)
-    assert isinstance(native.unwrapped, LocalizeVectorEnv)
-    assert native.observation_space == sync.observation_space
-    assert native.action_space == sync.action_space
-    a, ia = native.reset(seed=5)
-    b, ib = sync.reset(seed=5)
-    assert np.array_equal(a, b) and np.array_equal(ia["true_pose"], ib["true_pose"])
+def _random_mix(p_localize: float):
     rng = np.random.default_rng(0)
+    return lambda obs, last: (rng.random(len(obs)) < p_localize).astype(np.int64)
+
+
+def _threshold_mix(obs: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """The ``tp:0.02`` rule per env: localize when p_hat > 0.02, never twice in a row."""
+    return ((obs[:, 0] > 0.02) & (last != 1)).astype(np.int64)
+
+
+def _assert_same_steps(native: gym.vector.VectorEnv, sync: gym.vector.VectorEnv, choose,
+                       rounds: int, seed: int) -> int:
+    """Step both with the same actions; every output and info field must agree bit for bit.
+    Returns the number of episodes that ended."""
+    a, ia = native.reset(seed=seed)
+    b, ib = sync.reset(seed=seed)
+    assert np.array_equal(a, b) and np.array_equal(ia["true_pose"], ib["true_pose"])
+    last = np.zeros(native.num_envs, dtype=np.int64)
     ends = 0
-    for _ in range(120):
-        actions = (rng.random(3) < 0.2).astype(np.int64)
+    for _ in range(rounds):
+        actions = choose(a, last)
         out_a, out_b = native.step(actions), sync.step(actions)
         for x, y in zip(out_a[:4], out_b[:4], strict=True):
             assert np.array_equal(x, y)
         ia, ib = out_a[4], out_b[4]
-        assert set(ia) == set(ib)
+        assert list(ia) == list(ib)  # same keys, same order
         for key in ia:
+            assert ia[key].dtype == ib[key].dtype, key
             assert np.array_equal(ia[key], ib[key]), key
+        a, last = out_a[0], actions
         ends += int((out_a[2] | out_a[3]).sum())
-    assert ends >= 3  # autoresets happened
+    return ends
+
+
+@pytest.mark.parametrize("mix", ["P(loc)=0.1", "tp:0.02"])
+def test_same_episodes_as_single_envs_with_autoreset(mix):
+    native, sync = _make("vector_entry_point", 3, max_steps=25), _make("sync", 3, max_steps=25)
+    assert isinstance(native.unwrapped, LocalizeVectorEnv)
+    assert native.observation_space == sync.observation_space
+    assert native.action_space == sync.action_space
+    choose = _random_mix(0.1) if mix == "P(loc)=0.1" else _threshold_mix
+    assert _assert_same_steps(native, sync, choose, 300, seed=5) >= 20  # autoresets happened
     native.close()
     sync.close()
+
+
+def test_family_members_change_per_episode_as_in_single_envs():
+    """On ``gen:0-3`` each sub-env binds another member map per episode; the vector env
+    still gives the single envs' episodes (and the members do change)."""
+    native, sync = (_make(mode, 2, map="gen:0-3", max_steps=30)
+                    for mode in ("vector_entry_point", "sync"))
+    assert _assert_same_steps(native, sync, _random_mix(0.1), 200, seed=11) >= 8
+    assert all(len(env._bindings) > 1 for env in native.unwrapped.envs)  # maps changed
+    native.close()
+    sync.close()
+
+
+def test_batched_infos_match_gymnasium_layout():
+    """:func:`batch_infos` builds what gymnasium's ``_add_info`` builds env by env, keys
+    missing in some envs (``fix``) and object fields included."""
+    infos = [{"a": 1.5, "fix": np.array([1.0, 2.0]), "name": "x", "n": 3},
+             {"a": 2.5, "name": "", "n": 4},
+             {"a": 0.0, "fix": np.array([3.0, 4.0]), "name": "z", "n": np.int64(5)}]
+    vec = LocalizeVectorEnv(num_envs=3, map="train")
+    expected: dict = {}
+    for i, info in enumerate(infos):
+        expected = vec._add_info(expected, info, i)
+    got = batch_infos(infos)
+    assert list(got) == list(expected)
+    for key in expected:
+        assert got[key].dtype == expected[key].dtype, key
+        assert np.array_equal(got[key], expected[key]), key
 
 
 def test_bad_arguments_are_clear():

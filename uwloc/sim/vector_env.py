@@ -5,10 +5,11 @@ after an episode ends resets that env and returns its first observation with rew
 vector-env ``info`` layout (one array per key plus a ``_key`` mask). The sub-envs share one
 map's scene, collision field and route cache, so N envs cost little more memory than one.
 
-First step, measured in ``BENCHMARKS.md``: the sub-envs step one after another in Python (no
-process or pickling overhead, unlike ``AsyncVectorEnv``); the filter, features and navigator
-are not yet batched across envs. The episodes are those of N single envs seeded ``seed + i``,
-exactly as ``SyncVectorEnv`` gives them (tested).
+Measured in ``BENCHMARKS.md``: the sub-envs step one after another in Python (no process or
+pickling overhead, unlike ``AsyncVectorEnv``) and their infos are batched key by key in one
+pass (:func:`batch_infos`, gymnasium's layout without its per-env, per-key calls); the filter,
+features and navigator are not yet batched across envs. The episodes are those of N single envs
+seeded ``seed + i``, exactly as ``SyncVectorEnv`` gives them (tested).
 """
 
 from __future__ import annotations
@@ -21,6 +22,49 @@ from gymnasium.vector.utils import batch_space
 
 from uwloc.errors import UwlocError
 from uwloc.sim.env import LocalizeEnv
+
+
+def batch_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
+    """The vector-env ``info`` of per-env infos, as gymnasium's ``VectorEnv._add_info`` builds
+    it one env at a time: per key an array (dtype of the first value: a scalar's type, an
+    array's dtype, else ``object``) and a ``_key`` mask of the envs that have it; keys in order
+    of first appearance. Nested dicts and ``final_obs`` are left to gymnasium (none here)."""
+    n = len(infos)
+    out: dict[str, Any] = {}
+    for key in dict.fromkeys(k for info in infos for k in info):
+        present = [i for i, info in enumerate(infos) if key in info]
+        values = [infos[i][key] for i in present]
+        first = values[0]
+        if key == "final_obs" or isinstance(first, dict):
+            raise UwlocError(f"batch_infos: nested info field {key!r} is not supported")
+        if type(first) in (int, float, bool) or isinstance(first, np.number):
+            dtype, shape = np.dtype(type(first)), (n,)
+        elif isinstance(first, np.ndarray):
+            dtype, shape = first.dtype, (n, *first.shape)
+        else:
+            array = np.full(n, None, dtype=object)
+            for i, v in zip(present, values, strict=True):
+                array[i] = v
+            dtype = None
+        if dtype is not None:
+            array = _stacked(values, dtype, shape) if len(present) == n else None
+            if array is None:  # some envs lack the key, or shapes differ: one by one
+                array = np.zeros(shape, dtype=dtype)
+                for i, v in zip(present, values, strict=True):
+                    array[i] = v
+        mask = np.zeros(n, dtype=np.bool_)
+        mask[present] = True
+        out[key], out[f"_{key}"] = array, mask
+    return out
+
+
+def _stacked(values: list[Any], dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray | None:
+    """``values`` as one array of ``shape``, or None where they do not stack to it."""
+    try:
+        array = np.array(values, dtype=dtype)
+    except ValueError:
+        return None
+    return array if array.shape == shape else None
 
 
 class LocalizeVectorEnv(VectorEnv):
@@ -55,12 +99,12 @@ class LocalizeVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise UwlocError(f"reset: {len(seeds)} seeds for {self.num_envs} envs")
-        infos: dict[str, Any] = {}
+        infos = []
         for i, (env, s) in enumerate(zip(self.envs, seeds, strict=True)):
             self._obs[i], info = env.reset(seed=s, options=options)
-            infos = self._add_info(infos, info, i)
+            infos.append(info)
         self._autoreset[:] = False
-        return self._obs.copy(), infos
+        return self._obs.copy(), batch_infos(infos)
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
@@ -68,7 +112,7 @@ class LocalizeVectorEnv(VectorEnv):
         if actions.shape != (self.num_envs,):
             raise UwlocError(f"step: expected {self.num_envs} actions, got shape "
                              f"{actions.shape}")
-        infos: dict[str, Any] = {}
+        infos = []
         for i, env in enumerate(self.envs):
             if self._autoreset[i]:
                 self._obs[i], info = env.reset()
@@ -80,10 +124,10 @@ class LocalizeVectorEnv(VectorEnv):
                 self._rewards[i] = reward
                 self._terminated[i] = terminated
                 self._truncated[i] = truncated
-            infos = self._add_info(infos, info, i)
+            infos.append(info)
         self._autoreset = self._terminated | self._truncated
         return (self._obs.copy(), self._rewards.copy(), self._terminated.copy(),
-                self._truncated.copy(), infos)
+                self._truncated.copy(), batch_infos(infos))
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode != "rgb_array":
