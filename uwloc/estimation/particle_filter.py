@@ -148,7 +148,7 @@ class ParticleBelief:
         self._rng = np.random.default_rng(0)
         self._sweeps: OutcomeSweeps | None = None
         self._mean: np.ndarray | None = None
-        self._last_free = self.positions
+        self._last_move: tuple[np.ndarray, MoveDraw] | None = None
 
     @property
     def n(self) -> int:
@@ -163,6 +163,7 @@ class ParticleBelief:
         self.collided = np.zeros(self.n, dtype=bool)
         self.reached = self.collided
         self.recovered = False
+        self._last_move = None
         self._set_ids(self._zeros, collapsed=True)
 
     def outcome_sweeps(self, u: np.ndarray) -> OutcomeSweeps:
@@ -187,14 +188,8 @@ class ParticleBelief:
         step = (self._draw_outcomes if self.motion.discrete else self._draw_continuous)(u, goal)
         self.reached = step.goal_first < step.first
         self.collided = (step.first < step.k) & ~self.reached
-        new_positions = step.ends
-        hit = np.flatnonzero(step.first < step.k)
-        self._last_free = new_positions
-        if len(hit):  # the last free probe of each collided particle, for recoveries
-            self._last_free = new_positions.copy()
-            self._last_free[hit] = self.field.probe_before(
-                self.positions[hit], step.disp[hit], step.first[hit], self.spacing)
-        self.positions = new_positions
+        self._last_move = (self.positions, step)  # for a recovery's last free probes
+        self.positions = step.ends
         self._set_ids(step.ids)
 
     def _draw_outcomes(self, u: np.ndarray, goal: Goal | None) -> MoveDraw:
@@ -230,7 +225,7 @@ class ParticleBelief:
         total = weights.sum()
         self.recovered = not total > 0
         if self.recovered:
-            self.positions = self._last_free
+            self.positions = self._last_free()
             self.weights = np.full(self.n, 1.0 / self.n)
             self.collided = np.zeros(self.n, dtype=bool)
             self.reached = self.collided
@@ -283,6 +278,20 @@ class ParticleBelief:
         return effective_sample_size(self.weights)
 
     # ------------------------------------------------------------------ internals
+    def _last_free(self) -> np.ndarray:
+        """(N, 2) each particle's last collision-free probe of the last move (its end when
+        the move was free). Built only when a recovery needs it (rare), not every move."""
+        if self._last_move is None:
+            return self.positions
+        starts, step = self._last_move
+        hit = np.flatnonzero(step.first < step.k)
+        if not len(hit):
+            return step.ends
+        last_free = step.ends.copy()
+        last_free[hit] = self.field.probe_before(starts[hit], step.disp[hit], step.first[hit],
+                                                 self.spacing)
+        return last_free
+
     def _set_ids(self, ids: np.ndarray, collapsed: bool = False) -> None:
         self.ids = ids
         self._collapsed = collapsed
