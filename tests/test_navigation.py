@@ -72,3 +72,17 @@ def test_replanning_never_backtracks_to_the_cell_centre():
     results = [run_episode(env, make_planner("static:1"), seed) for seed in range(10)]
     assert not any(r.timeout for r in results)
     assert sum(r.success for r in results) >= 7
+
+
+def test_directed_search_breaks_ties_as_scipys_undirected_one():
+    """Routes search the graph stored in both directions (faster); every goal must get the
+    distances and predecessors of scipy's undirected search on the one-direction graph."""
+    from scipy.sparse.csgraph import dijkstra
+
+    planner = load_assets("train").planner
+    one_way = planner._build_graph()
+    for goal in np.flatnonzero(planner.traversable.ravel()):
+        want = dijkstra(one_way, directed=False, indices=int(goal), return_predecessors=True)
+        got = dijkstra(planner._graph, directed=True, indices=int(goal),
+                       return_predecessors=True)
+        assert np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1]), goal

@@ -88,6 +88,9 @@ class MotionModel:
         self.cell = float(cell_size)
         self.step = float(step)
         self._current = np.asarray(noise.current, dtype=float)
+        side = (1.0 - noise.forward_prob) / 2.0
+        self._paper_probs = np.array([noise.forward_prob, side, side])
+        self._paper_probs.flags.writeable = False  # shared by every command's outcomes
         self._last: tuple[tuple[float, float], tuple[np.ndarray, np.ndarray]] | None = None
 
     @property
@@ -122,11 +125,12 @@ class MotionModel:
         kind = self.noise.kind
         if kind == "none" or length == 0.0:
             return base[None, :], np.ones(1)
-        if kind == "paper":
+        if kind == "paper":  # in Python floats: the same IEEE operations as on arrays
             lateral = self.noise.drift * self.cell * scale
-            disp = np.array([base, base + lateral * left, base - lateral * left])
-            side = (1.0 - self.noise.forward_prob) / 2.0
-            return disp, np.array([self.noise.forward_prob, side, side])
+            bx, by = float(base[0]), float(base[1])
+            lx, ly = lateral * float(left[0]), lateral * float(left[1])
+            disp = np.array([[bx, by], [bx + lx, by + ly], [bx - lx, by - ly]])
+            return disp, self._paper_probs
         sa = self.noise.sigma_along * self.cell * scale
         sl = self.noise.sigma_lateral * self.cell * scale
         na, nl = np.meshgrid(_GH_NODES, _GH_NODES, indexing="ij")
