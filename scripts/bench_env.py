@@ -7,7 +7,7 @@ particles, under three action mixes: random play with P(localize) = 0.1 (a train
 mostly moves), the ``tp:0.02`` threshold planner's own actions, and the old 50/50 random mix.
 Rates are per second of the process's CPU time (``time.process_time``; the machine this was
 written on is shared, so wall time counts other users' work). Then the native vector env: 16
-envs in one process at P(localize) = 0.1. ``--profile`` prints
+envs in one process at P(localize) = 0.1 and under the ``tp:0.02`` rule. ``--profile`` prints
 cProfile's Python calls per step for the P(localize) = 0.1 mix on chesapeake, 100 particles.
 Targets (issue 13): >= 6,000 steps/s (100 particles), >= 1,500 (10,000), >= 25,000 (16 envs).
 """
@@ -67,17 +67,30 @@ def steps_per_second(env: gym.Env, choose: Chooser, steps: int, seed: int = 0,
     return steps / (clock() - tic)
 
 
-def vector_steps_per_second(name: str, n_particles: int, num_envs: int, steps: int) -> float:
-    """Total steps per second of the native vector env at P(localize) = 0.1."""
+def threshold_rule(obs: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """The ``tp:0.02`` planner's rule for every env at once: localize when p_hat > 0.02,
+    never twice in a row."""
+    return ((obs[:, 0] > 0.02) & (last != 1)).astype(np.int64)
+
+
+def vector_steps_per_second(name: str, n_particles: int, num_envs: int, steps: int,
+                            mix: str) -> float:
+    """Total steps per CPU second of the native vector env (autoresets included) under
+    P(localize) = 0.1 or the ``tp:0.02`` rule."""
     vec = gym.make_vec(uwloc.ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
                        map=name, n_particles=n_particles)
     rng = np.random.default_rng(0)
-    vec.reset(seed=0)
     rounds = max(1, steps // num_envs)
-    actions = (rng.random((rounds, num_envs)) < 0.1).astype(np.int64)
     tic = time.process_time()
-    for a in actions:
-        vec.step(a)
+    obs, _ = vec.reset(seed=0)
+    last = np.zeros(num_envs, dtype=np.int64)
+    for _ in range(rounds):
+        if mix == "tp:0.02":
+            actions = threshold_rule(obs, last)
+        else:
+            actions = (rng.random(num_envs) < 0.1).astype(np.int64)
+        obs, _, terminated, truncated, _ = vec.step(actions)
+        last = np.where(terminated | truncated, 0, actions)  # a new episode starts afresh
     rate = rounds * num_envs / (time.process_time() - tic)
     vec.close()
     return rate
@@ -115,13 +128,15 @@ def main() -> None:
                 row += f"{steps_per_second(env, choose, steps):>14,.0f}"
             print(row, flush=True)
     if args.vector_envs:
-        print(f"\nvector env, {args.vector_envs} envs, P(loc)=0.1 "
-              "(total steps per CPU second, one core)")
+        print(f"\nvector env, {args.vector_envs} envs (total steps per CPU second, one core)")
+        print(f"{'map':<12}{'particles':>10}{'P(loc)=0.1':>14}{'tp:0.02':>14}")
         for name in ("train", "chesapeake"):
             for n in (100, 10_000):
                 steps = args.steps if n == 100 else max(args.steps // 5, 1000)
-                rate = vector_steps_per_second(name, n, args.vector_envs, steps)
-                print(f"{name:<12}{n:>10}{rate:>14,.0f}", flush=True)
+                rates = [vector_steps_per_second(name, n, args.vector_envs, steps, mix)
+                         for mix in ("P(loc)=0.1", "tp:0.02")]
+                print(f"{name:<12}{n:>10}" + "".join(f"{r:>14,.0f}" for r in rates),
+                      flush=True)
     if args.profile:
         profile(args.steps)
 
