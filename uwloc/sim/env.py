@@ -380,6 +380,13 @@ class LocalizeEnv(gym.Env):
         free = move.probes[: move.first_hit]
         if len(free) == 0:
             return False
+        # every probe lies within the move's length of its start: a goal farther than that
+        # (plus its radius and a rounding margin) cannot be touched, and usually is not
+        gx, gy = self.goal.position.tolist()
+        sx, sy = move.start.tolist()
+        reach = math.hypot(*move.displacement.tolist()) + self.goal.radius
+        if math.hypot(sx - gx, sy - gy) > reach * (1.0 + 1e-9) + 1e-9:
+            return False
         off = free - self.goal.position
         return bool(((off * off).sum(axis=1) <= self.goal.radius**2).any())
 

@@ -90,7 +90,7 @@ class World:
         length = math.hypot(dx, dy)
         if length > 0:
             self.heading = math.atan2(dy, dx)
-        n_inner = max(int(np.ceil(length / self.spacing)) - 1, 0)
+        n_inner = max(math.ceil(length / self.spacing) - 1, 0)
         steps = self.spacing * np.arange(1, n_inner + 2, dtype=float)
         steps[-1] = length
         frac = steps / length if length > 0 else np.zeros(1)
@@ -107,7 +107,8 @@ class World:
         end = probes[-1] if first_hit == k else (probes[first_hit - 1] if first_hit > 0 else start)
         self.position = end.copy()
         self._place_vehicle(self.position, self.heading)
-        duration = math.hypot(*(end - start).tolist()) / self.scene.vehicle.speed
+        duration = math.hypot(float(end[0]) - float(start[0]),
+                              float(end[1]) - float(start[1])) / self.scene.vehicle.speed
         self.time += duration
         return MoveResult(
             start=start,
