@@ -42,6 +42,7 @@ def _assert_same_steps(native: gym.vector.VectorEnv, sync: gym.vector.VectorEnv,
             assert np.array_equal(x, y)
         ia, ib = out_a[4], out_b[4]
         assert list(ia) == list(ib)  # same keys, same order
+        assert ia["_risk_spent"].all() and ia["risk_spent"].shape == (native.num_envs,)
         for key in ia:
             assert ia[key].dtype == ib[key].dtype, key
             assert np.array_equal(ia[key], ib[key]), key
