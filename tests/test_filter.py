@@ -49,6 +49,21 @@ def test_motion_presets_have_the_papers_frequencies():
     assert probs.sum() == pytest.approx(1.0) and (probs @ out) == pytest.approx([10.0, 0.0])
 
 
+@pytest.mark.parametrize("probs", [[0.8, 0.1, 0.1], [1.0, 0.0, 0.0], [0.0, 0.5, 0.5],
+                                   [0.68] + [0.04] * 8])
+def test_outcome_draws_are_searchsorted_draws(probs):
+    """The compiled inverse-CDF draw gives ``searchsorted``'s indices, at the CDF's own
+    entries and next to them included (ties and zero-probability outcomes)."""
+    from uwloc.estimation.kernels import inverse_cdf
+
+    cdf = np.cumsum(probs)
+    values = np.concatenate([np.random.default_rng(0).random(5000) * cdf[-1], cdf[:-1],
+                             np.nextafter(cdf[:-1], 0.0), [0.0]])
+    want = np.minimum(np.searchsorted(cdf, values, side="right"), len(probs) - 1)
+    got = inverse_cdf(cdf, values)
+    assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
 def test_collided_particles_lose_weight_and_a_degenerate_belief_recovers():
     belief, assets = _belief()
     rng = np.random.default_rng(0)

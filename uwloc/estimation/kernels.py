@@ -114,6 +114,23 @@ def move_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
     return first, k, clear
 
 
+# ---------------------------------------------------------------------- motion draws
+@njit(cache=True)
+def inverse_cdf(cdf: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Index (n,) of each value in the non-decreasing ``cdf`` (M,): the number of entries
+    <= the value, capped at M - 1. That is ``minimum(searchsorted(cdf, values, "right"),
+    M - 1)`` for a handful of outcomes, in one pass without a binary search per value."""
+    m = cdf.shape[0]
+    out = np.empty(values.shape[0], dtype=np.int64)
+    for i in range(values.shape[0]):
+        v = values[i]
+        j = 0
+        while j < m - 1 and cdf[j] <= v:
+            j += 1
+        out[i] = j
+    return out
+
+
 # ---------------------------------------------------------------------- particle lineages
 @njit(cache=True)
 def lineages(ids: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

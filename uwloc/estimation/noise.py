@@ -15,6 +15,7 @@ from typing import Literal
 import numpy as np
 
 from uwloc.errors import UwlocError
+from uwloc.estimation import kernels
 
 # Probabilists' Gauss-Hermite nodes and weights for E[f(Z)], Z ~ N(0, 1), three points.
 _GH_NODES = np.array([-np.sqrt(3.0), 0.0, np.sqrt(3.0)])
@@ -175,8 +176,7 @@ class MotionModel:
         if n == 1:  # a single draw: plain Python is several times faster
             return np.array([MotionModel._draw_one(probs, rng)])
         cdf = np.cumsum(probs)
-        idx = np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right")
-        return np.minimum(idx, len(probs) - 1)
+        return kernels.inverse_cdf(cdf, rng.random(n) * cdf[-1])
 
 
 class FixModel:
