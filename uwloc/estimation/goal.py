@@ -28,7 +28,9 @@ def goal_in_reach(goal: Goal | None, starts: np.ndarray, max_move: float) -> boo
 
 def starts_in_reach(goal: Goal, starts: np.ndarray, max_move: float) -> np.ndarray:
     """(U,) the starts from which a move of at most ``max_move`` may touch the goal."""
-    return np.abs(starts - goal.position).max(axis=-1) <= 1.5 * max_move + goal.radius
+    off = np.abs(starts - goal.position)
+    # the larger of the two coordinates, without a reduction along a length-2 axis (slow)
+    return np.maximum(off[..., 0], off[..., 1]) <= 1.5 * max_move + goal.radius
 
 
 def first_goal_probe(probes: np.ndarray, goal: Goal) -> np.ndarray:
