@@ -1,5 +1,7 @@
 """PNG figures of an evaluation, after the paper's: bars per setting and planner, sweep curves,
-and localization heatmaps. matplotlib runs headless (Agg); figures are saved atomically."""
+localization heatmaps, and beyond the paper a trade-off plot per setting (failure against
+localizations, with the c_hat line). matplotlib runs headless (Agg); figures are saved
+atomically."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from uwloc.atomic import atomic_write_bytes
+from uwloc.eval.recording import slug
 
 
 def _pyplot() -> Any:
@@ -38,38 +41,132 @@ def _rate_err(aggs: list[dict[str, Any]], rate_name: str = "success") -> np.ndar
     return np.clip(np.vstack([rate - lo, hi - rate]), 0.0, None)  # rounding can dip below 0
 
 
-def comparison_plots(aggregates: list[dict[str, Any]], out: Path) -> list[Path]:
-    """``localizations.png`` and ``success.png``: grouped bars, one group per setting (map)."""
-    plt = _pyplot()
+def _title(aggregates: list[dict[str, Any]], what: str) -> str:
+    """``what``, then the settings, episodes per bar and budgets the figure shows."""
+    settings = ", ".join(dict.fromkeys(a["setting"] for a in aggregates))
+    ns = sorted({a["episodes"] for a in aggregates})
+    c_hats = sorted({a["c_hat"] for a in aggregates})
+    n_text = f"n = {ns[0]}" if len(ns) == 1 else f"n = {ns[0]}-{ns[-1]}"
+    c_text = ", ".join(f"{c:g}" for c in c_hats)
+    return f"{what}: {settings}\n{n_text} episodes per planner, c_hat = {c_text}"
+
+
+def _grouped(aggregates: list[dict[str, Any]]
+             ) -> tuple[list[str], list[str], dict[tuple[str, str], dict[str, Any]]]:
     settings = list(dict.fromkeys(a["setting"] for a in aggregates))
     planners = list(dict.fromkeys(a["spec"] for a in aggregates))
-    by = {(a["setting"], a["spec"]): a for a in aggregates}
+    return settings, planners, {(a["setting"], a["spec"]): a for a in aggregates}
+
+
+def comparison_plots(aggregates: list[dict[str, Any]], out: Path) -> list[Path]:
+    """``localizations.png`` and ``success.png`` (grouped bars, one group per setting), then
+    one :func:`tradeoff_plot` per setting.
+
+    The outcome bars stack success, timeout (hatched) and failure (dark), so a planner that
+    never fails because it never arrives reads as what it is."""
+    plt = _pyplot()
+    settings, planners, by = _grouped(aggregates)
     width = 0.8 / len(planners)
     x = np.arange(len(settings))
-    panels = [("localizations.png", "localizations per episode (mean, bars: ±1 sd)", False),
-              ("success.png", "success rate (bars: 95% Wilson interval)", True)]
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     files = []
-    for name, ylabel, success in panels:
-        fig, ax = plt.subplots(figsize=(max(5.0, 1.6 * len(settings) + 2), 3.4))
+    for name, success in (("localizations.png", False), ("success.png", True)):
+        fig, ax = plt.subplots(figsize=(max(5.0, 1.6 * len(settings) + 2), 3.6))
         for j, spec in enumerate(planners):
             aggs = [by[(s, spec)] for s in settings if (s, spec) in by]
             xs = [x[i] for i, s in enumerate(settings) if (s, spec) in by]
             pos = np.array(xs) + (j - (len(planners) - 1) / 2) * width
+            colour = colours[j % len(colours)]
             if success:
-                ax.bar(pos, [a["success_rate"] for a in aggs], width, yerr=_rate_err(aggs),
-                       capsize=2, label=spec)
+                ok = np.array([a["success_rate"] for a in aggs])
+                timeout = np.array([a["timeout_rate"] for a in aggs])
+                fail = np.array([a["failure_rate"] for a in aggs])
+                ax.bar(pos, ok, width, yerr=_rate_err(aggs), capsize=2, color=colour,
+                       label=spec)
+                ax.bar(pos, timeout, width, bottom=ok, color=colour, alpha=0.35, hatch="///",
+                       edgecolor="k", lw=0.3)
+                ax.bar(pos, fail, width, bottom=ok + timeout, color="0.25", alpha=0.8)
             else:
                 ax.bar(pos, [a["mean_localizations"] for a in aggs], width,
-                       yerr=[a["std_localizations"] for a in aggs], capsize=2, label=spec)
-        ax.set_xticks(x, settings)
-        ax.set_ylabel(ylabel)
+                       yerr=[a["std_localizations"] for a in aggs], capsize=2, color=colour,
+                       label=spec)
         if success:
+            from matplotlib.patches import Patch
+
+            handles, _ = ax.get_legend_handles_labels()
+            handles += [Patch(facecolor="w", edgecolor="k", hatch="///", label="timeout"),
+                        Patch(facecolor="0.25", label="failure")]
+            ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
             ax.set_ylim(0, 1.05)
-        ax.legend(fontsize=8, loc="upper left",
-                  bbox_to_anchor=(1.0, 1.0))
+            ax.set_ylabel("success (95% Wilson), timeout, failure")
+            ax.set_title(_title(aggregates, "outcome of each episode"), fontsize=9)
+        else:
+            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+            ax.set_ylabel("localizations per episode (mean, ±1 sd)")
+            ax.set_title(_title(aggregates, "localizations"), fontsize=9)
+        ax.set_xticks(x, settings)
         ax.grid(axis="y", alpha=0.3)
         files.append(_save(fig, out / name))
+    for setting in settings:
+        files.append(tradeoff_plot([a for a in aggregates if a["setting"] == setting],
+                                   out / f"tradeoff_{slug(setting)}.png"))
     return files
+
+
+def cheapest_within_budget(aggregates: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The planner that keeps c_hat with the fewest mean localizations: among those whose
+    constraint verdict is ``holds`` (95 % upper bound within c_hat), else among those whose
+    measured failure is within c_hat; None when no planner meets it at all."""
+    for ok in (lambda a: a["constraint_verdict"] == "holds",
+               lambda a: a["failure_rate"] <= a["c_hat"]):
+        meeting = [a for a in aggregates if ok(a)]
+        if meeting:
+            return min(meeting, key=lambda a: a["mean_localizations"])
+    return None
+
+
+def localization_ci95(agg: dict[str, Any]) -> tuple[float, float]:
+    """A normal 95 % interval of the mean localizations of one cell."""
+    half = 1.96 * agg["std_localizations"] / np.sqrt(max(1, agg["episodes"] - 1))
+    return agg["mean_localizations"] - half, agg["mean_localizations"] + half
+
+
+def tradeoff_plot(aggregates: list[dict[str, Any]], path: Path) -> Path:
+    """Failure rate (x, 95 % Wilson) against mean localizations (y, 95 % normal) on one
+    setting, with the c_hat line: the best planner is the lowest point left of the line, and
+    it is drawn filled and labelled (see :func:`cheapest_within_budget`)."""
+    plt = _pyplot()
+    best = cheapest_within_budget(aggregates)
+    fig, ax = plt.subplots(figsize=(5.6, 3.8))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j, agg in enumerate(aggregates):
+        lo, hi = localization_ci95(agg)
+        f_lo, f_hi = agg["failure_ci95"]
+        y, fx = agg["mean_localizations"], agg["failure_rate"]
+        star = agg is best
+        colour = colours[j % len(colours)]
+        ax.errorbar([fx], [y], xerr=[[max(0.0, fx - f_lo)], [max(0.0, f_hi - fx)]],
+                    yerr=[[max(0.0, y - lo)], [max(0.0, hi - y)]], fmt="*" if star else "o",
+                    ms=14 if star else 7, mfc=colour if star else "white", mec=colour,
+                    ecolor=colour, capsize=3, lw=1, label=agg["spec"] + (" (best)" if star
+                                                                         else ""))
+        ax.annotate(agg["spec"], (fx, y), textcoords="offset points", xytext=(5, 4),
+                    fontsize=8, fontweight="bold" if star else "normal")
+    c_hats = sorted({a["c_hat"] for a in aggregates})
+    for c in c_hats:
+        ax.axvline(c, color="k", ls="--", lw=1)
+        ax.text(c, 1.0, f" c_hat {c:g}", transform=ax.get_xaxis_transform(), fontsize=8,
+                va="top")
+    ax.set_xlim(-0.02, 1.02)
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("failure rate (95% Wilson interval)")
+    ax.set_ylabel("mean localizations (95% CI)")
+    verdict = (f"best within budget: {best['spec']}" if best is not None
+               else "no planner keeps c_hat")
+    ax.set_title(f"{_title(aggregates, 'trade-off')}; {verdict}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    return _save(fig, path)
 
 
 def sweep_plot(aggregates: list[dict[str, Any]], levels: dict[str, float], xlabel: str,
