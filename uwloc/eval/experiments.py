@@ -260,8 +260,11 @@ def risk_sweep(opts: RunOptions, episodes: int = 100, levels: tuple[float, ...] 
                checkpoints: dict[float, str] | None = None, train_args: list[str] | None = None,
                runs_dir: Path | None = None, map_name: str = "train", seed: int = 0,
                **env: Any) -> EvalReport:
-    """One RiskRL policy per c_hat, each judged against its own c_hat (paper: Fig. Risk)."""
+    """A RiskRL planner per c_hat, each judged against its own c_hat (paper: Fig. Risk): the
+    ``checkpoints`` given (any planner spec, e.g. one budget-conditioned policy asked for each
+    c_hat), else one policy trained per value."""
     checkpoints = dict(checkpoints or {})
+    trained = [c for c in levels if c not in checkpoints]
     runs_dir = runs_dir or opts.out / "runs"
     for c in levels:
         if c not in checkpoints:
@@ -276,7 +279,8 @@ def risk_sweep(opts: RunOptions, episodes: int = 100, levels: tuple[float, ...] 
     report = opts.run(plan, plots=False)
     xs = {f"c_hat={c:g}": c for c in levels}
     report.files.append(sweep_plot(_series(report, lambda a: "riskrl"), xs,
-                                   "risk budget c_hat (one policy trained per value)",
+                                   "risk budget c_hat" + (" (one policy trained per value)"
+                                                          if trained else ""),
                                    report.out / "risk_sweep.png", group_key="series"))
     _write_table(report, f"Risk-threshold sweep on {map_name}",
                  "Each policy is judged against the c_hat it was trained for.")

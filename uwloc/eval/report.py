@@ -64,6 +64,18 @@ def _riskrl_specs(summary: dict[str, Any]) -> set[str]:
     return {specs["riskrl_paper"], *(template.format(c=f"{c:g}") for c in (0.4,))}
 
 
+def gap_verdict(me: dict[str, Any], rival: dict[str, Any], gap: float = PAPER_GAP) -> str:
+    """``me`` beats ``rival`` in success by at least ``gap``: holds when the point estimates
+    do and the intervals are apart; does not hold when even the ends of the intervals most
+    in its favour differ by less; else a caveat (too few episodes to tell)."""
+    if me["success_rate"] - rival["success_rate"] >= gap and (
+            me["success_ci95"][0] > rival["success_ci95"][1]):
+        return HOLDS
+    if me["success_ci95"][1] - rival["success_ci95"][0] < gap:
+        return FAILS
+    return CAVEAT
+
+
 def rule_train(summary: dict[str, Any], section: dict[str, Any]) -> tuple[str, str]:
     spec = summary["specs"]["riskrl_paper"]
     me = _by(section, "train", spec)
@@ -95,13 +107,7 @@ def rule_harbours(summary: dict[str, Any], section: dict[str, Any]) -> tuple[str
             return NOT_RUN, f"{spec} or its rivals did not run on {harbour}"
         best = max(rivals, key=lambda a: a["success_rate"])
         gap = me["success_rate"] - best["success_rate"]
-        clear = me["success_ci95"][0] > best["success_ci95"][1]
-        if gap >= PAPER_GAP and clear:
-            verdicts.append(HOLDS)
-        elif gap > 0:
-            verdicts.append(CAVEAT)
-        else:
-            verdicts.append(FAILS)
+        verdicts.append(gap_verdict(me, best))
         verdicts.append(_constraint([me["constraint_verdict"]]))
         parts.append(f"{harbour}: {spec} success {_ci(me)} vs best rival {best['spec']} "
                      f"{_ci(best)} (gap {100 * gap:+.0f} pp); failure "
@@ -248,8 +254,7 @@ def rule_ccpomcp(summary: dict[str, Any], section: dict[str, Any]) -> tuple[str,
                    and a["spec"].startswith("ccpomcp")), None)
         if me is None or cc is None:
             return NOT_RUN, f"CC-POMCP or {spec} did not run on {harbour}"
-        gap = me["success_rate"] - cc["success_rate"]
-        verdicts.append(HOLDS if gap >= PAPER_GAP else CAVEAT if gap > 0 else FAILS)
+        verdicts.append(gap_verdict(me, cc))
         parts.append(f"{harbour} (n = {cc['episodes']}): {spec} {_ci(me)} vs {cc['spec']} "
                      f"{_ci(cc)}")
     return _worst(*verdicts), "; ".join(parts)
@@ -337,7 +342,7 @@ def render(summary: dict[str, Any], report_dir: Path, draft: bool) -> str:
         name = RULES[claim.key][0]
         section = summary["sections"].get(name, {})
         body += ["", f"## {claim.title}", "", f"**Paper** ({claim.cite}): {claim.statement}", "",
-                 f"**Verdict: {verdict}.** {why}."]
+                 f"**Verdict: {verdict}.** {why.rstrip('.')}."]
         if claim.caveat:
             body += ["", f"*Caveat:* {claim.caveat}"]
         rows = _filter(claim, section)

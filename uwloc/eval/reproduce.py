@@ -59,8 +59,8 @@ BUDGETS = {
     "quick": Budget(episodes=6, test_map_episodes=3, heatmap_runs=6, sweep_episodes=6,
                     mismatch_episodes=4, risk_episodes=6, ccpomcp_episodes=1,
                     ccpomcp="ccpomcp:sims=100", train_args=("--minutes", "0.3")),
-    "full": Budget(episodes=100, test_map_episodes=40, heatmap_runs=100, sweep_episodes=100,
-                   mismatch_episodes=50, risk_episodes=100, ccpomcp_episodes=10,
+    "full": Budget(episodes=100, test_map_episodes=30, heatmap_runs=100, sweep_episodes=100,
+                   mismatch_episodes=40, risk_episodes=100, ccpomcp_episodes=8,
                    ccpomcp="ccpomcp", train_args=("--minutes", "20")),
 }
 
