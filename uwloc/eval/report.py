@@ -185,9 +185,11 @@ def rule_risk(summary: dict[str, Any], section: dict[str, Any]) -> tuple[str, st
     verdict = _constraint([a["constraint_verdict"] for a in rows])
     if not trend:
         verdict = FAILS
-    why = ", ".join(f"c_hat {a['c_hat']:g}: failure {_pct(a['failure_rate'])} "
-                    f"({a['constraint_verdict']}), {a['mean_localizations']:.1f} loc."
-                    for a in rows)
+    protocol = ("one policy trained per c_hat" if section.get("per_c_training")
+                else "one budget-conditioned policy for every c_hat")
+    why = f"{protocol}: " + "; ".join(
+        f"c_hat {a['c_hat']:g}: failure {_pct(a['failure_rate'])} ({a['constraint_verdict']}), "
+        f"{a['mean_localizations']:.1f} localizations" for a in rows)
     return verdict, why
 
 

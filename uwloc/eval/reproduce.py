@@ -60,7 +60,7 @@ BUDGETS = {
                     mismatch_episodes=4, risk_episodes=6, ccpomcp_episodes=1,
                     ccpomcp="ccpomcp:sims=100", train_args=("--minutes", "0.3")),
     "full": Budget(episodes=100, test_map_episodes=30, heatmap_runs=100, sweep_episodes=100,
-                   mismatch_episodes=40, risk_episodes=100, ccpomcp_episodes=8,
+                   mismatch_episodes=40, risk_episodes=100, ccpomcp_episodes=6,
                    ccpomcp="ccpomcp", train_args=("--minutes", "20")),
 }
 
@@ -130,7 +130,7 @@ def training_record(spec: str) -> dict[str, Any]:
     """What a shipped policy's own training curve says: wall time and env steps of its
     training run, the evaluation the policy was selected at."""
     folder = policy_folder(spec)
-    record: dict[str, Any] = {"spec": spec, "folder": str(folder) if folder else None}
+    record: dict[str, Any] = {"spec": spec, "folder": folder.name if folder else None}
     curve = folder / "evals.csv" if folder else None
     if curve is None or not curve.is_file():
         return {**record, "error": f"no training curve for {spec!r}"}
