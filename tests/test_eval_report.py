@@ -38,8 +38,8 @@ def summary(**sections: dict[str, Any]) -> dict[str, Any]:
             "wall_s": 60.0, "sections": sections}
 
 
-def harbours(riskrl: float, rival: float) -> dict[str, Any]:
-    return {"aggregates": [agg(h, s, v) for h in ("train", "chesapeake", "st_thomas")
+def harbours(riskrl: float, rival: float, n: int = 100) -> dict[str, Any]:
+    return {"aggregates": [agg(h, s, v, n) for h in ("train", "chesapeake", "st_thomas")
                            for s, v in (("riskrl", riskrl), ("m3xl", rival),
                                         ("static:1", 1.0))]}
 
@@ -52,6 +52,8 @@ def test_harbour_rule_follows_the_papers_gap() -> None:
     # a heuristic beats it (the floor static:1 is not a rival)
     verdict, why = rp.judge(claim, summary(baselines=harbours(0.6, 0.9)))
     assert verdict == rp.FAILS and "m3xl" in why
+    # behind on five episodes: against the claim, but nothing is shown
+    assert rp.judge(claim, summary(baselines=harbours(0.6, 0.8, n=5)))[0] == rp.UNDECIDED
 
 
 def test_risk_rule_wants_fewer_localizations_as_the_budget_grows() -> None:

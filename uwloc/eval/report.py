@@ -19,6 +19,7 @@ from uwloc.eval.plots import localization_ci95
 from uwloc.eval.table import TABLE_NOTE, markdown_table
 
 HOLDS, CAVEAT, FAILS, NOT_RUN = "holds", "holds with a caveat", "does not hold", "not run"
+UNDECIDED = "undecided (too few episodes)"  # against the claim's direction, not significantly
 EXCLUDED_RIVALS = ("static:1",)  # the floor is a bound, not a rival
 PAPER_GAP = 0.26  # "at least 26 %" (percentage points, see paper_claims.md section 5)
 RL_DECISION_MS = 20.0
@@ -49,7 +50,7 @@ def _constraint(verdicts: list[str]) -> str:
 
 
 def _worst(*verdicts: str) -> str:
-    order = (HOLDS, CAVEAT, FAILS)
+    order = (HOLDS, CAVEAT, UNDECIDED, FAILS)
     return max(verdicts, key=order.index)
 
 
@@ -67,13 +68,14 @@ def _riskrl_specs(summary: dict[str, Any]) -> set[str]:
 def gap_verdict(me: dict[str, Any], rival: dict[str, Any], gap: float = PAPER_GAP) -> str:
     """``me`` beats ``rival`` in success by at least ``gap``: holds when the point estimates
     do and the intervals are apart; does not hold when even the ends of the intervals most
-    in its favour differ by less; else a caveat (too few episodes to tell)."""
-    if me["success_rate"] - rival["success_rate"] >= gap and (
-            me["success_ci95"][0] > rival["success_ci95"][1]):
+    in its favour differ by less; else a caveat where ``me`` leads, undecided where it does
+    not (too few episodes to tell)."""
+    lead = me["success_rate"] - rival["success_rate"]
+    if lead >= gap and me["success_ci95"][0] > rival["success_ci95"][1]:
         return HOLDS
     if me["success_ci95"][1] - rival["success_ci95"][0] < gap:
         return FAILS
-    return CAVEAT
+    return CAVEAT if lead > 0 else UNDECIDED
 
 
 def rule_train(summary: dict[str, Any], section: dict[str, Any]) -> tuple[str, str]:
@@ -332,8 +334,9 @@ def render(summary: dict[str, Any], report_dir: Path, draft: bool) -> str:
         f"`{specs['baserl']}`; static policies `m2xl`, `m3xl`; threshold planner `tp:0.02`; "
         "`static:1` (localize before every move) is each map's floor.", "",
         "Verdicts: **holds** (the coded rule passes at 95 %), **holds with a caveat** (passes "
-        "in direction but not at 95 %, or the claim cannot be fully judged by data), **does not "
-        "hold** (the data contradict it), with the figures the rule used.", "",
+        "in direction but not at 95 %, or the claim cannot be fully judged by data), "
+        "**undecided** (against the claim's direction, but too few episodes to contradict it), "
+        "**does not hold** (the data contradict it), with the figures the rule used.", "",
         "## Summary", "", "| claim | paper | verdict | ours |", "|---|---|---|---|"]
     for claim, verdict, why in judged:
         anchor = claim.title.lower().replace(" ", "-")
