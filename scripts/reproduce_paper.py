@@ -7,19 +7,21 @@ then docs/reproduction.md written from the results.
 
 Results go to results/paper-full/ (one folder per experiment, summary.json); the figures are
 copied to docs/images/repro_*.png, the summary to docs/reproduction.json and the page to
-docs/reproduction.md. A --quick run's page is marked as a draft. The planners that play
-RiskRL are options: --riskrl-spec is a template with {c}, one budget-conditioned policy asked
-for each c_hat; --train-per-c trains one policy per c_hat instead (the paper's protocol).
+docs/reproduction.md. A --quick run's page is marked as a draft. --only NAME,... reruns some
+experiments and updates their sections of the kept summary (same budget only). The planners
+that play RiskRL are options: --riskrl-spec is a template with {c}, one budget-conditioned
+policy asked for each c_hat; --train-per-c trains one policy per c_hat instead (the paper's
+protocol).
 """
 
 import argparse
 import json
 import os
 import shlex
-import shutil
 import sys
 from pathlib import Path
 
+from uwloc.atomic import atomic_write_text
 from uwloc.commands.script_args import script_main
 from uwloc.errors import UwlocError
 from uwloc.eval import reproduce
@@ -47,11 +49,15 @@ def main(args: argparse.Namespace) -> int:
             args.budget, opts, specs, args.particles, Path(args.images), args.train_per_c,
             tuple(s for s in args.only.split(",") if s), command)
         draft = draft or args.budget != "full"
-        if args.only:
-            print("--only: the report is not rewritten from a partial run")
-            return 0
-        summary_copy.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(opts.out / reproduce.SUMMARY, summary_copy)
+        if args.only:  # refresh those sections of the kept summary, if it is of this budget
+            kept = json.loads(summary_copy.read_text()) if summary_copy.is_file() else None
+            if kept is None or kept["budget"] != args.budget:
+                print(f"--only: {summary_copy} holds no {args.budget} run to update; the "
+                      "report is left as it is")
+                return 0
+            kept["sections"].update(summary["sections"])
+            summary = kept
+        atomic_write_text(summary_copy, json.dumps(summary, indent=1, default=str) + "\n")
     print(f"report: {write_report(summary, report, draft)}")
     return 0
 
