@@ -4,6 +4,7 @@
 
     python scripts/exp_risk_sweep.py --episodes 100 --train-args "--minutes 20"
     python scripts/exp_risk_sweep.py --checkpoints 0.1=runs/a/best.pt,0.2=runs/b/best.pt,...
+    python scripts/exp_risk_sweep.py --budget-spec "riskrl:c={c}"   # one policy, no training
 """
 
 import shlex
@@ -32,8 +33,14 @@ if __name__ == "__main__":
     parser.add_argument("--levels", default="0.1,0.2,0.3,0.4,0.5", help="c_hat values")
     parser.add_argument("--train-args", default="", help="extra `uwloc train` arguments")
     parser.add_argument("--checkpoints", default=None, help="C_HAT=PATH,... already trained")
+    parser.add_argument("--budget-spec", default=None,
+                        help="one budget-conditioned planner for every c_hat, a template with "
+                             "{c}, e.g. riskrl:c={c} (no training)")
     args = parser.parse_args()
+    levels = tuple(float(v) for v in args.levels.split(","))
+    given = checkpoints(args.checkpoints)
+    if args.budget_spec:
+        given = {c: args.budget_spec.format(c=f"{c:g}") for c in levels} | given
     sa.script_main(lambda: sa.show(experiments.risk_sweep(
-        sa.options(args), args.episodes, tuple(float(v) for v in args.levels.split(",")),
-        checkpoints(args.checkpoints), shlex.split(args.train_args), seed=args.seed,
-        **sa.env(args))))
+        sa.options(args), args.episodes, levels, given, shlex.split(args.train_args),
+        seed=args.seed, **sa.env(args))))
