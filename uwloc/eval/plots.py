@@ -150,7 +150,8 @@ def tradeoff_plot(aggregates: list[dict[str, Any]], path: Path) -> Path:
                     ms=14 if star else 7, mfc=colour if star else "white", mec=colour,
                     ecolor=colour, capsize=3, lw=1, label=agg["spec"] + (" (best)" if star
                                                                          else ""))
-        ax.annotate(agg["spec"], (fx, y), textcoords="offset points", xytext=(5, 4),
+        ax.annotate(agg["spec"], (fx, y), textcoords="offset points",  # alternate: no overlap
+                    xytext=(5, 4 if j % 2 == 0 else -11),
                     fontsize=8, fontweight="bold" if star else "normal")
     c_hats = sorted({a["c_hat"] for a in aggregates})
     for c in c_hats:
