@@ -228,3 +228,12 @@ def test_a_planner_that_stalls_is_flagged_in_the_table(tmp_path: Path) -> None:
     table = (tmp_path / "results.md").read_text()
     line = next(row for row in table.splitlines() if "| always" in row)
     assert "1.00 !" in line
+
+
+def test_the_run_budget_reaches_budget_aware_planners(tmp_path: Path) -> None:
+    """``uwloc eval --c-hat`` judges every planner against c_hat and hands it to those that
+    pace a budget and name none themselves; a budget in the spec wins."""
+    plan = grid_plan(["bp:2", "bp:2,c=0.3"], [TRAIN], 2, seed=100, c_hat=0.2)
+    report = evaluate(plan, tmp_path, progress=False, plots=False)
+    names = {a["spec"]: a["planner"] for a in report.aggregates}
+    assert names == {"bp:2": "bp:2,c=0.2", "bp:2,c=0.3": "bp:2,c=0.3"}

@@ -65,7 +65,7 @@ def check_plan(plan: EvalPlan) -> None:
             raise UwlocError(f"setting {setting.name!r}: {exc}") from None
     for cell in plan.cells:
         env = envs[cell.setting.name]
-        make_planner(cell.planner, env_config=env.config, env=env)
+        make_planner(cell.planner, env_config=env.config, env=env, c_hat=cell.c_hat)
 
 
 def with_floor_cells(plan: EvalPlan) -> EvalPlan:

@@ -67,6 +67,7 @@ class Task:
     episode: int
     seed: int
     collect_cells: bool = False
+    c_hat: float = DEFAULT_C_HAT  # handed to budget-aware planners whose spec names no c
 
     @property
     def key(self) -> tuple[str, str, int]:
@@ -109,8 +110,8 @@ class EvalPlan:
         return list(dict.fromkeys(c.planner for c in self.cells))
 
     def tasks(self) -> list[Task]:
-        return [Task(c.setting.name, c.setting.env, c.planner, i, self.seed + i, c.collect_cells)
-                for c in self.cells for i in range(self.episodes)]
+        return [Task(c.setting.name, c.setting.env, c.planner, i, self.seed + i, c.collect_cells,
+                     c.c_hat) for c in self.cells for i in range(self.episodes)]
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description; two plans that describe alike produce the same episodes."""

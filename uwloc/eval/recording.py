@@ -51,7 +51,7 @@ def record_cells(plan: EvalPlan, cells: list[Cell], indices: list[int], out: str
     for cell in cells:
         setting = cell.setting
         env = envs.get(setting.name) or envs.setdefault(setting.name, LocalizeEnv(**setting.env))
-        planner = make_planner(cell.planner, env_config=env.config, env=env)
+        planner = make_planner(cell.planner, env_config=env.config, env=env, c_hat=cell.c_hat)
         for index in indices:
             path = folder / f"{slug(setting.name)}_{slug(cell.planner)}_ep{index}.rrd"
             record_episode(env, planner, plan.seed + index, path)

@@ -33,14 +33,17 @@ class _Setting:
     """One env configuration and the planners built on it (evicted together)."""
 
     env: LocalizeEnv
-    planners: dict[str, Planner] = field(default_factory=dict)
+    planners: dict[tuple[str, float], Planner] = field(default_factory=dict)
 
-    def planner(self, spec: str) -> Planner:
-        if spec not in self.planners:
-            self.planners[spec] = make_planner(spec, env_config=self.env.config, env=self.env)
+    def planner(self, spec: str, c_hat: float) -> Planner:
+        """The planner of ``spec``; a budget-aware one without c in its spec gets ``c_hat``."""
+        key = (spec, c_hat)
+        if key not in self.planners:
+            self.planners[key] = make_planner(spec, env_config=self.env.config, env=self.env,
+                                              c_hat=c_hat)
             if "torch" in sys.modules and _in_pool:
                 sys.modules["torch"].set_num_threads(1)  # one core per worker process
-        return self.planners[spec]
+        return self.planners[key]
 
 
 # a sweep has a handful of settings; more than this are evicted least recently used first
@@ -96,7 +99,7 @@ class CellCounter:
 def run_task(task: Task) -> dict[str, Any]:
     """One episode as a flat JSON-ready row (``decision_ms`` kept for latency percentiles)."""
     setting = _setting(task)
-    env, planner = setting.env, setting.planner(task.planner)
+    env, planner = setting.env, setting.planner(task.planner, task.c_hat)
     counter = CellCounter(env) if task.collect_cells else None
     result = run_episode(env, planner, task.seed,
                          on_step=counter.on_step if counter else None,

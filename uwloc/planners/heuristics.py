@@ -165,4 +165,6 @@ def _bp(arg: str | None, ctx: dict[str, Any]) -> BudgetPacing:
     if len(positional) > 1 or unknown:
         raise UwlocError(f"{where}: takes one share K and optionally c=BUDGET, got {arg!r}")
     share = _number(positional[0] if positional else None, 2.0, where)
-    return BudgetPacing(share, _number(keywords.get("c"), 0.4, f"{where} c"))
+    # no c in the spec: the budget of the run (``uwloc eval --c-hat``), else 0.4
+    default_c = float(ctx.get("c_hat") or 0.4)
+    return BudgetPacing(share, _number(keywords.get("c"), default_c, f"{where} c"))
