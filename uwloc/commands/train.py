@@ -86,8 +86,8 @@ def build_config(args: argparse.Namespace) -> Any:
         raise UwlocError(f"--preset paper trains on map train only, not --map {args.map!r}")
     base = preset(args.algo)
     env = {**base.env, **env_kwargs(args)}
-    fresh: dict[str, Any] = {"env": env, "train.seed": args.seed, **budget,
-                             **preset_overrides(name, args.algo)}
+    fresh: dict[str, Any] = {"env": env, "train.seed": args.seed,
+                             **preset_overrides(name, args.algo), **budget}
     if name != "paper":  # the paper's protocol had no mask
         fresh["sac.mask_repeat_localize"] = exact_fixes(env)
     if args.algo == "riskrl":

@@ -445,7 +445,14 @@ def preset(algo: str) -> RunConfig:
 # p_hat, d_hat and the previous action, map train, one c_hat).
 FAMILY = {"features.d_periods": [], "train.max_episode_steps": 1000,
           # one slot in eight plays `train`, the others the training family (uwloc.seeds)
-          "train.maps": ["train", *["gen:0-63"] * 7], "selection.maps": ["gen:1000-1015"]}
+          "train.maps": ["train", *["gen:0-63"] * 7], "selection.maps": ["gen:1000-1015"],
+          # validation episodes on the family run 2-3 times longer than on `train`: screen
+          # half as often and choose from a smaller pool, so that about 80 % of the 25
+          # minutes train (the `train` settings spent half of 20 minutes choosing)
+          "train.minutes": 25.0, "train.eval_every_steps": 25_000, "train.eval_episodes": 80,
+          "selection.pool": 4, "selection.final_thresholds": [0.45, 0.5],
+          "selection.final_episodes": 200, "selection.shortlist": 2,
+          "selection.confirm_episodes": 200}
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "budget": {"riskrl": {**FAMILY, "features.budget": True,
                           "constraint.c_range": [0.05, 0.5], "constraint.floor_margin": 0.03,

@@ -55,8 +55,13 @@ class EvalResult:
 
 
 def budgets_for(budgets: Sequence[float], n: int) -> np.ndarray | None:
-    """``n`` episodes split evenly across ``budgets`` (cyclically); None: no budgets."""
-    return np.resize(np.asarray(budgets, dtype=float), n) if len(budgets) else None
+    """``n`` episodes split evenly across ``budgets`` in consecutive blocks; None: no budgets.
+
+    Blocks, not a cycle: consecutive seeds visit a map family's members in turn (seed mod
+    size), so a cycle of four budgets would play each budget on a quarter of the members."""
+    if not len(budgets):
+        return None
+    return np.asarray(budgets, dtype=float)[np.arange(n) * len(budgets) // n]
 
 
 def evaluate(envs: Sequence[EnvLike], policy: RecurrentPolicy, seeds: Sequence[int],
