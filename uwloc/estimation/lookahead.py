@@ -26,13 +26,22 @@ def route_fix_risk(field: CollisionField, motion: MotionModel, waypoints: np.nda
         return np.zeros(0)
     starts = waypoints[:-1]
     disp, probs = motion.outcomes_many(np.diff(waypoints, axis=0))  # (m-1, M, 2), (M,)
-    probes = field.probes(starts[:, None, :], disp, spacing)  # (m-1, M, K, 2)
+    risk = np.zeros(len(starts))
+    # a move that starts farther from rock than it is long (plus the radius and twice the grid
+    # resolution, the bound of a 1-Lipschitz field's interpolation error) cannot hit: in open
+    # water this skips nearly every move, as the filter's own sweeps do
+    reach = np.sqrt((disp * disp).sum(-1)).max(axis=1) + field.radius + 2 * field.resolution
+    near = np.flatnonzero(field.distance(starts) < reach)
+    if not len(near):
+        return risk
+    probes = field.probes(starts[near, None, :], disp[near], spacing)  # (u, M, K, 2)
     k = probes.shape[-2]
-    first_hit = field.first_hit(probes)  # (m-1, M)
+    first_hit = field.first_hit(probes)  # (u, M)
     fail = first_hit < k
     if goal is not None:
         fail &= ~(first_goal_probe(probes, goal) < first_hit)  # reached the goal first
-    return fail.astype(float) @ probs
+    risk[near] = fail.astype(float) @ probs
+    return risk
 
 
 class RouteRisk:
