@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from uwloc.errors import UwlocError
@@ -93,3 +94,15 @@ def test_a_run_screens_and_selects_at_several_budgets_on_the_selection_maps(
     assert best is not None and [b.c for b in best.budgets] == [0.1, 0.3]
     assert sum(b.episodes for b in best.budgets) == best.episodes
     assert "failure_c0.1" in (tmp_path / "selection.csv").read_text().splitlines()[0]
+
+
+def test_each_budget_meets_every_member_of_a_map_family():
+    """Screening seeds are consecutive and a family plays member ``seed mod size``: a cycle of
+    budgets would give each budget a quarter of a 16-map family; blocks give it all of them."""
+    from uwloc.rl.evaluate import budgets_for
+
+    seeds = 100_000 + np.arange(100)
+    budgets = budgets_for([0.1, 0.2, 0.3, 0.4], len(seeds))
+    for c in (0.1, 0.2, 0.3, 0.4):
+        assert (budgets == c).sum() == 25
+        assert len(set((seeds[budgets == c] % 16).tolist())) == 16
