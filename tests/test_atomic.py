@@ -32,3 +32,13 @@ def test_temporary_names_are_unique_and_keep_the_suffix(tmp_path):
         t1.write_bytes(b"1")
         t2.write_bytes(b"2")
     assert target.read_bytes() == b"1"  # the outer block finishes last: last rename wins
+
+
+def test_files_get_the_usual_permissions_not_a_temporary_file_s(tmp_path):
+    import os
+
+    umask = os.umask(0)
+    os.umask(umask)
+    target = tmp_path / "policy.json"
+    atomic_write_text(target, "{}")
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask
