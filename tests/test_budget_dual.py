@@ -70,10 +70,6 @@ def test_ledger_and_failure_signals_and_the_state_round_trip() -> None:
     again = DualVariable(cc, 0.9)
     again.load_state_dict(dual.state_dict())
     assert again.lams.tolist() == dual.lams.tolist() and again.records == dual.records
-    # a scalar checkpoint from before the bins loads into one multiplier
-    old = DualVariable(ConstraintConfig(), 0.9)
-    old.load_state_dict({"lam": 7.0, "episodes": [-1.0, 4.0]})
-    assert old.lam == 7.0 and old.failure_rate == 0.5 and len(old.records) == 2
 
 
 def test_config_checks() -> None:

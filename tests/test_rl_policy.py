@@ -168,7 +168,8 @@ def test_train_command_runs_resumes_and_refuses_config_changes(
     export = tmp_path / "shipped"
     assert main(["train", "--out", str(out), "--resume", "--quiet", "--export",
                  str(export)]) == 0
-    assert make_planner(str(export / "policy.pt")).act(np.zeros(2, np.float32), {}) in (0, 1)
+    assert make_planner(str(export / "policy.pt")).act(np.zeros(2, np.float32),
+                                                         {"floor_ahead": 0.0}) in (0, 1)
     assert (export / "config.json").is_file()
 
 
@@ -185,7 +186,7 @@ def test_population_trains_members_in_parallel_and_keeps_the_best(tmp_path: Path
     assert main(args) == 2  # not empty: refuses to mix runs
 
 
-def test_fourier_features_of_d_hat_single_out_places_and_old_configs_keep_their_inputs() -> None:
+def test_fourier_features_of_d_hat_single_out_places_and_old_configs_are_refused() -> None:
     from uwloc.config import to_dict
     from uwloc.rl.config import FeatureConfig, riskrl_config, run_config_from_dict
     from uwloc.rl.features import FeatureTracker
@@ -205,4 +206,5 @@ def test_fourier_features_of_d_hat_single_out_places_and_old_configs_keep_their_
         FeatureConfig(d_periods=(4.0, 0.0))
     saved = to_dict(riskrl_config())  # a config saved before the option existed
     del saved["features"]["d_periods"]
-    assert run_config_from_dict(saved).features.dim == 4
+    with pytest.raises(UwlocError, match=r"features\.d_periods.*1fade45"):
+        run_config_from_dict(saved)  # refused, not read with the new default

@@ -130,21 +130,23 @@ def test_trainer_feeds_lambda_from_greedy_episodes_only(tmp_path) -> None:  # ty
     assert len(trainer.dual.episodes) == min(greedy_episodes, trainer.config.constraint.window)
 
 
-def test_removed_options_load_only_at_the_value_that_was_kept() -> None:
-    """A config saved before the measured-and-rejected options went loads when it used the
-    kept behaviour, and is refused by name, with the last commit that had it, otherwise."""
+def test_configs_saved_before_the_current_schema_are_refused_naming_the_commit() -> None:
+    """Removed options, selection fields under ``train`` or a missing field: one error that
+    names the fields and the last commit that reads such a config."""
     from uwloc.config import to_dict
-    from uwloc.rl.config import REMOVED_IN, riskrl_config, run_config_from_dict
+    from uwloc.rl.config import OLD_SCHEMA_COMMIT, riskrl_config, run_config_from_dict
 
-    old = to_dict(riskrl_config())
-    old["sac"].update(cost_lr=None, n_step=1, policy_tau=None, cost_target="mixed",
-                      reward_target="policy")
-    old["train"].update(select_margin=0.03, checkpoint_every_steps=50_000, final_margin=0.05)
-    del old["selection"]
-    loaded = run_config_from_dict(old)
-    assert loaded.selection.margin == 0.05 and loaded.sac == riskrl_config().sac
-    old["sac"]["policy_tau"] = 0.002
-    with pytest.raises(UwlocError, match=f"sac.policy_tau = 0.002 was removed.*{REMOVED_IN}"):
-        run_config_from_dict(old)
+    current = to_dict(riskrl_config())
+    assert run_config_from_dict(current) == riskrl_config()
+    removed = to_dict(riskrl_config())
+    removed["sac"]["policy_tau"] = None
+    moved = to_dict(riskrl_config())
+    moved["train"]["final_margin"] = moved.pop("selection")["margin"]
+    missing = to_dict(riskrl_config())
+    del missing["features"]["d_periods"]
+    for old, field in ((removed, "sac.policy_tau"), (moved, "train.final_margin"),
+                       (missing, "features.d_periods")):
+        with pytest.raises(UwlocError, match=f"{field}.*commit {OLD_SCHEMA_COMMIT}"):
+            run_config_from_dict(old)
     with pytest.raises(TypeError, match="reward_target"):
         SACConfig(reward_target="mixed")  # type: ignore[call-arg]

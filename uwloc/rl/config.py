@@ -8,11 +8,13 @@ ratio, tau, layer sizes, observation embedding 32) and ``docs/rl.md`` where it d
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from uwloc.config import from_dict
+from uwloc.config import from_dict, to_dict
 from uwloc.errors import UwlocError
+from uwloc.seeds import check_not_held_out
 
 Algo = Literal["riskrl", "baserl"]
 # what a resumed run may change: the budget and the final selection, never the trajectory
@@ -23,21 +25,9 @@ ConstraintMode = Literal["cost_critic", "shaped", "none"]
 DualSource = Literal["greedy", "all"]
 DualSignal = Literal["failure", "ledger"]
 CostKind = Literal["failure", "overspend"]
-# options measured, rejected and removed (docs/rl.md): a saved config that holds one at the
-# value that was kept loads without it; any other value is refused, naming the last commit
-# that had the option. ANY: an option that never changed the trajectory or the final choice
-REMOVED_IN = "1fade45"
-ANY = object()
-REMOVED: dict[str, Any] = {"sac.cost_lr": None, "sac.n_step": 1, "sac.policy_tau": None,
-                           "sac.cost_target": "mixed", "sac.reward_target": "policy",
-                           "train.checkpoint_every_steps": ANY,
-                           # the running best beside the pool (the pool admits at c_hat)
-                           "train.select_margin": ANY}
-# selection fields that moved from train.* to selection.* (old name -> new name)
-MOVED = {"final_candidates": "pool",
-         "final_episodes": "final_episodes", "final_thresholds": "final_thresholds",
-         "confirm_candidates": "shortlist", "confirm_episodes": "confirm_episodes",
-         "final_margin": "margin"}
+# the last commit that reads a config saved before the current schema (options measured
+# and rejected since, selection fields under train, no features.d_periods)
+OLD_SCHEMA_COMMIT = "1fade45"
 
 
 # the budget-aware inputs, in column order (uwloc.rl.features)
@@ -45,35 +35,31 @@ BUDGET_INPUTS = ("p_hat", "d_hat", "moves_since_fix", "risk_since_fix", "c_hat",
                  "floor_ahead", "slack")
 
 
-# maps nothing may train or select on (DESIGN.md "Worlds to learn from"): the harbours and
-# the generator's test seeds
-TEST_MAPS = ("chesapeake", "st_thomas")
-TEST_SEEDS = (2000, 2999)
-
-
 def check_not_test_maps(maps: tuple[str, ...] | list[str], where: str) -> None:
-    """Refuse the test maps by name (``uwloc.rl`` never imports the simulator): the harbours
-    and any ``gen:A`` or ``gen:A-B`` touching the test seeds."""
+    """Refuse the test maps (``uwloc.seeds``) for training or selection."""
     for name in maps:
-        text = str(name).strip().lower()
-        stem = text.rsplit("/", 1)[-1].removesuffix(".txt")
-        bad = stem in TEST_MAPS
-        if text.startswith("gen:"):
-            lo, _, hi = text[4:].partition("-")
-            try:
-                a, b = int(lo), int(hi or lo)
-            except ValueError:
-                continue  # not a seed range: the env factory judges it
-            bad = a <= TEST_SEEDS[1] and b >= TEST_SEEDS[0]
-        if bad:
-            raise UwlocError(f"{where}: {name!r} is a test map (chesapeake, st_thomas and "
-                             f"gen:{TEST_SEEDS[0]}-{TEST_SEEDS[1]} are never trained or "
-                             f"selected on; training seeds gen:0-999, validation gen:1000-1999)")
+        check_not_held_out(name, f"training or selection ({where})")
 
 
 def _check(cond: bool, where: str, value: Any, must: str) -> None:
     if not cond:
         raise UwlocError(f"{where} = {value!r}: must be {must}")
+
+
+Rule = tuple[Callable[[Any], bool], str]
+POSITIVE: Rule = (lambda v: v > 0, "positive")
+NON_NEGATIVE: Rule = (lambda v: v >= 0, ">= 0")
+COUNT: Rule = (lambda v: isinstance(v, int) and v >= 1, "an integer >= 1")
+OPEN_UNIT: Rule = (lambda v: 0 < v < 1, "in (0, 1)")
+LAYERS: Rule = (lambda v: len(v) > 0 and all(isinstance(x, int) and x > 0 for x in v),
+                "a non-empty list of positive integers")
+
+
+def _check_fields(config: Any, section: str, rules: dict[str, Rule]) -> None:
+    """The per-field checks of a config section, as a table ``field -> (test, must be)``."""
+    for name, (ok, must) in rules.items():
+        value = getattr(config, name)
+        _check(ok(value), f"{section}.{name}", value, must)
 
 
 @dataclass(frozen=True)
@@ -94,9 +80,8 @@ class FeatureConfig:
     d_half: float = 50.0  # budget inputs: d_hat / (d_hat + d_half), in [0, 1) on any route
 
     def __post_init__(self) -> None:
-        for name in ("p_scale", "d_scale", "since_scale", "d_half"):
-            value = getattr(self, name)
-            _check(value > 0, f"features.{name}", value, "positive")
+        _check_fields(self, "features", dict.fromkeys(
+            ("p_scale", "d_scale", "since_scale", "d_half"), POSITIVE))
         _check(all(float(x) > 0 for x in self.d_periods), "features.d_periods",
                self.d_periods, "positive periods")
         if self.budget:
@@ -129,14 +114,9 @@ class NetConfig:
     critic_layers: tuple[int, ...] = (128, 128)
 
     def __post_init__(self) -> None:
-        for name in ("obs_embed", "action_embed", "lstm_hidden"):
-            value = getattr(self, name)
-            _check(isinstance(value, int) and value > 0, f"net.{name}", value,
-                   "a positive integer")
-        for name in ("actor_layers", "critic_layers"):
-            value = getattr(self, name)
-            _check(len(value) > 0 and all(isinstance(v, int) and v > 0 for v in value),
-                   f"net.{name}", value, "a non-empty list of positive integers")
+        _check_fields(self, "net", {"obs_embed": COUNT, "action_embed": COUNT,
+                                    "lstm_hidden": COUNT, "actor_layers": LAYERS,
+                                    "critic_layers": LAYERS})
 
 
 @dataclass(frozen=True)
@@ -159,18 +139,11 @@ class SACConfig:
     mask_repeat_localize: bool = False
 
     def __post_init__(self) -> None:
-        _check(self.lr > 0, "sac.lr", self.lr, "positive")
-        _check(0 < self.gamma < 1, "sac.gamma", self.gamma, "in (0, 1)")
-        _check(0 < self.tau <= 1, "sac.tau", self.tau, "in (0, 1]")
-        _check(0 < self.target_entropy_ratio < 1, "sac.target_entropy_ratio",
-               self.target_entropy_ratio, "in (0, 1)")
-        _check(self.init_alpha > 0, "sac.init_alpha", self.init_alpha, "positive")
-        _check(0 < self.init_localize_prob < 1, "sac.init_localize_prob",
-               self.init_localize_prob, "in (0, 1)")
-        _check(self.batch_episodes >= 1, "sac.batch_episodes", self.batch_episodes, ">= 1")
-        _check(self.grad_clip > 0, "sac.grad_clip", self.grad_clip, "positive")
-        _check(isinstance(self.cost_n_step, int) and self.cost_n_step >= 1, "sac.cost_n_step",
-               self.cost_n_step, "an integer >= 1")
+        _check_fields(self, "sac", {
+            "lr": POSITIVE, "gamma": OPEN_UNIT, "tau": (lambda v: 0 < v <= 1, "in (0, 1]"),
+            "target_entropy_ratio": OPEN_UNIT, "init_alpha": POSITIVE,
+            "init_localize_prob": OPEN_UNIT, "batch_episodes": COUNT, "grad_clip": POSITIVE,
+            "cost_n_step": COUNT})
 
     @property
     def target_entropy(self) -> float:
@@ -219,7 +192,12 @@ class ConstraintConfig:
     overspend_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
-        _check(0 < self.c_hat < 1, "constraint.c_hat", self.c_hat, "in (0, 1)")
+        _check_fields(self, "constraint", {
+            "c_hat": OPEN_UNIT, "bins": COUNT, "overspend_tolerance": POSITIVE,
+            "lambda_init": NON_NEGATIVE, "lambda_lr": NON_NEGATIVE, "window": COUNT,
+            "floor_margin": (lambda v: v is None or v >= 0, ">= 0 or null"),
+            "dual_signal": (lambda v: v in ("failure", "ledger"), "failure or ledger"),
+            "cost": (lambda v: v in ("failure", "overspend"), "failure or overspend")})
         _check(0 <= self.margin < self.c_hat, "constraint.margin", self.margin,
                "in [0, c_hat)")
         if self.c_range is not None:
@@ -230,25 +208,12 @@ class ConstraintConfig:
             _check(self.margin < lo, "constraint.margin", self.margin, "below c_range's low")
             _check(self.mode == "cost_critic", "constraint.mode", self.mode,
                    "cost_critic with constraint.c_range (one multiplier per budget bin)")
-        _check(isinstance(self.bins, int) and self.bins >= 1, "constraint.bins", self.bins,
-               "an integer >= 1")
-        _check(self.floor_margin is None or self.floor_margin >= 0, "constraint.floor_margin",
-               self.floor_margin, ">= 0 or null")
-        _check(self.dual_signal in ("failure", "ledger"), "constraint.dual_signal",
-               self.dual_signal, "failure or ledger")
         _check(self.dual_signal == "failure" or self.mode == "cost_critic",
                "constraint.dual_signal", self.dual_signal, "failure in shaped mode")
-        _check(self.cost in ("failure", "overspend"), "constraint.cost", self.cost,
-               "failure or overspend")
         _check(self.cost == "failure" or self.mode == "cost_critic", "constraint.cost",
                self.cost, "failure in shaped mode")
-        _check(self.overspend_tolerance > 0, "constraint.overspend_tolerance",
-               self.overspend_tolerance, "positive")
-        _check(self.lambda_init >= 0, "constraint.lambda_init", self.lambda_init, ">= 0")
-        _check(self.lambda_lr >= 0, "constraint.lambda_lr", self.lambda_lr, ">= 0")
         _check(self.lambda_max >= self.lambda_init, "constraint.lambda_max", self.lambda_max,
                ">= lambda_init")
-        _check(self.window >= 1, "constraint.window", self.window, ">= 1")
 
     @property
     def target(self) -> float:
@@ -306,22 +271,18 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         check_not_test_maps(self.maps, "train.maps")
+        _check_fields(self, "train", {
+            **dict.fromkeys(("updates_per_round", "warmup_episodes", "buffer_episodes",
+                             "max_episode_steps", "eval_every_steps", "eval_episodes",
+                             "torch_threads", "n_envs"), COUNT),
+            "checkpoint_first_s": POSITIVE, "checkpoint_every_s": POSITIVE})
         _check(self.steps is None or self.steps > 0, "train.steps", self.steps, "positive")
         _check(self.minutes is None or self.minutes > 0, "train.minutes", self.minutes,
                "positive")
         _check(self.steps is not None or self.minutes is not None, "train.steps/minutes",
                None, "given (a budget in env steps or minutes)")
-        _check(self.n_envs >= 1, "train.n_envs", self.n_envs, ">= 1")
         _check(0 <= self.greedy_envs < self.n_envs, "train.greedy_envs", self.greedy_envs,
                "in [0, n_envs)")
-        for name in ("updates_per_round", "warmup_episodes", "buffer_episodes",
-                     "max_episode_steps", "eval_every_steps", "eval_episodes",
-                     "torch_threads"):
-            value = getattr(self, name)
-            _check(isinstance(value, int) and value >= 1, f"train.{name}", value,
-                   "an integer >= 1")
-        for name in ("checkpoint_first_s", "checkpoint_every_s"):
-            _check(getattr(self, name) > 0, f"train.{name}", getattr(self, name), "positive")
 
 
 @dataclass(frozen=True)
@@ -357,20 +318,13 @@ class SelectionConfig:
         _check(all(0 < c < 1 for c in self.budgets) and len(set(self.budgets))
                == len(self.budgets), "selection.budgets", self.budgets,
                "distinct values in (0, 1)")
-        _check(self.floor_slack >= 0, "selection.floor_slack", self.floor_slack, ">= 0")
         check_not_test_maps(self.maps, "selection.maps")
-        for name in ("pool", "final_episodes"):
-            value = getattr(self, name)
-            _check(isinstance(value, int) and value >= 1, f"selection.{name}", value,
-                   "an integer >= 1")
-        for name in ("shortlist", "confirm_episodes"):
-            value = getattr(self, name)
-            _check(isinstance(value, int) and value >= 0, f"selection.{name}", value,
-                   "an integer >= 0")
-        for name in ("screen_margin", "margin"):
-            _check(getattr(self, name) >= 0, f"selection.{name}", getattr(self, name), ">= 0")
-        _check(0 <= self.max_timeout_rate <= 1, "selection.max_timeout_rate",
-               self.max_timeout_rate, "in [0, 1]")
+        _check_fields(self, "selection", {
+            "pool": COUNT, "final_episodes": COUNT, "floor_slack": NON_NEGATIVE,
+            "shortlist": (lambda v: isinstance(v, int) and v >= 0, "an integer >= 0"),
+            "confirm_episodes": (lambda v: isinstance(v, int) and v >= 0, "an integer >= 0"),
+            "screen_margin": NON_NEGATIVE, "margin": NON_NEGATIVE,
+            "max_timeout_rate": (lambda v: 0 <= v <= 1, "in [0, 1]")})
         _check(len(self.final_thresholds) > 0 and all(0 < t < 1 for t in self.final_thresholds)
                and len(set(self.final_thresholds)) == len(self.final_thresholds),
                "selection.final_thresholds", self.final_thresholds,
@@ -429,12 +383,13 @@ def baserl_config(**env: Any) -> RunConfig:
     )
 
 
+ALGOS = {"riskrl": riskrl_config, "baserl": baserl_config}
+
+
 def preset(algo: str) -> RunConfig:
-    if algo == "riskrl":
-        return riskrl_config()
-    if algo == "baserl":
-        return baserl_config()
-    raise UwlocError(f"unknown algo {algo!r}: riskrl or baserl")
+    if algo not in ALGOS:
+        raise UwlocError(f"unknown algo {algo!r}: riskrl or baserl")
+    return ALGOS[algo]()
 
 
 # ``uwloc train --preset NAME``: dotted overrides on top of the algo's config (docs/rl.md).
@@ -469,25 +424,18 @@ def preset_overrides(name: str, algo: str) -> dict[str, Any]:
 
 
 def run_config_from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
-    """A saved config, also one saved before the current schema: without
-    ``features.d_periods`` it used ``d_hat`` alone; selection fields under ``train`` moved to
-    ``selection``; removed options load only at the value that was kept (``REMOVED``)."""
-    data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
-    features = data.get("features")
-    if isinstance(features, dict):
-        features.setdefault("d_periods", [])
-    for dotted, kept in REMOVED.items():
-        section, name = dotted.split(".")
-        part = data.get(section)
-        if isinstance(part, dict) and name in part:
-            value = part.pop(name)
-            if kept is not ANY and value != kept:
-                raise UwlocError(f"{where}: {dotted} = {value!r} was removed (only "
-                                 f"{kept!r} was kept, docs/rl.md); it was last available in "
-                                 f"commit {REMOVED_IN}")
-    train = data.get("train")
-    if isinstance(train, dict) and "selection" not in data:
-        moved = {new: train.pop(old) for old, new in MOVED.items() if old in train}
-        if moved:
-            data["selection"] = moved
+    """A saved config. Fields added since it was saved take their defaults (each keeps the
+    behaviour from before it); one saved before the current schema (options removed since,
+    selection fields under ``train``, no ``features.d_periods``, whose default changed) is
+    refused, naming the fields and the commit that still reads it."""
+    known = to_dict(RunConfig())
+    stale = sorted(f"{section}.{name}" for section, part in data.items()
+                   if section != "env" and isinstance(part, dict)
+                   and isinstance(known.get(section), dict)
+                   for name in set(part) - set(known[section]))
+    if isinstance(data.get("features"), dict) and "d_periods" not in data["features"]:
+        stale.append("features.d_periods (missing)")
+    if stale:
+        raise UwlocError(f"{where}: saved before the current config schema "
+                         f"({', '.join(stale)}); commit {OLD_SCHEMA_COMMIT} still reads it")
     return from_dict(RunConfig, data, where)

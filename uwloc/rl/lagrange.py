@@ -115,12 +115,7 @@ class DualVariable:
                 "records": [list(r) for r in self.records]}
 
     def load_state_dict(self, state: dict[str, object]) -> None:
-        lams = np.atleast_1d(np.asarray(state["lam"], dtype=float))
-        self.lams = np.broadcast_to(lams, self.centres.shape).copy()
+        self.lams = np.asarray(state["lam"], dtype=float).reshape(self.centres.shape)
         self.episodes = deque(state["episodes"], maxlen=self.config.window)  # type: ignore[call-overload]
-        # checkpoints from before the per-episode records: the fail steps say it all
-        records = state.get("records")
-        if records is None:
-            target = self.config.target
-            records = [(self.config.c_hat, float(s >= 0), target) for s in self.episodes]
-        self.records = deque((tuple(r) for r in records), maxlen=self.config.window)  # type: ignore[misc, union-attr]
+        self.records = deque((tuple(r) for r in state["records"]),  # type: ignore[attr-defined]
+                             maxlen=self.config.window)

@@ -16,6 +16,9 @@ import torch
 
 from uwloc.errors import UwlocError
 
+# the per-episode arrays of the ring, saved and restored as they are
+ROWS = ("features", "actions", "rewards", "costs", "lengths", "terminated", "budgets")
+
 
 @dataclass
 class Episode:
@@ -126,17 +129,9 @@ class EpisodeReplay:
 
     def state_dict(self) -> dict[str, object]:
         n = self.size
-        return {
-            "capacity": self.capacity, "max_len": self.max_len,
-            "feature_dim": self.feature_dim, "pos": self.pos, "size": n,
-            "features": torch.from_numpy(self.features[:n].copy()),
-            "actions": torch.from_numpy(self.actions[:n].copy()),
-            "rewards": torch.from_numpy(self.rewards[:n].copy()),
-            "costs": torch.from_numpy(self.costs[:n].copy()),
-            "lengths": torch.from_numpy(self.lengths[:n].copy()),
-            "terminated": torch.from_numpy(self.terminated[:n].copy()),
-            "budgets": torch.from_numpy(self.budgets[:n].copy()),
-        }
+        return {"capacity": self.capacity, "max_len": self.max_len,
+                "feature_dim": self.feature_dim, "pos": self.pos, "size": n,
+                **{name: torch.from_numpy(getattr(self, name)[:n].copy()) for name in ROWS}}
 
     def load_state_dict(self, state: dict[str, object]) -> None:
         shape = (state["capacity"], state["max_len"], state["feature_dim"])
@@ -145,8 +140,6 @@ class EpisodeReplay:
                              f"the config asks for "
                              f"{(self.capacity, self.max_len, self.feature_dim)}")
         n = int(state["size"])  # type: ignore[arg-type]
-        for name in ("features", "actions", "rewards", "costs", "lengths", "terminated"):
+        for name in ROWS:
             getattr(self, name)[:n] = state[name].numpy()  # type: ignore[attr-defined]
-        if "budgets" in state:  # replays saved before budgets per episode: NaN
-            self.budgets[:n] = state["budgets"].numpy()  # type: ignore[attr-defined]
         self.size, self.pos = n, int(state["pos"])  # type: ignore[arg-type]

@@ -104,9 +104,8 @@ class Trainer:
         # recent episodes' (success, failure, localizations): the smoothed rates in
         # episodes.csv, over the same window as the constraint's estimate
         self.window: deque[tuple[float, float, float]] = deque(maxlen=config.constraint.window)
-        for maps, where in ((tc.maps, "train.maps"), (config.selection.maps, "selection.maps"),
-                            ((config.env["map"],) if "map" in config.env else (), "env.map")):
-            check_not_test_maps(maps, where)
+        # train.maps and selection.maps were checked by their configs
+        check_not_test_maps([config.env["map"]] if "map" in config.env else [], "env.map")
         self.envs = make_envs(env_factory, tc.maps, tc.n_envs)
         self.select_envs = (make_envs(env_factory, config.selection.maps, tc.n_envs)
                             if config.selection.maps else self.envs)
@@ -143,7 +142,7 @@ class Trainer:
                     if time.perf_counter() >= next_checkpoint:
                         self._save_trainer()
                         next_checkpoint = time.perf_counter() + tc.checkpoint_every_s
-                    bar.update(self._bar_position(start) - bar.n)
+                    bar.update(min(self._bar_position(start), bar.total) - bar.n)
                     bar.set_postfix(self._postfix(), refresh=False)
                     if self._stop_requested:
                         interrupted = True
@@ -409,23 +408,18 @@ class Trainer:
         reserve = 1.15 * c.eval_seconds * episodes
         return tc.minutes is not None and time.perf_counter() - start >= tc.minutes * 60 - reserve
 
-    @contextmanager
-    def _bar(self) -> Iterator[tqdm]:
+    def _bar(self) -> tqdm:
+        """Progress in env steps, or in seconds of a minutes budget."""
         tc = self.config.train
-        by_steps = tc.steps is not None
-        total = tc.steps if by_steps else int(tc.minutes * 60)  # type: ignore[operator]
-        bar = tqdm(total=total, unit="step" if by_steps else "s", desc=self.config.algo,
-                   disable=not self.progress, mininterval=1.0, dynamic_ncols=True)
-        try:
-            yield bar
-        finally:
-            bar.close()
+        total = tc.steps if tc.steps is not None else int(tc.minutes * 60)  # type: ignore[operator]
+        return tqdm(total=total, unit="step" if tc.steps is not None else "s",
+                    desc=self.config.algo, disable=not self.progress, mininterval=1.0,
+                    dynamic_ncols=True)
 
     def _bar_position(self, start: float) -> int:
-        tc = self.config.train
-        if tc.steps is not None:
-            return min(self.counters.env_steps, tc.steps)
-        return min(int(time.perf_counter() - start), int(tc.minutes * 60))  # type: ignore[operator]
+        if self.config.train.steps is not None:
+            return self.counters.env_steps
+        return int(time.perf_counter() - start)
 
     def _postfix(self) -> dict[str, str]:
         w = np.asarray(self.window) if self.window else np.zeros((1, 3))

@@ -20,7 +20,6 @@ Row 0 of the grid is the northern edge. A cell (row, col) has its centre at
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -29,6 +28,7 @@ import numpy as np
 from scipy import ndimage
 
 from uwloc.errors import UwlocError
+from uwloc.seeds import GEN_PREFIX, gen_seeds
 
 MAPS_DIR = Path(__file__).resolve().parent.parent / "assets" / "maps"
 ROCK_CHARS = frozenset("#W")
@@ -42,8 +42,6 @@ HEADER_DEFAULTS: dict[str, float | int | str] = {
 }
 
 Cell = tuple[int, int]
-GEN_PREFIX = "gen:"
-_GEN_RANGE = re.compile(r"^gen:(\d+)(?:-(\d+))?$")
 MAX_FAMILY = 4096  # members; a family's assets are built per member, this bounds a typo
 
 
@@ -170,21 +168,12 @@ def load_map(name_or_path: str | Path) -> GridMap:
 def family_members(name: str) -> tuple[str, ...]:
     """The map names behind a map reference: ``gen:0-3`` -> ``gen:0 .. gen:3``; any other
     name (a shipped map, a file, ``gen:7``) is a family of one."""
-    text = str(name)
-    if not text.startswith(GEN_PREFIX):
-        return (text,)
-    match = _GEN_RANGE.match(text)
-    if match is None:
-        raise UwlocError(f"bad generated map name {text!r}: use gen:SEED (gen:7) or a family "
-                         "gen:FIRST-LAST (gen:0-63)")
-    first = int(match.group(1))
-    last = int(match.group(2)) if match.group(2) is not None else first
-    if last < first:
-        raise UwlocError(f"{text!r}: the family's last seed {last} is below its first {first}")
-    if last - first + 1 > MAX_FAMILY:
-        raise UwlocError(f"{text!r}: {last - first + 1} maps; a family holds at most "
-                         f"{MAX_FAMILY}")
-    return tuple(f"{GEN_PREFIX}{s}" for s in range(first, last + 1))
+    seeds = gen_seeds(name)
+    if seeds is None:
+        return (str(name),)
+    if len(seeds) > MAX_FAMILY:
+        raise UwlocError(f"{name!r}: {len(seeds)} maps; a family holds at most {MAX_FAMILY}")
+    return tuple(f"{GEN_PREFIX}{s}" for s in seeds)
 
 
 def member_index(size: int, seed: int | None, rng: np.random.Generator) -> int:
