@@ -8,7 +8,10 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parent.parent / "uwloc"
-SHARED = {"uwloc.errors", "uwloc.config", "uwloc.cache", "uwloc.atomic", "uwloc.stats"}
+# top-level leaves every room may use; they import no room (uwloc.seeds: the map seed
+# ranges, which uwloc.rl guards its configs with and uwloc.sim.maps reads names with)
+SHARED = {"uwloc.errors", "uwloc.config", "uwloc.cache", "uwloc.atomic", "uwloc.stats",
+          "uwloc.seeds"}
 
 
 def _imports(path: Path) -> set[str]:
@@ -59,3 +62,10 @@ def test_torch_lives_only_in_rl_and_its_adapter():
             continue
         for name in _imports(path):
             assert not name.startswith("torch"), f"{rel} imports {name}"
+
+
+@pytest.mark.parametrize("module", sorted(SHARED))
+def test_shared_leaves_import_no_room(module):
+    path = PKG / f"{module.removeprefix('uwloc.')}.py"
+    for name in _imports(path):
+        assert not name.startswith("uwloc.") or name in SHARED, f"{module} imports {name}"
