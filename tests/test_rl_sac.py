@@ -120,7 +120,7 @@ def test_shaped_threshold_is_the_failure_budget_when_failures_happen_at_t() -> N
         survival = (1 - rate * gamma**25) / (1 - gamma)  # E[sum_t gamma^t I(alive_t)]
         assert dual.horizon == 25
         assert (survival >= dual.threshold) == (rate <= 0.4)
-        assert dual.violation() == pytest.approx(rate - 0.4)
+        assert dual.violations() == pytest.approx([rate - 0.4])  # one bin: c_hat
 
 
 def test_trainer_feeds_lambda_from_greedy_episodes_only(tmp_path) -> None:  # type: ignore[no-untyped-def]

@@ -42,20 +42,22 @@ def check_not_test_maps(maps: tuple[str, ...] | list[str], where: str) -> None:
 
 
 def _check(cond: bool, where: str, value: Any, must: str) -> None:
+    """Refuse a field's value, naming the field and what it must be."""
     if not cond:
         raise UwlocError(f"{where} = {value!r}: must be {must}")
 
 
-Rule = tuple[Callable[[Any], bool], str]
-POSITIVE: Rule = (lambda v: v > 0, "positive")
-NON_NEGATIVE: Rule = (lambda v: v >= 0, ">= 0")
-COUNT: Rule = (lambda v: isinstance(v, int) and v >= 1, "an integer >= 1")
-OPEN_UNIT: Rule = (lambda v: 0 < v < 1, "in (0, 1)")
-LAYERS: Rule = (lambda v: len(v) > 0 and all(isinstance(x, int) and x > 0 for x in v),
+Check = tuple[Callable[[Any], bool], str]
+POSITIVE: Check = (lambda v: v > 0, "positive")
+NON_NEGATIVE: Check = (lambda v: v >= 0, ">= 0")
+COUNT: Check = (lambda v: isinstance(v, int) and v >= 1, "an integer >= 1")
+COUNT0: Check = (lambda v: isinstance(v, int) and v >= 0, "an integer >= 0")
+OPEN_UNIT: Check = (lambda v: 0 < v < 1, "in (0, 1)")
+LAYERS: Check = (lambda v: len(v) > 0 and all(isinstance(x, int) and x > 0 for x in v),
                 "a non-empty list of positive integers")
 
 
-def _check_fields(config: Any, section: str, rules: dict[str, Rule]) -> None:
+def _check_fields(config: Any, section: str, rules: dict[str, Check]) -> None:
     """The per-field checks of a config section, as a table ``field -> (test, must be)``."""
     for name, (ok, must) in rules.items():
         value = getattr(config, name)
@@ -152,28 +154,15 @@ class SACConfig:
 
 @dataclass(frozen=True)
 class ConstraintConfig:
-    """P(failure) <= c_hat, by a Lagrange multiplier updated by dual ascent.
+    """P(failure) <= c_hat, by Lagrange multipliers updated by dual ascent.
 
-    ``cost_critic``: an undiscounted failure critic Q_c (probability of failing from here), the
-    actor minimises ``-Q_r + lambda Q_c``, lambda follows the measured episode failure rate.
-    ``shaped``: the paper's shaped reward ``r + lambda (I(alive) - c (1 - gamma))`` with the
-    survival threshold ``c`` derived from ``c_hat``. ``none``: BaseRL.
-
-    ``c_range`` (cost_critic only): one policy for any budget. Each training episode draws its
-    c_hat uniformly from the range, and lambda is one multiplier per budget bin (``bins``
-    centres spread over the range, lambda(c) interpolated linearly between them). With
-    ``floor_margin`` an episode's target is ``max(c - margin, floor0 + floor_margin)``, floor0
-    being the route's floor at its start: a budget no planner can keep there does not drive
-    lambda to its maximum. ``dual_signal``: what the dual ascent averages per episode, the
-    failure indicator or the ledger (``p_hat`` summed over its moves; the same expectation,
-    far less variance; docs/rl.md).
-
+    Modes, ``c_range`` (one multiplier per budget bin), ``floor_margin`` and ``dual_signal``
+    are explained where they act, :mod:`uwloc.rl.lagrange` and :mod:`uwloc.rl.sac`.
     ``cost = "overspend"`` (with the budget inputs) makes the budget hold per episode, as in
-    Saute RL: the failure critic learns the risk spent beyond c_hat (each move's ``p_hat``
-    above what is left of the budget, summed: ``max(0, ledger - c)``), and lambda drives its
-    mean towards ``overspend_tolerance`` (plus what the route's floor makes unavoidable,
-    ``max(0, floor0 - c)``). An average constraint lets a policy overspend on hard routes and
-    save on easy ones; this one does not (docs/rl.md).
+    Saute RL: the failure critic learns the risk spent beyond c_hat (``max(0, ledger - c)``),
+    and lambda drives its mean towards ``overspend_tolerance`` plus what the route's floor
+    makes unavoidable (``max(0, floor0 - c)``); an average constraint would let a policy
+    overspend on hard routes and save on easy ones (docs/rl.md).
     """
 
     mode: ConstraintMode = "cost_critic"
@@ -321,8 +310,7 @@ class SelectionConfig:
         check_not_test_maps(self.maps, "selection.maps")
         _check_fields(self, "selection", {
             "pool": COUNT, "final_episodes": COUNT, "floor_slack": NON_NEGATIVE,
-            "shortlist": (lambda v: isinstance(v, int) and v >= 0, "an integer >= 0"),
-            "confirm_episodes": (lambda v: isinstance(v, int) and v >= 0, "an integer >= 0"),
+            "shortlist": COUNT0, "confirm_episodes": COUNT0,
             "screen_margin": NON_NEGATIVE, "margin": NON_NEGATIVE,
             "max_timeout_rate": (lambda v: 0 <= v <= 1, "in [0, 1]")})
         _check(len(self.final_thresholds) > 0 and all(0 < t < 1 for t in self.final_thresholds)

@@ -76,10 +76,6 @@ class DualVariable:
         return steps[steps >= 0]
 
     @property
-    def failure_rate(self) -> float:
-        return len(self._fail_steps()) / len(self.episodes) if self.episodes else 0.0
-
-    @property
     def horizon(self) -> float:
         """T of the survival threshold: the mean step at which recent failures happened."""
         steps = self._fail_steps()
@@ -105,10 +101,6 @@ class DualVariable:
         mass = w.sum(0)  # (K,)
         gap = (w * (signal - target)[:, None]).sum(0)  # (K,)
         return np.where(mass > 0, gap / np.maximum(mass, 1e-12), 0.0)
-
-    def violation(self) -> float:
-        """The violation at the config's c_hat."""
-        return float(np.interp(self.config.c_hat, self.centres, self.violations()))
 
     def state_dict(self) -> dict[str, object]:
         return {"lam": self.lams.tolist(), "episodes": list(self.episodes),

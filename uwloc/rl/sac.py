@@ -266,26 +266,22 @@ class DiscreteSAC:
 
     @torch.no_grad()
     def _polyak(self) -> None:
-        pairs = [(self.critic, self.critic_target)]
-        if self.cost is not None and self.cost_target is not None:
-            pairs.append((self.cost, self.cost_target))
-        for online, target in pairs:
-            torch._foreach_lerp_(list(target.parameters()), list(online.parameters()),
-                                 self.sac.tau)
+        mods = self.modules()
+        for name in ("critic", "cost"):
+            if name in mods:
+                torch._foreach_lerp_(list(mods[f"{name}_target"].parameters()),
+                                     list(mods[name].parameters()), self.sac.tau)
 
     # ------------------------------------------------------------------ state
     def modules(self) -> dict[str, nn.Module]:
-        mods: dict[str, nn.Module] = {"actor": self.actor, "critic": self.critic,
-                                      "critic_target": self.critic_target}
-        if self.cost is not None and self.cost_target is not None:
-            mods.update(cost=self.cost, cost_target=self.cost_target)
-        return mods
+        mods = {"actor": self.actor, "critic": self.critic, "critic_target": self.critic_target,
+                "cost": self.cost, "cost_target": self.cost_target}
+        return {k: m for k, m in mods.items() if m is not None}
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
-        opts = {"actor": self.actor_opt, "critic": self.critic_opt, "alpha": self.alpha_opt}
-        if self.cost_opt is not None:
-            opts["cost"] = self.cost_opt
-        return opts
+        opts = {"actor": self.actor_opt, "critic": self.critic_opt, "alpha": self.alpha_opt,
+                "cost": self.cost_opt}
+        return {k: o for k, o in opts.items() if o is not None}
 
     def state_dict(self) -> dict[str, object]:
         return {

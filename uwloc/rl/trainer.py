@@ -335,16 +335,18 @@ class Trainer:
                              f"{self.run_dir / 'last.pt'}")
         checkpoint.save(self.run_dir / "last.pt", "trainer", {
             "config": to_dict(self.config),
-            "agent": self.agent.state_dict(),
-            "dual": self.dual.state_dict(),
-            "replay": self.replay.state_dict(),
+            **{name: part.state_dict() for name, part in self._parts().items()},
             "rng": self.rng.bit_generator.state,
             "torch_rng": torch.get_rng_state(),
             "counters": dict(self.counters.__dict__),
             "window": [list(w) for w in self.window],
             "csv_offsets": self.csv.offsets(),
-            "selection": self.selection.state_dict(),
         })
+
+    def _parts(self) -> dict[str, Any]:
+        """What a trainer checkpoint holds that saves and restores itself (``state_dict``)."""
+        return {"agent": self.agent, "dual": self.dual, "replay": self.replay,
+                "selection": self.selection}
 
     def _fresh_directory(self, overwrite: bool) -> None:
         """An empty run directory (created if need be)."""
@@ -379,15 +381,13 @@ class Trainer:
                              f"config.json (on --resume only {', '.join(RESUMABLE)} may "
                              f"change)")
         try:
-            self.agent.load_state_dict(data["agent"])
-            self.dual.load_state_dict(data["dual"])
-            self.replay.load_state_dict(data["replay"])
+            for name, part in self._parts().items():
+                part.load_state_dict(data[name])
             self.rng.bit_generator.state = data["rng"]
             torch.set_rng_state(data["torch_rng"])
             self.counters = Counters(**data["counters"])
             self.window.extend(tuple(w) for w in data["window"])
             offsets = dict(data["csv_offsets"])
-            self.selection.load_state_dict(data["selection"])
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
             raise UwlocError(f"{path}: checkpoint does not match this run "
                              f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
