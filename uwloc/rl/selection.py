@@ -25,7 +25,7 @@ from __future__ import annotations
 import csv
 import io
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -102,8 +102,7 @@ class Candidate:
     @classmethod
     def from_summary(cls, summary: dict[str, Any]) -> Candidate:
         """A candidate (without its actor) from :meth:`summary`, e.g. a policy's meta."""
-        names = {"eval", "env_steps", "wall_time", "episodes", "failures", "localizations",
-                 "timeouts", "lam", "threshold"}
+        names = {f.name for f in fields(cls)} - {"actor", "budgets"}
         return cls(actor={}, **{k: v for k, v in summary.items() if k in names})
 
 

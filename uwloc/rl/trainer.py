@@ -22,7 +22,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -76,7 +76,6 @@ class TrainResult:
     best: Candidate | None
     feasible: bool  # whether ``best`` meets the budget (failure, timeouts) by its own rule
     interrupted: bool = False
-    evals: list[dict[str, float]] = field(default_factory=list)
 
 
 class Trainer:
@@ -118,7 +117,7 @@ class Trainer:
         self.csv = CsvSink(self.run_dir, offsets)
         self.sinks: list[MetricsSink] = [self.csv, *sinks]
         self._stop_requested = False
-        self._evals: list[dict[str, float]] = []
+        self._last_eval: dict[str, float] = {}  # this session's last screening (final.pt)
 
     # ------------------------------------------------------------------ the loop
     def train(self) -> TrainResult:
@@ -157,7 +156,7 @@ class Trainer:
                 sink.close()
         best = self.selection.best
         feasible = best is not None and self.selection.feasible(best, self.selection.done)
-        return TrainResult(self.run_dir, c, best, feasible, interrupted, self._evals)
+        return TrainResult(self.run_dir, c, best, feasible, interrupted)
 
     def _finish(self, start: float) -> None:
         """What a run owes once its budget is spent, each part only if it is not done yet:
@@ -208,14 +207,14 @@ class Trainer:
     def _log_episode(self, ep: Episode, start: float) -> None:
         c = self.counters
         self.window.append((float(ep.success), float(ep.failed), float(ep.localizations)))
-        w = np.asarray(self.window)
+        success, failure, localizations = self._rates()
         row = {"return": float(ep.rewards.sum()), "success": ep.success, "failure": ep.failed,
                "timeout": not ep.terminated, "localizations": ep.localizations,
                "steps": ep.length, "env_steps": c.env_steps,
                "wall_time": time.perf_counter() - start, "lambda": self.dual.lam,
                "c_hat": ep.budget, "ledger": ep.ledger,
-               "success_rate": float(w[:, 0].mean()), "failure_rate": float(w[:, 1].mean()),
-               "localizations_mean": float(w[:, 2].mean()), "greedy": ep.greedy}
+               "success_rate": success, "failure_rate": failure,
+               "localizations_mean": localizations, "greedy": ep.greedy}
         for sink in self.sinks:
             sink.log_episode(c.episodes, row)
 
@@ -276,7 +275,7 @@ class Trainer:
         row = {**result.row(), "env_steps": c.env_steps, "wall_time": c.wall_time,
                "lambda": self.dual.lam, "feasible": self.selection.feasible(candidate),
                "best": is_best}
-        self._evals.append(row)
+        self._last_eval = row
         for sink in self.sinks:
             sink.log_eval(c.evals, row)
         if is_best:
@@ -325,7 +324,7 @@ class Trainer:
         c = self.counters
         meta = {"env_steps": c.env_steps, "wall_time": c.wall_time, "episodes": c.episodes,
                 "lambda": self.dual.lam,
-                "eval": {k: float(v) for k, v in (self._evals[-1] if self._evals else {}).items()}}
+                "eval": {k: float(v) for k, v in self._last_eval.items()}}
         checkpoint.save(path, "policy", {"config": to_dict(self.config),
                                          "actor": self.agent.actor.state_dict(), "meta": meta})
 
@@ -421,10 +420,15 @@ class Trainer:
             return self.counters.env_steps
         return int(time.perf_counter() - start)
 
-    def _postfix(self) -> dict[str, str]:
+    def _rates(self) -> tuple[float, float, float]:
+        """Success, failure and localizations averaged over the window of recent episodes."""
         w = np.asarray(self.window) if self.window else np.zeros((1, 3))
-        return {"ep": str(self.counters.episodes), "succ": f"{w[:, 0].mean():.2f}",
-                "fail": f"{w[:, 1].mean():.2f}", "loc": f"{w[:, 2].mean():.1f}",
+        return float(w[:, 0].mean()), float(w[:, 1].mean()), float(w[:, 2].mean())
+
+    def _postfix(self) -> dict[str, str]:
+        success, failure, localizations = self._rates()
+        return {"ep": str(self.counters.episodes), "succ": f"{success:.2f}",
+                "fail": f"{failure:.2f}", "loc": f"{localizations:.1f}",
                 "lam": f"{self.dual.lam:.1f}"}
 
     @contextmanager
