@@ -76,10 +76,6 @@ class DualVariable:
         return steps[steps >= 0]
 
     @property
-    def failure_rate(self) -> float:
-        return len(self._fail_steps()) / len(self.episodes) if self.episodes else 0.0
-
-    @property
     def horizon(self) -> float:
         """T of the survival threshold: the mean step at which recent failures happened."""
         steps = self._fail_steps()
@@ -106,21 +102,12 @@ class DualVariable:
         gap = (w * (signal - target)[:, None]).sum(0)  # (K,)
         return np.where(mass > 0, gap / np.maximum(mass, 1e-12), 0.0)
 
-    def violation(self) -> float:
-        """The violation at the config's c_hat."""
-        return float(np.interp(self.config.c_hat, self.centres, self.violations()))
-
     def state_dict(self) -> dict[str, object]:
         return {"lam": self.lams.tolist(), "episodes": list(self.episodes),
                 "records": [list(r) for r in self.records]}
 
     def load_state_dict(self, state: dict[str, object]) -> None:
-        lams = np.atleast_1d(np.asarray(state["lam"], dtype=float))
-        self.lams = np.broadcast_to(lams, self.centres.shape).copy()
+        self.lams = np.asarray(state["lam"], dtype=float).reshape(self.centres.shape)
         self.episodes = deque(state["episodes"], maxlen=self.config.window)  # type: ignore[call-overload]
-        # checkpoints from before the per-episode records: the fail steps say it all
-        records = state.get("records")
-        if records is None:
-            target = self.config.target
-            records = [(self.config.c_hat, float(s >= 0), target) for s in self.episodes]
-        self.records = deque((tuple(r) for r in records), maxlen=self.config.window)  # type: ignore[misc, union-attr]
+        self.records = deque((tuple(r) for r in state["records"]),  # type: ignore[attr-defined]
+                             maxlen=self.config.window)

@@ -22,7 +22,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -76,7 +76,6 @@ class TrainResult:
     best: Candidate | None
     feasible: bool  # whether ``best`` meets the budget (failure, timeouts) by its own rule
     interrupted: bool = False
-    evals: list[dict[str, float]] = field(default_factory=list)
 
 
 class Trainer:
@@ -104,9 +103,8 @@ class Trainer:
         # recent episodes' (success, failure, localizations): the smoothed rates in
         # episodes.csv, over the same window as the constraint's estimate
         self.window: deque[tuple[float, float, float]] = deque(maxlen=config.constraint.window)
-        for maps, where in ((tc.maps, "train.maps"), (config.selection.maps, "selection.maps"),
-                            ((config.env["map"],) if "map" in config.env else (), "env.map")):
-            check_not_test_maps(maps, where)
+        # train.maps and selection.maps were checked by their configs
+        check_not_test_maps([config.env["map"]] if "map" in config.env else [], "env.map")
         self.envs = make_envs(env_factory, tc.maps, tc.n_envs)
         self.select_envs = (make_envs(env_factory, config.selection.maps, tc.n_envs)
                             if config.selection.maps else self.envs)
@@ -119,7 +117,7 @@ class Trainer:
         self.csv = CsvSink(self.run_dir, offsets)
         self.sinks: list[MetricsSink] = [self.csv, *sinks]
         self._stop_requested = False
-        self._evals: list[dict[str, float]] = []
+        self._last_eval: dict[str, float] = {}  # this session's last screening (final.pt)
 
     # ------------------------------------------------------------------ the loop
     def train(self) -> TrainResult:
@@ -143,7 +141,7 @@ class Trainer:
                     if time.perf_counter() >= next_checkpoint:
                         self._save_trainer()
                         next_checkpoint = time.perf_counter() + tc.checkpoint_every_s
-                    bar.update(self._bar_position(start) - bar.n)
+                    bar.update(min(self._bar_position(start), bar.total) - bar.n)
                     bar.set_postfix(self._postfix(), refresh=False)
                     if self._stop_requested:
                         interrupted = True
@@ -158,7 +156,7 @@ class Trainer:
                 sink.close()
         best = self.selection.best
         feasible = best is not None and self.selection.feasible(best, self.selection.done)
-        return TrainResult(self.run_dir, c, best, feasible, interrupted, self._evals)
+        return TrainResult(self.run_dir, c, best, feasible, interrupted)
 
     def _finish(self, start: float) -> None:
         """What a run owes once its budget is spent, each part only if it is not done yet:
@@ -209,14 +207,14 @@ class Trainer:
     def _log_episode(self, ep: Episode, start: float) -> None:
         c = self.counters
         self.window.append((float(ep.success), float(ep.failed), float(ep.localizations)))
-        w = np.asarray(self.window)
+        success, failure, localizations = self._rates()
         row = {"return": float(ep.rewards.sum()), "success": ep.success, "failure": ep.failed,
                "timeout": not ep.terminated, "localizations": ep.localizations,
                "steps": ep.length, "env_steps": c.env_steps,
                "wall_time": time.perf_counter() - start, "lambda": self.dual.lam,
                "c_hat": ep.budget, "ledger": ep.ledger,
-               "success_rate": float(w[:, 0].mean()), "failure_rate": float(w[:, 1].mean()),
-               "localizations_mean": float(w[:, 2].mean()), "greedy": ep.greedy}
+               "success_rate": success, "failure_rate": failure,
+               "localizations_mean": localizations, "greedy": ep.greedy}
         for sink in self.sinks:
             sink.log_episode(c.episodes, row)
 
@@ -277,7 +275,7 @@ class Trainer:
         row = {**result.row(), "env_steps": c.env_steps, "wall_time": c.wall_time,
                "lambda": self.dual.lam, "feasible": self.selection.feasible(candidate),
                "best": is_best}
-        self._evals.append(row)
+        self._last_eval = row
         for sink in self.sinks:
             sink.log_eval(c.evals, row)
         if is_best:
@@ -326,7 +324,7 @@ class Trainer:
         c = self.counters
         meta = {"env_steps": c.env_steps, "wall_time": c.wall_time, "episodes": c.episodes,
                 "lambda": self.dual.lam,
-                "eval": {k: float(v) for k, v in (self._evals[-1] if self._evals else {}).items()}}
+                "eval": {k: float(v) for k, v in self._last_eval.items()}}
         checkpoint.save(path, "policy", {"config": to_dict(self.config),
                                          "actor": self.agent.actor.state_dict(), "meta": meta})
 
@@ -336,16 +334,18 @@ class Trainer:
                              f"{self.run_dir / 'last.pt'}")
         checkpoint.save(self.run_dir / "last.pt", "trainer", {
             "config": to_dict(self.config),
-            "agent": self.agent.state_dict(),
-            "dual": self.dual.state_dict(),
-            "replay": self.replay.state_dict(),
+            **{name: part.state_dict() for name, part in self._parts().items()},
             "rng": self.rng.bit_generator.state,
             "torch_rng": torch.get_rng_state(),
             "counters": dict(self.counters.__dict__),
             "window": [list(w) for w in self.window],
             "csv_offsets": self.csv.offsets(),
-            "selection": self.selection.state_dict(),
         })
+
+    def _parts(self) -> dict[str, Any]:
+        """What a trainer checkpoint holds that saves and restores itself (``state_dict``)."""
+        return {"agent": self.agent, "dual": self.dual, "replay": self.replay,
+                "selection": self.selection}
 
     def _fresh_directory(self, overwrite: bool) -> None:
         """An empty run directory (created if need be)."""
@@ -380,15 +380,13 @@ class Trainer:
                              f"config.json (on --resume only {', '.join(RESUMABLE)} may "
                              f"change)")
         try:
-            self.agent.load_state_dict(data["agent"])
-            self.dual.load_state_dict(data["dual"])
-            self.replay.load_state_dict(data["replay"])
+            for name, part in self._parts().items():
+                part.load_state_dict(data[name])
             self.rng.bit_generator.state = data["rng"]
             torch.set_rng_state(data["torch_rng"])
             self.counters = Counters(**data["counters"])
             self.window.extend(tuple(w) for w in data["window"])
             offsets = dict(data["csv_offsets"])
-            self.selection.load_state_dict(data["selection"])
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
             raise UwlocError(f"{path}: checkpoint does not match this run "
                              f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
@@ -409,28 +407,28 @@ class Trainer:
         reserve = 1.15 * c.eval_seconds * episodes
         return tc.minutes is not None and time.perf_counter() - start >= tc.minutes * 60 - reserve
 
-    @contextmanager
-    def _bar(self) -> Iterator[tqdm]:
+    def _bar(self) -> tqdm:
+        """Progress in env steps, or in seconds of a minutes budget."""
         tc = self.config.train
-        by_steps = tc.steps is not None
-        total = tc.steps if by_steps else int(tc.minutes * 60)  # type: ignore[operator]
-        bar = tqdm(total=total, unit="step" if by_steps else "s", desc=self.config.algo,
-                   disable=not self.progress, mininterval=1.0, dynamic_ncols=True)
-        try:
-            yield bar
-        finally:
-            bar.close()
+        total = tc.steps if tc.steps is not None else int(tc.minutes * 60)  # type: ignore[operator]
+        return tqdm(total=total, unit="step" if tc.steps is not None else "s",
+                    desc=self.config.algo, disable=not self.progress, mininterval=1.0,
+                    dynamic_ncols=True)
 
     def _bar_position(self, start: float) -> int:
-        tc = self.config.train
-        if tc.steps is not None:
-            return min(self.counters.env_steps, tc.steps)
-        return min(int(time.perf_counter() - start), int(tc.minutes * 60))  # type: ignore[operator]
+        if self.config.train.steps is not None:
+            return self.counters.env_steps
+        return int(time.perf_counter() - start)
+
+    def _rates(self) -> tuple[float, float, float]:
+        """Success, failure and localizations averaged over the window of recent episodes."""
+        w = np.asarray(self.window) if self.window else np.zeros((1, 3))
+        return float(w[:, 0].mean()), float(w[:, 1].mean()), float(w[:, 2].mean())
 
     def _postfix(self) -> dict[str, str]:
-        w = np.asarray(self.window) if self.window else np.zeros((1, 3))
-        return {"ep": str(self.counters.episodes), "succ": f"{w[:, 0].mean():.2f}",
-                "fail": f"{w[:, 1].mean():.2f}", "loc": f"{w[:, 2].mean():.1f}",
+        success, failure, localizations = self._rates()
+        return {"ep": str(self.counters.episodes), "succ": f"{success:.2f}",
+                "fail": f"{failure:.2f}", "loc": f"{localizations:.1f}",
                 "lam": f"{self.dual.lam:.1f}"}
 
     @contextmanager
