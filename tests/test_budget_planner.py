@@ -17,17 +17,18 @@ from uwloc.rl.trainer import Trainer
 
 
 def test_spec_parsing() -> None:
-    assert parse_spec("riskrl", None) == (None, None, False)
-    assert parse_spec("riskrl", "paper") == ("paper", None, False)
-    assert parse_spec("riskrl", "c=0.2") == (None, 0.2, False)
-    assert parse_spec("riskrl", "name=paper,c=0.3") == ("paper", 0.3, False)
-    assert parse_spec("riskrl", "c=0.2,shield=1") == (None, 0.2, True)
+    assert parse_spec("riskrl", None) == (None, None, "")
+    assert parse_spec("riskrl", "paper") == ("paper", None, "")
+    assert parse_spec("riskrl", "c=0.2") == (None, 0.2, "")
+    assert parse_spec("riskrl", "name=paper,c=0.3") == ("paper", 0.3, "")
+    assert parse_spec("riskrl", "c=0.2,shield=1") == (None, 0.2, "budget")
+    assert parse_spec("riskrl", "c=0.2,shield=floor") == (None, 0.2, "floor")
 
 
 @pytest.mark.parametrize(("arg", "message"), [
     ("c=0", "c must lie in"), ("c=1.5", "c must lie in"), ("c=-0.1", "c must lie in"),
     ("c=abc", "c must be a number"), ("budget=0.2", "unknown key 'budget'"),
-    ("shield=2", "shield must be 0 or 1"), ("c=0.2,shield", "key=value")])
+    ("shield=2", "shield must be 0, 1 or floor"), ("c=0.2,shield", "key=value")])
 def test_spec_errors_are_one_line(arg: str, message: str) -> None:
     with pytest.raises(UwlocError, match=message) as err:
         make_planner(f"riskrl:{arg}")
@@ -35,12 +36,17 @@ def test_spec_errors_are_one_line(arg: str, message: str) -> None:
 
 
 def test_a_budget_blind_shipped_policy_takes_c_only_with_the_shield() -> None:
+    """``riskrl:paper`` (the paper's inputs) knows no budget; the shipped ``riskrl`` does."""
     with pytest.raises(UwlocError, match="budget-blind"):
-        make_planner("riskrl:c=0.2")
-    plain = make_planner("riskrl", c_hat=0.3)  # the context's c_hat: ignored without shield
+        make_planner("riskrl:name=paper,c=0.2")
+    plain = make_planner("riskrl:paper", c_hat=0.3)  # the context's c_hat: ignored
     assert isinstance(plain, RLPlanner) and plain.c_hat is None and not plain.shield
-    shielded = make_planner("riskrl:c=0.2,shield=1")
-    assert isinstance(shielded, RLPlanner) and shielded.c_hat == 0.2 and shielded.shield
+    shielded = make_planner("riskrl:name=paper,c=0.2,shield=1")
+    assert isinstance(shielded, RLPlanner) and shielded.c_hat == 0.2
+    assert shielded.shield == "budget"
+    aware = make_planner("riskrl", c_hat=0.3)
+    assert isinstance(aware, RLPlanner) and aware.c_hat == 0.3 and not aware.shield
+    assert make_planner("riskrl").c_hat == 0.4  # type: ignore[attr-defined]
     from_context = make_planner("baserl:shield=1", c_hat=0.3)
     assert isinstance(from_context, RLPlanner) and from_context.c_hat == 0.3
     with pytest.raises(UwlocError, match="c must lie in"):
@@ -76,7 +82,7 @@ def test_once_the_budget_is_spent_the_shield_localizes_before_every_move() -> No
     actions and its ledger is the env's."""
     cfg = toy_config(**{"sac.init_localize_prob": 0.01})
     agent = DiscreteSAC(cfg.features.dim, cfg.net, cfg.sac, cfg.constraint)
-    planner = RLPlanner(agent.policy(cfg.features), "never", c_hat=0.05, shield=True)
+    planner = RLPlanner(agent.policy(cfg.features), "never", c_hat=0.05, shield="budget")
     env = Corridor(width=0, drift=0.05, length=20)
     for seed in range(5):
         obs, info = env.reset(seed=seed)
@@ -100,3 +106,17 @@ def test_once_the_budget_is_spent_the_shield_localizes_before_every_move() -> No
     obs, info = env.reset(seed=0)
     unshielded.reset(0)
     assert unshielded.act(obs, info) == MOVE
+
+
+def test_the_floor_shield_reserves_what_the_route_will_cost() -> None:
+    """Reserving the floor: a move that the budget left would allow is refused when the
+    route's unavoidable risk ahead takes that budget; with no floor it is the plain shield."""
+    from uwloc.planners.shield import shielded
+
+    # c 0.2, nothing spent: p_hat 0.05 fits the budget, not the budget less a 0.18 floor
+    assert shielded(MOVE, 0.05, 0.0, 0.2, MOVE) == MOVE
+    assert shielded(MOVE, 0.05, 0.0, 0.2, MOVE, floor=0.18) == LOCALIZE
+    assert shielded(MOVE, 0.05, 0.0, 0.2, LOCALIZE, floor=0.18) == MOVE  # never twice
+    # a floor above the budget: localize before every move from the start, even at p_hat 0
+    assert shielded(MOVE, 0.0, 0.0, 0.1, MOVE, floor=0.3) == LOCALIZE
+    assert shielded(LOCALIZE, 0.0, 0.0, 0.1, MOVE, floor=0.3) == LOCALIZE

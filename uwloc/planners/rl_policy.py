@@ -24,7 +24,7 @@ import torch
 
 from uwloc.errors import UwlocError
 from uwloc.planners.base import MOVE, parse_kwargs, register
-from uwloc.planners.shield import check_budget, shielded
+from uwloc.planners.shield import SHIELDS, check_budget, shielded
 from uwloc.rl.checkpoint import load_policy, resolve
 from uwloc.rl.features import observation
 from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
@@ -45,7 +45,7 @@ class RLPlanner:
 
     def __init__(self, policy: RecurrentPolicy, name: str,
                  lagrange_multiplier: float | None = None, c_hat: float | None = None,
-                 shield: bool = False) -> None:
+                 shield: str = "") -> None:
         if (policy.features.budget or shield) and c_hat is None:
             raise UwlocError(f"{name}: a budget-aware or shielded policy needs a c_hat")
         self.policy = policy
@@ -70,7 +70,8 @@ class RLPlanner:
         if self.shield:
             assert self.c_hat is not None
             spent = float(info.get("risk_spent", state.tracker.spent[0]))
-            action = shielded(action, float(x[0, 0]), spent, self.c_hat, self._last)
+            floor = float(info["floor_ahead"]) if self.shield == "floor" else 0.0
+            action = shielded(action, float(x[0, 0]), spent, self.c_hat, self._last, floor)
         # the action really taken is what the policy's memory records
         self._state = RecurrentPolicy.commit(x, np.array([action]), state)
         self._last = action
@@ -82,7 +83,7 @@ def shipped_policy_path(algo: str, name: str | None = None) -> Path:
 
 
 def planner_from_checkpoint(path: str | Path, name: str | None = None,
-                            c_hat: float | None = None, shield: bool = False,
+                            c_hat: float | None = None, shield: str = "",
                             context_c_hat: float | None = None) -> RLPlanner:
     """The policy in ``path`` as a planner. ``c_hat`` (the spec's) is refused for a
     budget-blind policy without the shield; ``context_c_hat`` (``uwloc eval --c-hat``) goes
@@ -121,12 +122,13 @@ def _selected_lambda(path: Path, meta: dict[str, Any]) -> float | None:
     return None
 
 
-def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, bool]:
-    """``(name, c, shield)`` from ``NAME`` or ``name=NAME,c=C,shield=0|1``; one clear error
+def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, str]:
+    """``(name, c, shield)`` from ``NAME`` or ``name=NAME,c=C,shield=0|1|floor``; the shield
+    as its mode ("" none, "budget", "floor": :mod:`uwloc.planners.shield`); one clear error
     for an unknown key or a value out of range."""
     where = f"planner {algo}:{arg}"
     if not arg or "=" not in arg:
-        return arg or None, None, False
+        return arg or None, None, ""
     kwargs = parse_kwargs(arg, where)
     unknown = sorted(set(kwargs) - set(SPEC_KEYS))
     if unknown:
@@ -139,9 +141,9 @@ def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, bo
             raise UwlocError(f"{where}: c must be a number, got {kwargs['c']!r}") from None
         c = check_budget(c, where)
     shield = kwargs.get("shield", "0")
-    if shield not in ("0", "1"):
-        raise UwlocError(f"{where}: shield must be 0 or 1, got {shield!r}")
-    return kwargs.get("name") or None, c, shield == "1"
+    if shield not in SHIELDS:
+        raise UwlocError(f"{where}: shield must be 0, 1 or floor, got {shield!r}")
+    return kwargs.get("name") or None, c, SHIELDS[shield]
 
 
 def _context_c_hat(ctx: dict[str, Any]) -> float | None:

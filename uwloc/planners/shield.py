@@ -7,6 +7,12 @@ twice in a row (a second exact fix changes nothing). Once the budget is spent it
 localizes before every move: on a map whose floor lies above c_hat, getting as close to that
 floor as possible is all a planner can do. A planner with memory of its own actions (the RL
 adapter) must commit the shielded action to that memory, so the shield is a pure function.
+
+``floor``, when given, is ``info["floor_ahead"]``: the risk the route will cost even with a
+fix before every move. Reserving it (``shield=floor``) spends on a move only what is left of
+the budget after the route's unavoidable risk, so a feasible budget is not spent early and
+then overrun by the floor; where the floor alone exceeds the budget it localizes before every
+move from the start.
 """
 
 from __future__ import annotations
@@ -22,8 +28,13 @@ def check_budget(c_hat: float, where: str) -> float:
     return float(c_hat)
 
 
-def shielded(action: int, p_hat: float, risk_spent: float, c_hat: float, last: int) -> int:
-    """``action``, or LOCALIZE where a MOVE would spend more than ``c_hat - risk_spent``."""
-    if action == MOVE and last != LOCALIZE and p_hat > c_hat - risk_spent:
+SHIELDS = {"0": "", "1": "budget", "floor": "floor"}  # spec value -> mode ("": no shield)
+
+
+def shielded(action: int, p_hat: float, risk_spent: float, c_hat: float, last: int,
+             floor: float = 0.0) -> int:
+    """``action``, or LOCALIZE where a MOVE would spend more than
+    ``c_hat - risk_spent - floor`` (``floor`` 0: the budget left, no reserve)."""
+    if action == MOVE and last != LOCALIZE and p_hat > c_hat - risk_spent - floor:
         return LOCALIZE
     return action
