@@ -35,8 +35,8 @@ def budget_specs(template: str, budgets: tuple[float, ...]) -> list[tuple[str, f
 
 
 def run_cells(cells: list[tuple[str, str, float]], episodes: int, out: Path, workers: int,
-              particles: int) -> list[dict[str, Any]]:
-    """Evaluate (map, spec, c_hat) cells; each map's floor too; the aggregates."""
+              particles: int, floor: bool = True) -> list[dict[str, Any]]:
+    """Evaluate (map, spec, c_hat) cells (and each map's floor); the aggregates."""
     from uwloc.eval.evaluate import evaluate
     from uwloc.eval.plan import Cell, EvalPlan, Setting
 
@@ -44,7 +44,7 @@ def run_cells(cells: list[tuple[str, str, float]], episodes: int, out: Path, wor
                 for m, _, _ in cells}
     plan = EvalPlan(tuple(Cell(settings[m], spec, c) for m, spec, c in cells), episodes, 0)
     report = evaluate(plan, out, workers=workers, resume=(out / "plan.json").exists(),
-                      plots=False, floor=True)
+                      plots=False, floor=floor)
     return report.aggregates
 
 
@@ -58,8 +58,9 @@ def choose_threshold(aggs: list[dict[str, Any]], c_hat: float) -> str:
 
 
 def verdicts(test: list[dict[str, Any]], chosen: dict[float, str], rl: str,
-             budgets: tuple[float, ...]) -> list[dict[str, Any]]:
-    """Per map and budget: the policy against the bars of issue 16."""
+             budgets: tuple[float, ...], shields: tuple[str, ...]) -> list[dict[str, Any]]:
+    """Per map and budget: the policy against the bars of issue 16, and each shield's
+    failure and localizations."""
     by = {(a["map"], a["spec"]): a for a in test}
     rows = []
     for m in dict.fromkeys(a["map"] for a in test):
@@ -78,8 +79,10 @@ def verdicts(test: list[dict[str, Any]], chosen: dict[float, str], rl: str,
                 "map": m, "c_hat": c, "floor": floor, "bound": bound, "spec": spec,
                 "failure": a["failure_rate"], "failure_ucb95": a["failure_ucb95"],
                 "localizations": a["mean_localizations"], "ledger": a["predicted_failure_rate"],
-                "shielded": by[m, f"{spec},shield=1"]["failure_rate"],
-                "shielded_localizations": by[m, f"{spec},shield=1"]["mean_localizations"],
+                **{f"shield_{mode}": by[m, f"{spec},shield={mode}"]["failure_rate"]
+                   for mode in shields},
+                **{f"shield_{mode}_localizations":
+                   by[m, f"{spec},shield={mode}"]["mean_localizations"] for mode in shields},
                 "budget_kept": bool(a["failure_rate"] <= bound
                                     and a["failure_ucb95"] <= bound + 0.05),
                 "fewer_than_baselines": not beaten, "beaten_by": beaten,
@@ -91,17 +94,20 @@ def verdicts(test: list[dict[str, Any]], chosen: dict[float, str], rl: str,
     return rows
 
 
-def markdown(rows: list[dict[str, Any]]) -> str:
-    head = ("| map | c_hat | floor | failure (bound) | ucb95 | ledger | locs | shield: failure "
-            "/ locs | kept | fewest | oracle (locs) |")
-    lines = [head, "|---" * 11 + "|"]
+def markdown(rows: list[dict[str, Any]], shields: tuple[str, ...]) -> str:
+    head = ("| map | c_hat | floor | failure (bound) | ucb95 | ledger | locs | "
+            + "".join(f"shield={m}: failure / locs | " for m in shields)
+            + "kept | fewest | oracle (locs) |")
+    lines = [head, "|---" * (10 + len(shields)) + "|"]
     for r in rows:
         oracle = f"{r['oracle']} ({r['oracle_localizations']:.1f})" if r["oracle"] else "-"
+        shielded = "".join(f"{r[f'shield_{m}']:.2f} / {r[f'shield_{m}_localizations']:.1f} | "
+                           for m in shields)
         lines.append(
             f"| {r['map']} | {r['c_hat']:g} | {r['floor']:.2f} | {r['failure']:.2f} "
             f"({r['bound']:.2f}) | {r['failure_ucb95']:.2f} | {r['ledger']:.2f} | "
-            f"{r['localizations']:.1f} | {r['shielded']:.2f} / {r['shielded_localizations']:.1f}"
-            f" | {'yes' if r['budget_kept'] else 'NO'} | "
+            f"{r['localizations']:.1f} | {shielded}"
+            f"{'yes' if r['budget_kept'] else 'NO'} | "
             f"{'yes' if r['fewer_than_baselines'] else 'no: ' + ', '.join(r['beaten_by'])} | "
             f"{oracle} |")
     return "\n".join(lines)
@@ -139,11 +145,14 @@ def main() -> None:
     p.add_argument("--riskrl", default="riskrl:c={c}", help="the budget-aware policy's spec")
     p.add_argument("--maps", default=",".join(TEST_MAPS))
     p.add_argument("--budgets", default=",".join(f"{c:g}" for c in BUDGETS))
+    p.add_argument("--shields", default="1,floor",
+                   help="shield modes of the policy to measure (riskrl:c=X,shield=MODE)")
     p.add_argument("--validation", default=family("validation", 16))
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
     p.add_argument("--plot", type=Path, default=Path("docs/images/transfer_failure_vs_budget.png"))
     args = p.parse_args()
     budgets = tuple(float(c) for c in args.budgets.split(","))
+    shields = tuple(m for m in args.shields.split(",") if m)
     tps = [f"tp:{t:g}" for t in THRESHOLDS]
 
     val = run_cells([(args.validation, s, 0.4) for s in tps], args.episodes,
@@ -152,13 +161,19 @@ def main() -> None:
     print("thresholds chosen on the validation maps:", chosen)
 
     cells: list[tuple[str, str, float]] = []
-    for m in args.maps.split(","):
+    maps = args.maps.split(",")
+    for m in maps:
         for spec, c in budget_specs(args.riskrl, budgets):
-            cells += [(m, spec, c), (m, f"{spec},shield=1", c), (m, f"bp:2,c={c:g}", c)]
+            cells += [(m, spec, c), (m, f"bp:2,c={c:g}", c)]
         cells += [(m, s, 0.4) for s in ("m2xl", "m3xl", *tps)]
     test = run_cells(cells, args.episodes, args.out / "test", args.workers, args.particles)
-    rows = verdicts(test, chosen, args.riskrl, budgets)
-    table = markdown(rows)
+    for mode in shields:  # one folder each, so a new mode does not void the runs before it
+        shielded = [(m, f"{spec},shield={mode}", c) for m in maps
+                    for spec, c in budget_specs(args.riskrl, budgets)]
+        test += run_cells(shielded, args.episodes, args.out / f"shield_{mode}", args.workers,
+                          args.particles, floor=False)
+    rows = verdicts(test, chosen, args.riskrl, budgets, shields)
+    table = markdown(rows, shields)
     print(table)
     summary = {"episodes": args.episodes, "seeds": f"0..{args.episodes - 1}",
                "validation": args.validation, "chosen_thresholds": chosen, "rows": rows,
