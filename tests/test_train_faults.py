@@ -194,7 +194,8 @@ def test_an_exported_policy_folder_is_a_checkpoint(tmp_path: Path) -> None:
     obs = np.stack([np.linspace(0.0, 0.08, 30), np.linspace(60, 1, 30)], 1).astype(np.float32)
     mine.reset(0)
     shipped.reset(0)
-    assert [mine.act(o, {}) for o in obs] == [shipped.act(o, {}) for o in obs]
+    info = {"floor_ahead": 0.05, "risk_spent": 0.0}  # what a budget-aware policy also reads
+    assert [mine.act(o, info) for o in obs] == [shipped.act(o, info) for o in obs]
     assert mine.lagrange_multiplier == shipped.lagrange_multiplier
     (folder / "policy.pt").unlink()
     with pytest.raises(UwlocError, match="a folder without a policy"):
