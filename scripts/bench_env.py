@@ -114,7 +114,18 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--vector-envs", type=int, default=16)
     parser.add_argument("--profile", action="store_true")
+    parser.add_argument("--without-floor", action="store_true",
+                        help="measure the env with the route's floor (floor_ahead) zeroed: "
+                        "what computing it costs")
     args = parser.parse_args()
+    if args.without_floor:
+        import numpy as np
+
+        import uwloc.sim.env as env_module
+
+        env_module.route_fix_risk = (  # type: ignore[assignment]
+            lambda field, motion, waypoints, spacing, goal=None:
+            np.zeros(max(len(waypoints) - 1, 0)))
     print(f"{'map':<12}{'particles':>10}" + "".join(f"{m:>14}" for m in MIXES)
           + "   (steps per CPU second, gym.make, one core)")
     for name in ("train", "chesapeake"):
