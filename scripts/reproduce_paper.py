@@ -10,8 +10,8 @@ copied to docs/images/repro_*.png, the summary to docs/reproduction.json and the
 docs/reproduction.md. A --quick run's page is marked as a draft. --only NAME,... reruns some
 experiments and updates their sections of the kept summary (same budget only). The planners
 that play RiskRL are options: --riskrl-spec is a template with {c}, one budget-conditioned
-policy asked for each c_hat; --train-per-c trains one policy per c_hat instead (the paper's
-protocol).
+policy asked for each c_hat; --train-per-c also trains one paper-preset policy per c_hat (the
+paper's protocol) for its own section, which later runs without it keep.
 """
 
 import argparse
@@ -47,16 +47,23 @@ def main(args: argparse.Namespace) -> int:
         command = shlex.join(["python", "scripts/reproduce_paper.py", *sys.argv[1:]])
         summary = reproduce.reproduce(
             args.budget, opts, specs, args.particles, Path(args.images), args.train_per_c,
-            tuple(s for s in args.only.split(",") if s), command)
+            tuple(s for s in args.only.split(",") if s), command, args.train_minutes)
         draft = draft or args.budget != "full"
+        kept = json.loads(summary_copy.read_text()) if summary_copy.is_file() else None
+        if kept is not None and kept["budget"] != args.budget:
+            kept = None
         if args.only:  # refresh those sections of the kept summary, if it is of this budget
-            kept = json.loads(summary_copy.read_text()) if summary_copy.is_file() else None
-            if kept is None or kept["budget"] != args.budget:
+            if kept is None:
                 print(f"--only: {summary_copy} holds no {args.budget} run to update; the "
                       "report is left as it is")
                 return 0
             kept["sections"].update(summary["sections"])
             summary = kept
+        elif kept is not None and "risk_sweep_per_c" not in summary["sections"]:
+            # the per-c_hat training is opt-in and slow: a plain run keeps its last result
+            per_c = kept["sections"].get("risk_sweep_per_c")
+            if per_c is not None:
+                summary["sections"]["risk_sweep_per_c"] = per_c
         atomic_write_text(summary_copy, json.dumps(summary, indent=1, default=str) + "\n")
     print(f"report: {write_report(summary, report, draft)}")
     return 0
@@ -75,7 +82,11 @@ if __name__ == "__main__":
                    help="RiskRL trained by the paper's protocol (default riskrl:paper)")
     p.add_argument("--baserl-spec", default="baserl")
     p.add_argument("--train-per-c", action="store_true",
-                   help="risk sweep: train one policy per c_hat (the paper's protocol; slow)")
+                   help="also run risk_sweep_per_c: one paper-preset policy trained per c_hat "
+                   "(the paper's protocol; slow: five trainings)")
+    p.add_argument("--train-minutes", type=float, default=None,
+                   help="minutes per policy with --train-per-c (default: 20 with --full, "
+                   "0.3 with --quick)")
     p.add_argument("--only", default="", help="comma-separated experiments to run")
     p.add_argument("--particles", type=int, default=100)
     p.add_argument("--out", default=None, help="default: results/paper-quick or -full")

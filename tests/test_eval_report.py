@@ -80,6 +80,21 @@ def test_missing_or_failed_experiments_are_reported_not_run() -> None:
     assert rp.judge(claim, broken) == (rp.NOT_RUN, "ValueError: boom")
 
 
+def test_the_per_c_sweep_is_opt_in_trains_paper_policies_and_is_kept(tmp_path: Path) -> None:
+    claim = next(c for c in CLAIMS if c.key == "risk_sweep_per_c")
+    assert rp.judge(claim, summary())[0] == rp.OPT_IN
+    budget = reproduce.BUDGETS["full"]
+    opts = reproduce.ex.RunOptions(tmp_path)
+    plain = [n for n, _ in reproduce.experiments(budget, reproduce.Specs(), opts, 100, False)]
+    per_c = [n for n, _ in reproduce.experiments(budget, reproduce.Specs(), opts, 100, True)]
+    assert "risk_sweep_per_c" not in plain and set(per_c) - set(plain) == {"risk_sweep_per_c"}
+    assert budget.train_args[:2] == ("--preset", "paper")  # the paper's protocol
+    with pytest.raises(UwlocError, match="--train-per-c"):
+        reproduce.reproduce("quick", opts, only=("risk_sweep_per_c",))
+    with pytest.raises(UwlocError, match="--train-minutes"):
+        reproduce.reproduce("quick", opts, train_per_c=True, train_minutes=0.0)
+
+
 def test_every_claim_has_a_rule_and_a_section_on_the_page(tmp_path: Path) -> None:
     assert {c.key for c in CLAIMS} == set(rp.RULES)
     page = rp.render(summary(baselines=harbours(0.6, 0.3)), tmp_path, draft=True)

@@ -64,6 +64,13 @@ CLAIMS: tuple[Claim, ...] = (
           "failure; we sweep the failure budget c_hat (higher = riskier), so the expected "
           "direction is reversed: more failures and fewer localizations as c_hat grows. One "
           "budget-conditioned policy serves every c_hat (the paper trained one per value)."),
+    Claim("risk_sweep_per_c", "Risk sweep, one policy per c_hat (the paper's protocol)",
+          "Sec. V-F, Fig. 11",
+          "The same sweep as the paper ran it: a policy trained for each c (paper preset: "
+          "inputs p_hat, d_hat and the previous action, `train` only, one c_hat each).",
+          "Opt-in (`--train-per-c`, five trainings); each policy trained for the minutes given "
+          "in the command, far less than the paper's hours, so this shows the protocol, not "
+          "its best. Evaluated on fresh `train` seeds, judged against its own c_hat."),
     Claim("model_mismatch", "Model mismatch", "Sec. I (L67), Sec. II-A",
           "RiskRL reduces \"the need for accurate transition and observation models\" (no "
           "dedicated experiment in the paper).",

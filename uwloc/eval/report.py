@@ -20,6 +20,7 @@ from uwloc.eval.table import TABLE_NOTE, markdown_table
 
 HOLDS, CAVEAT, FAILS, NOT_RUN = "holds", "holds with a caveat", "does not hold", "not run"
 UNDECIDED = "undecided (too few episodes)"  # against the claim's direction, not significantly
+OPT_IN = "opt-in, not run"  # an experiment a plain run leaves out on purpose (slow training)
 EXCLUDED_RIVALS = ("static:1",)  # the floor is a bound, not a rival
 PAPER_GAP = 0.26  # "at least 26 %" (percentage points, see paper_claims.md section 5)
 RL_DECISION_MS = 20.0
@@ -272,6 +273,7 @@ RULES: dict[str, tuple[str, Rule]] = {  # claim key -> (summary section, rule)
     "transition_noise": ("transition_noise", rule_transition),
     "observation_noise": ("observation_noise", rule_observation),
     "risk_sweep": ("risk_sweep", rule_risk),
+    "risk_sweep_per_c": ("risk_sweep_per_c", rule_risk),
     "model_mismatch": ("model_mismatch", rule_mismatch),
     "inference": ("baselines", rule_inference),
     "training": ("training", rule_training),
@@ -285,6 +287,8 @@ def judge(claim: Claim, summary: dict[str, Any]) -> tuple[str, str]:
     name, rule = RULES[claim.key]
     section = summary["sections"].get(name)
     if section is None:
+        if name == "risk_sweep_per_c":
+            return OPT_IN, "trains five policies: run with --train-per-c"
         return NOT_RUN, "the experiment was not part of this run"
     if "error" in section:
         return NOT_RUN, section["error"].splitlines()[-1]
@@ -328,7 +332,9 @@ def render(summary: dict[str, Any], report_dir: Path, draft: bool) -> str:
         f"Run: `{summary.get('command') or 'python scripts/reproduce_paper.py'}`, "
         f"{summary['budget']} budget, {summary['particles']} particles, "
         f"{summary['workers']} workers on {summary['cores']} cores, started "
-        f"{summary['started']}, {summary['wall_s'] / 60:.1f} min in all, no training.", "",
+        f"{summary['started']}, {summary['wall_s'] / 60:.1f} min in all, "
+        + ("no training." if "risk_sweep_per_c" not in summary["sections"] else
+           "no training but the opt-in per-c_hat sweep (its own command below)."), "",
         f"Planners: RiskRL (paper protocol) = `{specs['riskrl_paper']}`; RiskRL "
         f"(budget-aware, one policy for every c_hat) = `{specs['riskrl_budget']}`; BaseRL = "
         f"`{specs['baserl']}`; static policies `m2xl`, `m3xl`; threshold planner `tp:0.02`; "
@@ -355,9 +361,12 @@ def render(summary: dict[str, Any], report_dir: Path, draft: bool) -> str:
             body += ["", markdown_table(rows)]
         for image in _images(claim, section, report_dir):
             body += ["", f"![{claim.title}]({image})"]
-        command = summary.get("command") or "python scripts/reproduce_paper.py --full"
+        command = (section.get("command") or summary.get("command")
+                   or "python scripts/reproduce_paper.py --full")
+        if "--only" not in command:
+            command += f" --only {name}"
         wall = section.get("wall_s")
-        body += ["", f"Command: `{command} --only {name}`"
+        body += ["", f"Command: `{command}`"
                  + (f" ({wall / 60:.1f} min in this run)." if wall is not None else "")]
     body += ["", "## Reading the tables", "", TABLE_NOTE, ""]
     return "\n".join(head + body)

@@ -52,16 +52,17 @@ class Budget:
     risk_episodes: int
     ccpomcp_episodes: int
     ccpomcp: str  # the CC-POMCP spec run on the harbours
-    train_args: tuple[str, ...]  # `uwloc train` budget, only with ``train_per_c``
+    train_args: tuple[str, ...]  # `uwloc train` arguments per c_hat, only with ``train_per_c``
 
 
 BUDGETS = {
     "quick": Budget(episodes=6, test_map_episodes=3, heatmap_runs=6, sweep_episodes=6,
                     mismatch_episodes=4, risk_episodes=6, ccpomcp_episodes=1,
-                    ccpomcp="ccpomcp:sims=100", train_args=("--minutes", "0.3")),
+                    ccpomcp="ccpomcp:sims=100",
+                    train_args=("--preset", "paper", "--minutes", "0.3")),
     "full": Budget(episodes=100, test_map_episodes=30, heatmap_runs=100, sweep_episodes=100,
                    mismatch_episodes=40, risk_episodes=100, ccpomcp_episodes=6,
-                   ccpomcp="ccpomcp", train_args=("--minutes", "20")),
+                   ccpomcp="ccpomcp", train_args=("--preset", "paper", "--minutes", "20")),
 }
 
 
@@ -197,10 +198,14 @@ def experiments(budget: Budget, specs: Specs, opts: ex.RunOptions, particles: in
         return _section(report, uniformity=heatmap_uniformity(report.out / "heatmaps.json"))
 
     def risk() -> dict[str, Any]:
-        checkpoints = None if train_per_c else {c: specs.budget_aware(c) for c in levels}
-        report = ex.risk_sweep(sub("risk_sweep"), budget.risk_episodes, levels, checkpoints,
+        checkpoints = {c: specs.budget_aware(c) for c in levels}
+        return _section(ex.risk_sweep(sub("risk_sweep"), budget.risk_episodes, levels,
+                                      checkpoints, **env))
+
+    def risk_per_c() -> dict[str, Any]:  # the paper's protocol: a paper-preset policy per c_hat
+        report = ex.risk_sweep(sub("risk_sweep_per_c"), budget.risk_episodes, levels, None,
                                list(budget.train_args), **env)
-        return _section(report, per_c_training=train_per_c)
+        return _section(report, per_c_training=True, train_args=list(budget.train_args))
 
     def baselines() -> dict[str, Any]:
         return _section(ex.baselines(specs.baseline_planners(), sub("baselines"),
@@ -231,6 +236,7 @@ def experiments(budget: Budget, specs: Specs, opts: ex.RunOptions, particles: in
         ("observation_noise", lambda: _section(ex.noise_sweep(
             "observation", paper, sub("observation_noise"), budget.sweep_episodes, **env))),
         ("risk_sweep", risk),
+        *([("risk_sweep_per_c", risk_per_c)] if train_per_c else []),
         ("model_mismatch", lambda: _section(ex.model_mismatch(
             paper, sub("model_mismatch"), budget.mismatch_episodes, **env))),
         ("training", training),
@@ -242,16 +248,22 @@ def experiments(budget: Budget, specs: Specs, opts: ex.RunOptions, particles: in
 def reproduce(budget_name: str, opts: ex.RunOptions, specs: Specs | None = None,
               particles: int = 100, images: Path | None = Path("docs/images"),
               train_per_c: bool = False, only: tuple[str, ...] = (),
-              command: str = "") -> dict[str, Any]:
+              command: str = "", train_minutes: float | None = None) -> dict[str, Any]:
     """Run the experiments (``only``: a subset by name) into ``opts.out``; returns the
     summary, also written to ``opts.out / summary.json``."""
     budget = BUDGETS[budget_name]
+    if train_minutes is not None:
+        if not train_minutes > 0:
+            raise UwlocError(f"--train-minutes must be positive, got {train_minutes:g}")
+        budget = replace(budget, train_args=("--preset", "paper", "--minutes",
+                                             f"{train_minutes:g}"))
     specs = specs or Specs()
     steps = experiments(budget, specs, opts, particles, train_per_c)
     unknown = sorted(set(only) - {name for name, _ in steps})
     if unknown:
+        hint = " (risk_sweep_per_c runs with --train-per-c)" if not train_per_c else ""
         raise UwlocError(f"unknown experiment(s) {', '.join(unknown)}; choose from "
-                         f"{', '.join(name for name, _ in steps)}")
+                         f"{', '.join(name for name, _ in steps)}{hint}")
     summary: dict[str, Any] = {
         "budget": budget_name, "budget_values": asdict(budget), "specs": asdict(specs),
         "particles": particles, "workers": opts.workers, "cores": os.cpu_count(),
@@ -270,6 +282,7 @@ def reproduce(budget_name: str, opts: ex.RunOptions, specs: Specs | None = None,
         except Exception:  # one broken experiment must not hide the others' results
             section = {"error": traceback.format_exc().strip()}
         section["wall_s"] = time.perf_counter() - t0
+        section["command"] = command
         if "error" in section:
             print(section["error"])
         elif images is not None:
