@@ -11,6 +11,7 @@ from typing import Any
 
 from uwloc.config import parse_override
 from uwloc.errors import UwlocError
+from uwloc.eval.plan import DEFAULT_C_HAT
 
 
 def add_env_args(parser: argparse.ArgumentParser, with_map: bool = True) -> None:
@@ -26,6 +27,44 @@ def add_env_args(parser: argparse.ArgumentParser, with_map: bool = True) -> None
         help="env config override, repeatable, e.g. --env world_fix.kind=pattern "
         "--env world_motion.forward_prob=0.7",
     )
+
+
+def add_eval_args(parser: argparse.ArgumentParser, planners: str | None, episodes: int,
+                  out: str | None, out_help: str = "output folder") -> None:
+    """What every evaluation takes (``uwloc eval`` and the experiment scripts): ``--planners``
+    (unless ``planners`` is None), episodes, seeds and budget, the env arguments but ``--map``,
+    the output folder and how to run (workers, Ray, resume)."""
+    if planners is not None:
+        parser.add_argument("--planners", default=planners,
+                            help="comma-separated specs: names (riskrl, baserl, m2xl, m3xl, "
+                            "never, always, static:K, ccpomcp[:k=v]), heuristic parameters "
+                            f"(tp:0.05) or checkpoint paths (default: {planners})")
+    parser.add_argument("--episodes", type=int, default=episodes,
+                        help="episodes per planner and map")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of episode 0 (then seed+1, ...)")
+    parser.add_argument("--c-hat", type=float, default=DEFAULT_C_HAT,
+                        help="failure budget the risk-constraint column is judged against")
+    add_env_args(parser, with_map=False)
+    parser.add_argument("--out", default=out, help=out_help)
+    parser.add_argument("--resume", action="store_true",
+                        help="complete the run in --out, skipping finished episodes")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="discard earlier results in --out")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="local worker processes (default: all cores)")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local process pool, or Ray tasks (pip install 'uwloc[ray]')")
+    parser.add_argument("--address", default=None,
+                        help="Ray cluster address (e.g. auto or ray://host:10001); default: "
+                        "start a local Ray instance")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def show_help(parser: argparse.ArgumentParser) -> int:
+    """What a command group does without its action: its help, exit status 2."""
+    parser.print_help()
+    return 2
 
 
 def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:

@@ -7,11 +7,10 @@ the heuristics on the three maps, a modest episode count, one recording.
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 
-from uwloc.commands.common import add_env_args, check_seed, check_writable, env_kwargs
+from uwloc.commands.common import add_eval_args, check_seed, check_writable, env_kwargs
 from uwloc.errors import UwlocError
 
 DEFAULT_PLANNERS = ("riskrl", "baserl", "m2xl", "m3xl", "tp:0.02")
@@ -25,42 +24,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Evaluate planners on maps with the same episode seeds for every planner; "
         "writes episodes.jsonl (as episodes finish), results.json, episodes.csv, aggregates.csv, "
         "results.md and PNG bar charts to --out.")
-    p.add_argument("--planners", default=",".join(DEFAULT_PLANNERS),
-                   help=f"comma-separated specs: names ({', '.join(DEFAULT_PLANNERS)}, never, "
-                   "always, static:K, ccpomcp[:k=v]), heuristic parameters (tp:0.05) or "
-                   f"checkpoint paths (default: {','.join(DEFAULT_PLANNERS)})")
+    add_eval_args(p, ",".join(DEFAULT_PLANNERS), DEFAULT_EPISODES, None,
+                  "output folder (default: results/eval-YYYYmmdd-HHMMSS)")
     p.add_argument("--maps", default=",".join(DEFAULT_MAPS),
                    help="comma-separated map names or map files")
-    p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
-                   help="episodes per planner and map")
-    p.add_argument("--seed", type=int, default=0, help="seed of episode 0 (then seed+1, ...)")
-    p.add_argument("--c-hat", type=float, default=0.4,
-                   help="failure budget the risk-constraint column is judged against")
-    add_env_args(p, with_map=False)
-    p.add_argument("--out", default=None,
-                   help="output folder (default: results/eval-YYYYmmdd-HHMMSS)")
-    p.add_argument("--resume", action="store_true",
-                   help="complete the run in --out, skipping finished episodes")
-    p.add_argument("--overwrite", action="store_true", help="discard earlier results in --out")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                   help="local worker processes (default: all cores)")
-    p.add_argument("--backend", choices=("local", "ray"), default="local",
-                   help="local process pool, or Ray tasks (pip install 'uwloc[ray]')")
-    p.add_argument("--address", default=None,
-                   help="Ray cluster address (e.g. auto or ray://host:10001); default: start a "
-                   "local Ray instance")
     p.add_argument("--record-episodes", default=None, metavar="LIST",
                    help="episode indices to record as Rerun .rrd files under OUT/recordings, or "
                    "'none' (default: episode 0 of the first planner on the first map)")
-    p.add_argument("--record-planners", default=None, metavar="LIST",
-                   help="planners whose episodes are recorded, or 'all' (default: the first)")
-    p.add_argument("--record-maps", default=None, metavar="LIST",
-                   help="maps whose episodes are recorded, or 'all' (default: the first)")
+    for axis in ("planners", "maps"):  # resolved alike, by _pick
+        p.add_argument(f"--record-{axis}", default=None, metavar="LIST",
+                       help=f"{axis} whose episodes are recorded, or 'all' (default: the first)")
     p.add_argument("--no-floor", action="store_true",
                    help="skip each map's floor: static:1 (localize before every move) on the "
                    "same seeds, against which a c_hat below it is marked infeasible")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG charts")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 

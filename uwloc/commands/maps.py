@@ -6,6 +6,7 @@ import argparse
 
 import numpy as np
 
+from uwloc.commands.common import check_writable, show_help
 from uwloc.errors import UwlocError
 from uwloc.sim.maps import GridMap
 
@@ -16,7 +17,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        "generate a map file from a seed, or turn a map image into a map file "
                        "(see docs/maps.md).")
     maps_sub = p.add_subparsers(dest="maps_command", metavar="ACTION")
-    p.set_defaults(func=lambda args: _no_action(p))
+    p.set_defaults(func=lambda args: show_help(p))
 
     lp = maps_sub.add_parser("list", help="the shipped maps")
     lp.set_defaults(func=run_list)
@@ -74,11 +75,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     ip.add_argument("--seabed-depth", type=float, default=-15.0)
     ip.add_argument("--rock-seed", type=int, default=0)
     ip.set_defaults(func=run_import)
-
-
-def _no_action(parser: argparse.ArgumentParser) -> int:
-    parser.print_help()
-    return 2
 
 
 def run_list(args: argparse.Namespace) -> int:
@@ -181,7 +177,6 @@ def _cell(cell: tuple[int, int] | None) -> str:
 def run_import(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from uwloc.commands.common import check_writable
     from uwloc.sim.map_import import ImportOptions, image_to_map, parse_colour, write_map
 
     check_writable(args.out)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from uwloc.commands.common import check_writable
+from uwloc.commands.common import show_help
 from uwloc.commands.record import add_episode_args, episode_setup
 
 
@@ -12,28 +12,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="pictures of episodes (PNG)",
                        description="Static pictures for papers and READMEs.")
     what = p.add_subparsers(dest="plot_command", metavar="WHAT")
-    p.set_defaults(func=lambda args: _no_action(p))
+    p.set_defaults(func=lambda args: show_help(p))
     ep = what.add_parser("episode", help="top-down map with the true and estimated paths",
                          description="Run one episode and draw the map (rock cross-sections at "
                          "cruise depth), the true path (blue), the estimated path and the "
                          "localization fixes (red), start and goal.")
-    add_episode_args(ep)
-    ep.add_argument("--out", default="episode.png", metavar="FILE.png",
-                    help="picture to write (default episode.png)")
+    add_episode_args(ep, ".png")
     ep.set_defaults(func=run_episode_plot)
-
-
-def _no_action(p: argparse.ArgumentParser) -> int:
-    p.print_help()
-    return 2
 
 
 def run_episode_plot(args: argparse.Namespace) -> int:
     from uwloc.record.figures import episode_title, plot_episode
-    from uwloc.record.files import output_path
 
-    output_path(check_writable(args.out), ".png", "--out")  # before the episode, not after
-    env, planner = episode_setup(args)
+    env, planner = episode_setup(args, ".png")
     result = plot_episode(env, planner, args.seed, args.out)
     print(episode_title(result))
     print(f"wrote {args.out}")

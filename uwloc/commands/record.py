@@ -11,19 +11,25 @@ from typing import Any
 from uwloc.commands.common import add_env_args, check_seed, check_writable, env_kwargs
 
 
-def add_episode_args(p: argparse.ArgumentParser) -> None:
-    """The arguments that pick one episode: planner, map and env overrides, seed."""
+def add_episode_args(p: argparse.ArgumentParser, suffix: str) -> None:
+    """The arguments that pick one episode (planner, map and env overrides, seed) and the
+    ``--out`` file (ending in ``suffix``) it goes to."""
     p.add_argument("--planner", required=True, metavar="NAME_OR_CHECKPOINT",
                    help="planner spec (riskrl, baserl, m3xl, tp:0.02, ...) or checkpoint path")
     add_env_args(p)
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    p.add_argument("--out", default=f"episode{suffix}", metavar=f"FILE{suffix}",
+                   help=f"file to write (default episode{suffix})")
 
 
-def episode_setup(args: argparse.Namespace) -> tuple[Any, Any]:
-    """The env and planner the episode arguments describe."""
+def episode_setup(args: argparse.Namespace, suffix: str) -> tuple[Any, Any]:
+    """The env and planner the episode arguments describe, once ``--out`` is known to be
+    writable (before the episode, not after)."""
     from uwloc.planners.base import make_planner
+    from uwloc.record.files import output_path
     from uwloc.sim.env import LocalizeEnv
 
+    output_path(check_writable(args.out, "--out"), suffix, "--out")
     check_seed(args.seed)
     env = LocalizeEnv(**env_kwargs(args))
     return env, make_planner(args.planner, env_config=env.config, env=env)
@@ -34,9 +40,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        description="Run one episode and write everything it did (scene, true "
                        "and believed poses, particles, paths, surfacings, risk features) to a "
                        "Rerun recording; open it with `rerun FILE.rrd`.")
-    add_episode_args(p)
-    p.add_argument("--out", default="episode.rrd", metavar="FILE.rrd",
-                   help="recording to write (default episode.rrd)")
+    add_episode_args(p, ".rrd")
     p.add_argument("--png", default=None, metavar="FILE.png",
                    help="also write the top-down picture of the same episode")
     p.set_defaults(func=run)
@@ -48,10 +52,8 @@ def run(args: argparse.Namespace) -> int:
     from uwloc.record.files import output_path
     from uwloc.record.trace import EpisodeTrace
 
-    # fail before the episode, not after
-    output_path(check_writable(args.out, "--out"), ".rrd", "--out")
     png = output_path(check_writable(args.png, "--png"), ".png", "--png") if args.png else None
-    env, planner = episode_setup(args)
+    env, planner = episode_setup(args, ".rrd")
     trace = EpisodeTrace(planner)
     result = record_episode(env, planner, args.seed, args.out, trace=trace)
     print(f"{episode_title(result)}")

@@ -6,37 +6,22 @@ Scripts print a UwlocError's message and exit 2, like the CLI.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from uwloc.commands.common import add_env_args, env_kwargs
+from uwloc.commands.common import add_eval_args, env_kwargs
 from uwloc.errors import UwlocError
 from uwloc.eval.evaluate import EvalReport
 from uwloc.eval.experiments import RunOptions
-from uwloc.eval.plan import DEFAULT_C_HAT
 
 
 def experiment_parser(description: str, out: str, episodes: int,
                       planners: str | None = "riskrl,baserl,m2xl,m3xl,tp:0.02"
                       ) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=description)
-    if planners is not None:
-        p.add_argument("--planners", default=planners,
-                       help=f"comma-separated planner specs (default: {planners})")
-    p.add_argument("--episodes", type=int, default=episodes, help="episodes per cell")
-    p.add_argument("--seed", type=int, default=0, help="seed of episode 0")
-    p.add_argument("--c-hat", type=float, default=DEFAULT_C_HAT, help="failure budget")
-    add_env_args(p, with_map=False)
-    p.add_argument("--out", default=out, help="output folder")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    p.add_argument("--backend", choices=("local", "ray"), default="local")
-    p.add_argument("--address", default=None, help="Ray cluster address")
-    p.add_argument("--resume", action="store_true", help="complete an interrupted run")
-    p.add_argument("--overwrite", action="store_true", help="discard earlier results")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_eval_args(p, planners, episodes, out)
     return p
 
 

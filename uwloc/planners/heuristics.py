@@ -24,24 +24,17 @@ from uwloc.errors import UwlocError
 from uwloc.planners.base import LOCALIZE, MOVE, parse_args, register
 
 
-class Never:
-    name = "never"
+class Constant:
+    """``never`` (MOVE at every step) and ``always`` (LOCALIZE at every step): the references."""
+
+    def __init__(self, action: int, name: str) -> None:
+        self.action, self.name = action, name
 
     def reset(self, seed: int | None = None) -> None:
         pass
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
-        return MOVE
-
-
-class Always:
-    name = "always"
-
-    def reset(self, seed: int | None = None) -> None:
-        pass
-
-    def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
-        return LOCALIZE
+        return self.action
 
 
 class Static:
@@ -128,13 +121,13 @@ def _number(arg: str | None, default: float, where: str) -> float:
 
 
 @register("never")
-def _never(arg: str | None, ctx: dict[str, Any]) -> Never:
-    return Never()
+def _never(arg: str | None, ctx: dict[str, Any]) -> Constant:
+    return Constant(MOVE, "never")
 
 
 @register("always")
-def _always(arg: str | None, ctx: dict[str, Any]) -> Always:
-    return Always()
+def _always(arg: str | None, ctx: dict[str, Any]) -> Constant:
+    return Constant(LOCALIZE, "always")
 
 
 @register("m2xl")

@@ -12,7 +12,7 @@ RGB = tuple[int, int, int]
 
 TRUE_PATH: RGB = (40, 110, 230)
 ESTIMATE: RGB = (220, 40, 40)
-FIX: RGB = (220, 40, 40)
+FIX: RGB = ESTIMATE  # a fix is where the estimate jumps to: the same red
 PLANNED_PATH: RGB = (60, 200, 120)
 INITIAL_PATH: RGB = (150, 150, 150)
 COVARIANCE: RGB = (255, 150, 40)
