@@ -3,6 +3,7 @@ scored at several budgets with floor-aware feasibility."""
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 
 from uwloc.errors import UwlocError
 from uwloc.rl.config import SelectionConfig, TrainConfig, check_not_test_maps
-from uwloc.rl.evaluate import BudgetScore, EvalResult
+from uwloc.rl.evaluate import Score
 from uwloc.rl.selection import Candidate, Rule
 from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer, make_envs
@@ -43,9 +44,10 @@ def test_slots_cycle_through_the_maps() -> None:
 
 
 def _at(*budgets: tuple[float, int, int, float]) -> Candidate:
-    scores = [BudgetScore(c, n, f, floor, 5.0) for c, n, f, floor in budgets]
+    scores = tuple(Score(n, f, localizations=5.0, c=c, floor=floor)
+                   for c, n, f, floor in budgets)
     n = sum(b.episodes for b in scores)
-    return Candidate(0, 0, 0.0, n, sum(b.failures for b in scores), 5.0, {}, budgets=scores)
+    return Candidate(n, sum(b.failures for b in scores), localizations=5.0, by_budget=scores)
 
 
 def test_feasible_at_every_budget_or_near_the_floor() -> None:
@@ -64,15 +66,14 @@ def test_feasible_at_every_budget_or_near_the_floor() -> None:
 
 def test_pooling_keeps_the_budgets_apart() -> None:
     first = _at((0.1, 100, 10, 0.0), (0.3, 100, 20, 0.1))
-    more = EvalResult(100, 0.8, 0.2, 0.1, 0.3, 0.0, 4.0,
-                      (BudgetScore(0.3, 100, 40, 0.3, 4.0),))
+    more = Score(100, 20, 0, 80, 4.0, by_budget=(Score(100, 40, 0, 60, 4.0, c=0.3, floor=0.3),))
     pooled = first.pooled(more)
-    by_c = {b.c: b for b in pooled.budgets}
+    by_c = {b.c: b for b in pooled.by_budget}
     assert by_c[0.1].failures == 10 and by_c[0.3].failures == 60
     assert by_c[0.3].episodes == 200 and by_c[0.3].floor == pytest.approx(0.2)
     summary = pooled.summary()
     assert summary["failure_c0.3"] == pytest.approx(0.3)
-    assert Candidate(**{k: v for k, v in pooled.__dict__.items()}).budgets == pooled.budgets
+    assert Candidate(**asdict(pooled)) == pooled  # as a checkpoint restores it
 
 
 def test_a_run_screens_and_selects_at_several_budgets_on_the_selection_maps(
@@ -91,8 +92,8 @@ def test_a_run_screens_and_selects_at_several_budgets_on_the_selection_maps(
     result = trainer.train()
     assert sorted(made) == [0.1, 0.1, 0.2, 0.2, 0.3, 0.3, 0.3, 0.3]
     best = result.best
-    assert best is not None and [b.c for b in best.budgets] == [0.1, 0.3]
-    assert sum(b.episodes for b in best.budgets) == best.episodes
+    assert best is not None and [b.c for b in best.by_budget] == [0.1, 0.3]
+    assert sum(b.episodes for b in best.by_budget) == best.episodes
     assert "failure_c0.1" in (tmp_path / "selection.csv").read_text().splitlines()[0]
 
 

@@ -14,7 +14,7 @@ import torch
 from uwloc.errors import UwlocError
 from uwloc.rl import checkpoint
 from uwloc.rl.config import ConstraintConfig, SelectionConfig
-from uwloc.rl.evaluate import EvalResult
+from uwloc.rl.evaluate import Score
 from uwloc.rl.selection import Candidate, Selection, rule
 from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
@@ -81,7 +81,7 @@ def test_corrupt_or_foreign_checkpoints_get_clear_errors(tmp_path: Path) -> None
 
 
 def cand(i: int, fails: int, locs: float, timeouts: int = 0, n: int = 100) -> Candidate:
-    return Candidate(i, 0, 0.0, n, fails, locs, {}, timeouts=timeouts)
+    return Candidate(n, fails, timeouts, localizations=locs, eval=i)
 
 
 def test_the_best_screening_is_chosen_feasibility_first_and_timeouts_count() -> None:
@@ -170,7 +170,7 @@ def test_final_choice_is_made_on_the_pooled_episodes_by_the_final_margin() -> No
         pool)[0].eval == 3
     assert final.ranked([cand(5, 50, 1.0), cand(6, 45, 3.0)])[0].eval == 6  # none: the safest
     # pooling adds the episodes of a fresh evaluation, timeouts included
-    more = EvalResult(100, 0.5, 0.4, 0.0, 1.0, 0.1, 2.0)
+    more = Score(100, 40, 10, 50, 2.0)
     pooled = cand(1, 30, 4.0, timeouts=2).pooled(more)
     assert (pooled.episodes, pooled.failures, pooled.timeouts) == (200, 70, 12)
     assert pooled.localizations == 3.0

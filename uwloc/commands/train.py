@@ -92,9 +92,7 @@ def build_config(args: argparse.Namespace) -> Any:
         fresh["sac.mask_repeat_localize"] = exact_fixes(env)
     if args.algo == "riskrl":
         fresh["constraint.c_hat"] = args.risk
-    config = apply_overrides(base, {**fresh, **overrides})
-    check_training_maps(config)
-    return config
+    return apply_overrides(base, {**fresh, **overrides})  # refuses the test maps
 
 
 def exact_fixes(env: dict[str, Any]) -> bool:
@@ -107,15 +105,6 @@ def exact_fixes(env: dict[str, Any]) -> bool:
         return str(value.get("kind", "exact") if isinstance(value, dict) else value)
 
     return kind(env.get("world_fix")) == "exact" and kind(env.get("filter_fix")) == "exact"
-
-
-def check_training_maps(config: Any) -> None:
-    """Refuse to train or select on the test maps (the harbours, the test seeds)."""
-    from uwloc.rl.config import check_not_test_maps
-
-    check_not_test_maps((config.env.get("map", "train"),), "--map")
-    check_not_test_maps(config.train.maps, "train.maps")
-    check_not_test_maps(config.selection.maps, "selection.maps")
 
 
 def _refuse_disagreements(args: argparse.Namespace, config: Any,

@@ -340,6 +340,8 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         _check(self.algo in ("riskrl", "baserl"), "algo", self.algo, "riskrl or baserl")
+        if "map" in self.env:  # train.maps and selection.maps are checked by their configs
+            check_not_test_maps([self.env["map"]], "env.map")
         if self.algo == "baserl" and self.constraint.enabled:
             raise UwlocError("algo = 'baserl' takes constraint.mode = 'none' (it has no lambda)")
         if self.algo == "riskrl" and not self.constraint.enabled:

@@ -25,85 +25,51 @@ from __future__ import annotations
 import csv
 import io
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import torch
 
 from uwloc.atomic import atomic_write_text
 from uwloc.config import to_dict
 from uwloc.rl.config import ConstraintConfig, SelectionConfig
-from uwloc.rl.evaluate import BudgetScore, EvalResult
+from uwloc.rl.evaluate import Score
 from uwloc.stats import wilson_interval
 
+SUMMARY = ("eval", "env_steps", "wall_time", "episodes", "failures", "localizations",
+           "timeouts", "lam", "threshold")  # a candidate's record (a policy's meta["eval"])
 
-@dataclass
-class Candidate:
-    """A greedy actor and how it scored (``episodes`` held-out episodes so far)."""
 
-    eval: int  # the screening it came from
-    env_steps: int
-    wall_time: float
-    episodes: int
-    failures: int
-    localizations: float  # mean over the episodes
-    actor: dict[str, torch.Tensor]
-    timeouts: int = 0
+@dataclass(frozen=True)
+class Candidate(Score):
+    """A greedy actor, where it came from and its :class:`Score` on held-out episodes."""
+
+    actor: dict[str, torch.Tensor] = field(default_factory=dict)
+    eval: int = 0  # the screening it came from
+    env_steps: int = 0
+    wall_time: float = 0.0
     lam: float | None = None  # the Lagrange multiplier when the actor was screened
     threshold: float = 0.5  # LOCALIZE when P(localize) exceeds it (0.5: the likeliest action)
-    budgets: list[BudgetScore] = field(default_factory=list)  # per budget (selection.budgets)
 
-    def __post_init__(self) -> None:
-        self.budgets = [b if isinstance(b, BudgetScore) else BudgetScore(**b)
-                        for b in self.budgets]
-
-    @classmethod
-    def scored(cls, result: EvalResult, actor: dict[str, torch.Tensor], **where: Any
-               ) -> Candidate:
-        """An actor as ``result`` scored it; ``where``: eval, env_steps, wall_time, lam."""
-        return cls(episodes=result.episodes, failures=result.failures,
-                   timeouts=result.timeouts, localizations=result.localizations, actor=actor,
-                   budgets=list(result.by_budget), **where)
-
-    @property
-    def failure_rate(self) -> float:
-        return self.failures / self.episodes if self.episodes else 1.0
-
-    @property
-    def timeout_rate(self) -> float:
-        return self.timeouts / self.episodes if self.episodes else 1.0
-
-    def pooled(self, more: EvalResult) -> Candidate:
-        n = self.episodes + more.episodes
-        locs = (self.localizations * self.episodes + more.localizations * more.episodes) / n
-        by_c = {b.c: b for b in self.budgets}
-        for b in more.by_budget:
-            by_c[b.c] = by_c[b.c].pooled(b) if b.c in by_c else b
-        return replace(self, episodes=n, failures=self.failures + more.failures,
-                       timeouts=self.timeouts + more.timeouts, localizations=locs,
-                       budgets=[by_c[c] for c in sorted(by_c)])
-
-    def at_threshold(self, threshold: float, result: EvalResult) -> Candidate:
-        """The same actor with another decision threshold, scored only by ``result``."""
-        unscored = replace(self, threshold=threshold, episodes=0, failures=0, timeouts=0,
-                           localizations=0.0, budgets=[])
-        return unscored.pooled(result)
+    def at_threshold(self, threshold: float, score: Score) -> Candidate:
+        """The same actor with another decision threshold, scored only by ``score``."""
+        return replace(self, threshold=threshold, **score.counts())
 
     def summary(self) -> dict[str, Any]:
         low, high = wilson_interval(self.failures, self.episodes)
-        row = {k: v for k, v in asdict(self).items() if k not in ("actor", "budgets")}
-        per_budget = {f"failure_c{b.c:g}": b.failures / b.episodes for b in self.budgets
+        per_budget = {f"failure_c{b.c:g}": b.failure_rate for b in self.by_budget
                       if b.episodes}
-        per_budget.update({f"floor_c{b.c:g}": b.floor for b in self.budgets})
-        return {**row, "failure_rate": self.failure_rate, "failure_low": low,
-                "failure_high": high, "timeout_rate": self.timeout_rate, **per_budget}
+        per_budget.update({f"floor_c{b.c:g}": b.floor for b in self.by_budget})
+        return {**{k: getattr(self, k) for k in SUMMARY}, "failure_rate": self.failure_rate,
+                "failure_low": low, "failure_high": high, "timeout_rate": self.timeout_rate,
+                **per_budget}
 
     @classmethod
     def from_summary(cls, summary: dict[str, Any]) -> Candidate:
-        """A candidate (without its actor) from :meth:`summary`, e.g. a policy's meta."""
-        names = {f.name for f in fields(cls)} - {"actor", "budgets"}
-        return cls(actor={}, **{k: v for k, v in summary.items() if k in names})
+        """A candidate (without its actor or budgets) from :meth:`summary`, e.g. a policy's
+        meta."""
+        return cls(**{k: summary[k] for k in SUMMARY if k in summary})
 
 
 @dataclass(frozen=True)
@@ -116,32 +82,32 @@ class Rule:
     margin: float = 0.0  # below each budget, for candidates scored at several
     floor_slack: float = 0.03  # a budget below a route's floor: within the floor plus this
 
-    def feasible(self, c: Candidate) -> bool:
+    def feasible(self, c: Score) -> bool:
         return c.episodes > 0 and c.timeout_rate <= self.max_timeout_rate and (
             self.limit is None or self.excess(c) <= 0)
 
-    def excess(self, c: Candidate) -> float:
+    def excess(self, c: Score) -> float:
         """How far the failure rate lies above what is allowed (the worst budget's)."""
         assert self.limit is not None
-        if not c.budgets:
+        if not c.by_budget:
             return c.failure_rate - self.limit
-        return max((b.failures / b.episodes if b.episodes else 1.0)
-                   - (max(b.c, b.floor + self.floor_slack) - self.margin) for b in c.budgets)
+        return max(b.failure_rate - (max(b.c or 0.0, b.floor + self.floor_slack) - self.margin)
+                   for b in c.by_budget)
 
-    def cost(self, c: Candidate) -> float:
+    def cost(self, c: Score) -> float:
         """What a feasible candidate minimises: localizations (minus the mean return)."""
         if self.limit is None:
             return c.localizations - self.failure_reward * c.failure_rate
         return c.localizations
 
-    def key(self, c: Candidate) -> tuple[int, float, float]:
+    def key(self, c: Score) -> tuple[int, float, float]:
         if self.feasible(c):
             return 0, self.cost(c), c.failure_rate
         if self.limit is None:
             return 1, self.cost(c), c.timeout_rate
         return 1, self.excess(c) + c.timeout_rate, self.cost(c)  # the least failing or stalling
 
-    def ranked(self, candidates: Sequence[Candidate]) -> list[Candidate]:
+    def ranked(self, candidates: Sequence[C]) -> list[C]:
         return sorted(candidates, key=self.key)
 
 
@@ -153,7 +119,8 @@ def rule(constraint: ConstraintConfig, selection: SelectionConfig, margin: float
                 margin, selection.floor_slack)
 
 
-Scorer = Callable[[dict[str, torch.Tensor], float, Sequence[int]], EvalResult]
+C = TypeVar("C", bound=Score)
+Scorer = Callable[[dict[str, torch.Tensor], float, Sequence[int]], Score]
 
 
 class Selection:

@@ -35,8 +35,8 @@ from uwloc.config import to_dict
 from uwloc.errors import UwlocError
 from uwloc.rl import checkpoint
 from uwloc.rl.collect import EnvLike, collect
-from uwloc.rl.config import RESUMABLE, RunConfig, check_not_test_maps
-from uwloc.rl.evaluate import EvalResult, budgets_for, evaluate
+from uwloc.rl.config import RESUMABLE, RunConfig
+from uwloc.rl.evaluate import Score, budgets_for, evaluate
 from uwloc.rl.lagrange import DualVariable
 from uwloc.rl.metrics import CsvSink, MetricsSink
 from uwloc.rl.networks import RecurrentNet
@@ -103,8 +103,6 @@ class Trainer:
         # recent episodes' (success, failure, localizations): the smoothed rates in
         # episodes.csv, over the same window as the constraint's estimate
         self.window: deque[tuple[float, float, float]] = deque(maxlen=config.constraint.window)
-        # train.maps and selection.maps were checked by their configs
-        check_not_test_maps([config.env["map"]] if "map" in config.env else [], "env.map")
         self.envs = make_envs(env_factory, tc.maps, tc.n_envs)
         self.select_envs = (make_envs(env_factory, config.selection.maps, tc.n_envs)
                             if config.selection.maps else self.envs)
@@ -260,7 +258,7 @@ class Trainer:
         return torch.from_numpy(self.dual.at(c).astype(np.float32))
 
     # ------------------------------------------------------------------ evaluate
-    def _evaluate(self) -> EvalResult:
+    def _evaluate(self) -> Score:
         """Screen the greedy policy on the held-out screening seeds; offer it for selection."""
         c = self.counters
         tic = time.perf_counter()
@@ -269,8 +267,8 @@ class Trainer:
         c.last_eval_steps = c.env_steps
         c.evals += 1
         actor = {k: v.clone() for k, v in self.agent.actor.state_dict().items()}
-        candidate = Candidate.scored(result, actor, eval=c.evals, env_steps=c.env_steps,
-                                     wall_time=c.wall_time, lam=self.dual.lam)
+        candidate = Candidate(**result.counts(), actor=actor, eval=c.evals,
+                              env_steps=c.env_steps, wall_time=c.wall_time, lam=self.dual.lam)
         is_best = self.selection.offer(candidate)
         row = {**result.row(), "env_steps": c.env_steps, "wall_time": c.wall_time,
                "lambda": self.dual.lam, "feasible": self.selection.feasible(candidate),
@@ -282,7 +280,7 @@ class Trainer:
             self._save_choice(candidate, "the best screening so far (the run is not finished)")
         return result
 
-    def _score(self, policy: RecurrentPolicy, seeds: Sequence[int]) -> EvalResult:
+    def _score(self, policy: RecurrentPolicy, seeds: Sequence[int]) -> Score:
         """The greedy ``policy`` on the selection envs, its episodes split across
         ``selection.budgets`` (scored per budget), or all at c_hat."""
         cfg = self.config
@@ -299,7 +297,7 @@ class Trainer:
         scratch = RecurrentNet(self.features.dim, cfg.net, cfg.net.actor_layers, heads=1)
 
         def score(actor: dict[str, torch.Tensor], threshold: float,
-                  seeds: Sequence[int]) -> EvalResult:
+                  seeds: Sequence[int]) -> Score:
             scratch.load_state_dict(actor)
             policy = RecurrentPolicy(scratch, self.features, cfg.net, threshold,
                                      cfg.sac.mask_repeat_localize)
