@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.errors import UwlocError
 from uwloc.rl.config import ConstraintConfig
 from uwloc.rl.lagrange import DualVariable
 from uwloc.rl.sac import Multiplier
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
 RANGE = ConstraintConfig(c_range=(0.1, 0.5), bins=5, lambda_init=10.0, lambda_lr=0.5,

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from toy import Corridor  # tests/toy.py
 
 from uwloc.errors import UwlocError
 from uwloc.rl.config import BUDGET_INPUTS, FeatureConfig
 from uwloc.rl.features import FeatureTracker, observation
-from uwloc.rl.toy import Corridor
 
 BUDGET = FeatureConfig(budget=True, d_periods=())
 BOUNDS = {"p_hat": (0, 10), "d_hat": (0, 1), "moves_since_fix": (0, 1),

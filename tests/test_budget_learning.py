@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.rl.evaluate import evaluate
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
 C = 0.2

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.rl.collect import collect
 from uwloc.rl.config import ConstraintConfig, NetConfig, SACConfig
 from uwloc.rl.sac import DiscreteSAC, policy_terms
-from uwloc.rl.toy import Corridor, toy_config
 
 
 def test_a_masked_policy_never_localizes_twice_in_a_row() -> None:

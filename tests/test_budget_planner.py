@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.errors import UwlocError
 from uwloc.planners.base import LOCALIZE, MOVE, make_planner
 from uwloc.planners.rl_policy import RLPlanner, parse_spec
 from uwloc.rl.sac import DiscreteSAC
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
 

@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.errors import UwlocError
 from uwloc.rl.config import SelectionConfig, TrainConfig, check_not_test_maps
 from uwloc.rl.evaluate import Score
 from uwloc.rl.selection import Candidate, Rule
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer, make_envs
 
 

@@ -14,9 +14,9 @@ import csv
 from pathlib import Path
 
 import numpy as np
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.rl.evaluate import evaluate
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
 BUDGET = {"train.steps": 3000, "train.eval_every_steps": 10**9, "constraint.lambda_lr": 0.5,

@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.cli import main
 from uwloc.errors import UwlocError
 from uwloc.planners.base import make_planner
 from uwloc.planners.rl_policy import shipped_policy_path
 from uwloc.rl.checkpoint import load_policy
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
 MAP = str(Path(__file__).parent / "data" / "rl_short.txt")

@@ -8,13 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.errors import UwlocError
 from uwloc.rl.config import ConstraintConfig, FeatureConfig, NetConfig, SACConfig
 from uwloc.rl.lagrange import DualVariable
 from uwloc.rl.replay import EpisodeReplay
 from uwloc.rl.sac import DiscreteSAC, Multiplier, NonFiniteError
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
 NET = NetConfig(obs_embed=8, action_embed=4, lstm_hidden=8, actor_layers=(16,),

@@ -10,13 +10,13 @@ from pathlib import Path
 
 import pytest
 import torch
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.errors import UwlocError
 from uwloc.rl import checkpoint
 from uwloc.rl.config import ConstraintConfig, SelectionConfig
 from uwloc.rl.evaluate import Score
 from uwloc.rl.selection import Candidate, Selection, rule
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.cli import build_parser, main
 from uwloc.commands.train import build_config
@@ -25,7 +26,6 @@ from uwloc.planners.rl_policy import POLICIES_DIR
 from uwloc.rl import checkpoint
 from uwloc.rl.config import riskrl_config
 from uwloc.rl.metrics import MetricsSink
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
 REPO = Path(__file__).resolve().parent.parent
@@ -207,7 +207,7 @@ FAULT = {"train.steps": 2400, "train.eval_every_steps": 400, "train.checkpoint_f
          "train.checkpoint_every_s": 0.3, **QUICK}
 CHILD = """
 import json, sys
-from uwloc.rl.toy import Corridor, toy_config
+from toy import Corridor, toy_config  # tests/toy.py
 from uwloc.rl.trainer import Trainer
 Trainer(toy_config(**json.loads(sys.argv[1])), Corridor, sys.argv[2], progress=False).train()
 """
@@ -223,7 +223,7 @@ def without_times(path: Path) -> list[dict[str, str]]:
 
 def test_sigkill_at_a_random_moment_after_a_checkpoint_loses_nothing(tmp_path: Path) -> None:
     run = tmp_path / "killed"
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join((str(REPO), str(REPO / "tests")))}
     child = subprocess.Popen([sys.executable, "-c", CHILD, json.dumps(FAULT), str(run)],
                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60

@@ -7,8 +7,8 @@ real env gives it: ``p_hat`` (the exact filter's probability that the next move 
 ``d_hat`` (moves to go), and in ``info`` the ledger ``risk_spent`` and the route's floor
 ``floor_ahead`` (the risk of the remaining moves were each made after a fresh fix) as the real
 env does. ``drifts`` alternates between corridors of different risk per step by seed (episode
-``seed`` plays ``drifts[seed % len(drifts)]``), a family in miniature. Fast learning tests and
-quick experiments use it (``docs/rl.md``).
+``seed`` plays ``drifts[seed % len(drifts)]``), a family in miniature. The fast learning tests
+run on it (``docs/rl.md``).
 """
 
 from __future__ import annotations
