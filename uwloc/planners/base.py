@@ -79,19 +79,6 @@ def make_planner(spec: str, **context: Any) -> Planner:
     )
 
 
-def parse_kwargs(arg: str | None, where: str) -> dict[str, str]:
-    """``k=v,k=v`` planner arguments as strings (a planner converts its own)."""
-    if not arg:
-        return {}
-    out = {}
-    for part in arg.split(","):
-        if "=" not in part:
-            raise UwlocError(f"{where}: argument {part!r} must read key=value")
-        k, v = part.split("=", 1)
-        out[k.strip()] = v.strip()
-    return out
-
-
 def parse_args(arg: str | None, where: str) -> tuple[list[str], dict[str, str]]:
     """``v,v,k=v,k=v`` planner arguments: positional values first, then keywords (strings; a
     planner converts its own). ``bp:2,c=0.2`` gives ``(["2"], {"c": "0.2"})``."""
@@ -104,12 +91,21 @@ def parse_args(arg: str | None, where: str) -> tuple[list[str], dict[str, str]]:
             k, v = part.split("=", 1)
             keywords[k.strip()] = v.strip()
         elif keywords:
-            raise UwlocError(f"{where}: positional argument {part!r} after keyword arguments")
+            raise UwlocError(f"{where}: positional argument {part!r} after keyword arguments "
+                             "(each must read key=value)")
         elif part:
             positional.append(part)
         else:
             raise UwlocError(f"{where}: empty argument in {arg!r}")
     return positional, keywords
+
+
+def parse_kwargs(arg: str | None, where: str) -> dict[str, str]:
+    """``k=v,k=v`` planner arguments as strings (a planner converts its own)."""
+    positional, keywords = parse_args(arg, where)
+    if positional:
+        raise UwlocError(f"{where}: argument {positional[0]!r} must read key=value")
+    return keywords
 
 
 def _import_lazy(key: str, what: str) -> None:

@@ -15,7 +15,6 @@ only with the shield (which is what uses it).
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +24,7 @@ import torch
 from uwloc.errors import UwlocError
 from uwloc.planners.base import MOVE, parse_kwargs, register
 from uwloc.planners.shield import SHIELDS, check_budget, shielded
-from uwloc.rl.checkpoint import load_policy, resolve
+from uwloc.rl.checkpoint import load_policy
 from uwloc.rl.features import observation
 from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
 
@@ -89,8 +88,7 @@ def planner_from_checkpoint(path: str | Path, name: str | None = None,
     budget-blind policy without the shield; ``context_c_hat`` (``uwloc eval --c-hat``) goes
     to budget-aware policies and the shield, and is ignored by the others."""
     torch.set_num_threads(1)
-    file = resolve(path)
-    policy, config, meta = load_policy(file)
+    policy, config, meta = load_policy(path)
     name = name or f"{config.algo}:{Path(path).name}"
     if c_hat is not None and not (policy.features.budget or shield):
         raise UwlocError(f"planner {name!r}: c={c_hat:g} given to a budget-blind policy "
@@ -102,24 +100,8 @@ def planner_from_checkpoint(path: str | Path, name: str | None = None,
             context_c_hat if context_c_hat is not None else DEFAULT_C)
     else:
         c_hat = None
-    lam = _selected_lambda(file, meta) if config.constraint.enabled else None
-    return RLPlanner(policy, name, lam, c_hat, shield)
-
-
-def _selected_lambda(path: Path, meta: dict[str, Any]) -> float | None:
-    """lambda from the checkpoint, else from the training curve (``evals.csv``) beside it, at
-    the screening the policy came from (policies selected before lambda was stored)."""
-    if meta.get("lambda") is not None:
-        return float(meta["lambda"])
-    screening = (meta.get("eval") or {}).get("eval")
-    curve = path.parent / "evals.csv"
-    if screening is None or not curve.is_file():
-        return None
-    with open(curve, newline="") as fh:
-        for row in csv.DictReader(fh):
-            if int(float(row["eval"])) == int(screening):
-                return float(row["lambda"])
-    return None
+    lam = meta.get("lambda") if config.constraint.enabled else None  # when it was selected
+    return RLPlanner(policy, name, None if lam is None else float(lam), c_hat, shield)
 
 
 def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, str]:

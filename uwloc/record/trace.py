@@ -12,15 +12,6 @@ from typing import Any
 
 import numpy as np
 
-# The attribute a planner exposes its current Lagrange multiplier (RiskRL's lambda) under.
-LAMBDA_ATTRIBUTE = "lagrange_multiplier"
-
-
-def planner_lambda(planner: object | None) -> float | None:
-    """The planner's current lambda, or None when it has none (heuristics, BaseRL)."""
-    value = getattr(planner, LAMBDA_ATTRIBUTE, None)
-    return None if value is None else float(value)
-
 
 class EpisodeTrace:
     """Everything the recording and the figure need from one episode, step by step.
@@ -132,7 +123,7 @@ class EpisodeTrace:
         self.sim_time.append(float(info["sim_time"]))
         self._poses.append(np.array(info["true_pose"], dtype=float))
         self._means.append(np.array(info["belief_mean"], dtype=float))
-        lam = planner_lambda(self.planner)
+        lam = getattr(self.planner, "lagrange_multiplier", None)  # RiskRL's lambda, if any
         for key, value in (("p_hat", info["p_hat"]), ("d_hat", info["d_hat"]),
                            ("reward", reward), ("localizations", info["localizations"]),
                            ("action", action), ("lambda", float("nan") if lam is None else lam)):

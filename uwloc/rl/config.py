@@ -276,13 +276,7 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class SelectionConfig:
-    """How the policy to ship is chosen from the run's screenings (``uwloc.rl.selection``).
-
-    Every screening offers its greedy actor to a pool of ``pool``; at the end each pool member
-    is scored on ``final_episodes`` fresh held-out episodes at every decision threshold, the
-    ``shortlist`` best points are played on ``confirm_episodes`` more, and the choice is made
-    on those pooled episodes (``docs/rl.md``).
-    """
+    """How the policy to ship is chosen from the run's screenings (:mod:`uwloc.rl.selection`)."""
 
     pool: int = 8
     screen_margin: float = 0.0  # a screening is within budget at failure <= c_hat - this

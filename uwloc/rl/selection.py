@@ -1,23 +1,19 @@
 """Choosing the policy to ship, without trusting one lucky evaluation: one mechanism.
 
-Every screening (100 held-out episodes: the failure rate is +-0.1, the localizations +-0.4)
-offers its greedy actor to a pool that keeps the ``pool`` best by one :class:`Rule`: within
-budget first (failure rate <= c_hat - margin and timeouts within ``max_timeout_rate``; a policy
+Every screening offers its greedy actor to a pool of the ``pool`` best by one :class:`Rule`:
+within budget first (failure rate <= c_hat - margin, timeouts <= ``max_timeout_rate``: a policy
 that does not arrive is no solution), by fewest localizations; then the rest, least failing or
-stalling first. The pool's head is the run's best so far (``best.pt`` while the run lasts).
-At the end every member is scored afresh on a second held-out set (400 episodes) at a few
-decision thresholds (each moves it along its own trade-off curve, so one point lands nearer
-the budget); the best points are played once more on a third, fresh set, and the choice is
-made on those pooled episodes by the same rule with the final margin. Picking the minimum of
-noisy estimates favours points that were lucky; scoring each stage on episodes that played no
-part in the stage before is what shrinks that bias (``docs/rl.md``). BaseRL has no budget: the
-rule ranks it by mean return (``failure_reward`` on failure, -1 per fix), timeouts still count.
+stalling first. The pool's head is the best so far (``best.pt`` while the run lasts). At the
+end every member is scored on fresh held-out episodes at a few decision thresholds (each moves
+it along its own trade-off curve), the best points are played again on a third fresh set, and
+the choice is made on those pooled episodes by the same rule with the final margin: picking
+the minimum of noisy estimates favours lucky points, and scoring each stage on episodes that
+played no part in the one before shrinks that bias (``docs/rl.md``). BaseRL has no budget: its
+rule ranks by mean return (``failure_reward`` on failure, -1 per fix).
 
-A policy for any budget (``selection.budgets``) is scored with its episodes split across the
-budgets: it is within budget when at every budget c its failure rate is at most
-``max(c, floor + floor_slack)`` less the margin (``floor``: the mean floor of those episodes'
-routes; where no planner can keep c, getting near the floor is all it can do), and it
-minimises the localizations averaged over the budgets.
+A policy for any budget (``selection.budgets``) is within budget when at every budget c its
+failure rate is at most ``max(c, floor + floor_slack)`` less the margin (``floor``: the mean
+floor of those episodes' routes; below it no planner can keep c).
 """
 
 from __future__ import annotations
@@ -168,9 +164,7 @@ class Selection:
         return self.config.final_eval_episodes(len(self.pool))
 
     def choose(self, score: Scorer) -> list[dict[str, Any]]:
-        """Score every member at every decision threshold on the final seeds, play the
-        shortlist again on fresh ones, choose on the pooled episodes; the rows of
-        ``selection.csv``. No point is scored on the screening that admitted it."""
+        """The final choice (see the module); the rows of ``selection.csv``."""
         cfg = self.config
         points = [member.at_threshold(t, score(member.actor, t, self.final_seeds))
                   for member in self.pool for t in cfg.final_thresholds]
