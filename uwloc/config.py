@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import types
-import typing
 from typing import Any, TypeVar, Union, get_args, get_origin, get_type_hints
 
 from uwloc.errors import UwlocError
@@ -93,6 +92,4 @@ def _coerce(hint: Any, value: Any, where: str) -> Any:
         return tuple(value)
     if hint is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
-    if origin is typing.Literal or hint in (int, float, str, bool):
-        return value
-    return value
+    return value  # the dataclass checks its own values

@@ -254,14 +254,9 @@ def _add_particles(chunks: list[Chunk], every: list[rr.TimeColumn], trace: Episo
     classes[np.concatenate(trace.collided)] = style.COLLIDED_CLASS
     _temporal(chunks, E.PARTICLES, every,
               C.POINTS(lengths, positions=_at(points, z), class_ids=classes))
-    if (lengths == lengths[0]).all():  # the filter's N is fixed: one batched computation
-        means, covs = weighted_covariance(points.reshape(len(lengths), -1, 2),
-                                          weights.reshape(len(lengths), -1))
-    else:
-        moments = [weighted_covariance(p[None], w[None])
-                   for p, w in zip(trace.particles, trace.weights, strict=True)]
-        means = np.concatenate([m for m, _ in moments])
-        covs = np.concatenate([c for _, c in moments])
+    # the filter's N is fixed: one batched computation over every step
+    means, covs = weighted_covariance(points.reshape(len(lengths), -1, 2),
+                                      weights.reshape(len(lengths), -1))
     rings = covariance_ellipses(means, covs, z)
     _temporal(chunks, E.BELIEF_ELLIPSE, every, C.STRIPS(
         strips=(rings.reshape(-1, 3), np.full(len(rings), rings.shape[1]))))

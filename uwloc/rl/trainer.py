@@ -258,7 +258,7 @@ class Trainer:
         return torch.from_numpy(self.dual.at(c).astype(np.float32))
 
     # ------------------------------------------------------------------ evaluate
-    def _evaluate(self) -> Score:
+    def _evaluate(self) -> None:
         """Screen the greedy policy on the held-out screening seeds; offer it for selection."""
         c = self.counters
         tic = time.perf_counter()
@@ -278,7 +278,6 @@ class Trainer:
             sink.log_eval(c.evals, row)
         if is_best:
             self._save_choice(candidate, "the best screening so far (the run is not finished)")
-        return result
 
     def _score(self, policy: RecurrentPolicy, seeds: Sequence[int]) -> Score:
         """The greedy ``policy`` on the selection envs, its episodes split across
