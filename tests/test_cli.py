@@ -78,10 +78,14 @@ def test_user_errors_exit_2_with_one_line(argv, message, capsys):
 
 
 def test_eval_planner_lists_keep_parameters_with_their_planner():
-    from uwloc.commands.eval import _split
+    from uwloc.commands import script_args
+    from uwloc.commands.common import split_specs
 
-    assert _split("ccpomcp:sims=500,depth=30,m3xl,tp:0.02", "--planners") == [
+    assert split_specs("ccpomcp:sims=500,depth=30,m3xl,tp:0.02", "--planners") == [
         "ccpomcp:sims=500,depth=30", "m3xl", "tp:0.02"]
+    args = script_args.experiment_parser("", "out", 1).parse_args(
+        ["--planners", "ccpomcp:sims=5,depth=3,m3xl"])  # the scripts split them alike
+    assert script_args.planners(args) == ["ccpomcp:sims=5,depth=3", "m3xl"]
 
 
 def test_a_planner_that_never_arrives_is_flagged(capsys):

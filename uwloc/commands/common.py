@@ -61,6 +61,22 @@ def add_eval_args(parser: argparse.ArgumentParser, planners: str | None, episode
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def split_specs(text: str, what: str) -> list[str]:
+    """Comma-separated specs; a ``k=v`` piece belongs to the planner before it, so
+    ``ccpomcp:sims=500,depth=30,m3xl`` is two planners."""
+    items: list[str] = []
+    for piece in (t.strip() for t in text.split(",")):
+        if not piece:
+            continue
+        if "=" in piece and ":" not in piece and items and ":" in items[-1]:
+            items[-1] = f"{items[-1]},{piece}"
+        else:
+            items.append(piece)
+    if not items:
+        raise UwlocError(f"{what} is empty")
+    return items
+
+
 def show_help(parser: argparse.ArgumentParser) -> int:
     """What a command group does without its action: its help, exit status 2."""
     parser.print_help()

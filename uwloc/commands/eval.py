@@ -10,7 +10,13 @@ import argparse
 import time
 from pathlib import Path
 
-from uwloc.commands.common import add_eval_args, check_seed, check_writable, env_kwargs
+from uwloc.commands.common import (
+    add_eval_args,
+    check_seed,
+    check_writable,
+    env_kwargs,
+    split_specs,
+)
 from uwloc.errors import UwlocError
 
 DEFAULT_PLANNERS = ("riskrl", "baserl", "m2xl", "m3xl", "tp:0.02")
@@ -41,28 +47,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _split(text: str, what: str) -> list[str]:
-    """Comma-separated specs; a ``k=v`` piece belongs to the planner before it, so
-    ``ccpomcp:sims=500,depth=30,m3xl`` is two planners."""
-    items: list[str] = []
-    for piece in (t.strip() for t in text.split(",")):
-        if not piece:
-            continue
-        if "=" in piece and ":" not in piece and items and ":" in items[-1]:
-            items[-1] = f"{items[-1]},{piece}"
-        else:
-            items.append(piece)
-    if not items:
-        raise UwlocError(f"{what} is empty")
-    return items
-
-
 def _pick(text: str | None, choices: list[str], what: str) -> list[str]:
     if text is None:
         return choices[:1]
     if text.strip() == "all":
         return choices
-    picked = _split(text, what)
+    picked = split_specs(text, what)
     unknown = [p for p in picked if p not in choices]
     if unknown:
         raise UwlocError(f"{what}: {', '.join(unknown)} not evaluated in this run "
@@ -85,12 +75,12 @@ def run(args: argparse.Namespace) -> int:
         raise UwlocError("--resume needs the --out folder of the run to complete")
     check_seed(args.seed)
     out = check_writable(args.out or time.strftime("results/eval-%Y%m%d-%H%M%S"), folder=True)
-    maps = _split(args.maps, "--maps")
+    maps = split_specs(args.maps, "--maps")
     settings = []
     for name in maps:
         check_map_name(name)  # an unknown map fails here, before any work
         settings.append(Setting(Path(name).stem, {"map": name, **env_kwargs(args)}))
-    planners = _split(args.planners, "--planners")
+    planners = split_specs(args.planners, "--planners")
     plan = grid_plan(planners, settings, args.episodes, args.seed, args.c_hat,
                      meta={"command": "uwloc eval"})
 

@@ -11,7 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from uwloc.commands.common import add_eval_args, env_kwargs
+from uwloc.commands.common import add_eval_args, env_kwargs, split_specs
 from uwloc.errors import UwlocError
 from uwloc.eval.evaluate import EvalReport
 from uwloc.eval.experiments import RunOptions
@@ -32,8 +32,8 @@ def options(args: argparse.Namespace, sub: str | None = None) -> RunOptions:
 
 
 def planners(args: argparse.Namespace) -> list[str]:
-    """The planner specs of ``--planners``."""
-    return [p.strip() for p in args.planners.split(",") if p.strip()]
+    """The planner specs of ``--planners`` (split as ``uwloc eval`` splits them)."""
+    return split_specs(args.planners, "--planners")
 
 
 def env(args: argparse.Namespace) -> dict[str, Any]:
