@@ -69,7 +69,7 @@ def test_ledger_and_failure_signals_and_the_state_round_trip() -> None:
     assert dual.lams[2] > cc.lambda_init
     again = DualVariable(cc, 0.9)
     again.load_state_dict(dual.state_dict())
-    assert again.lams.tolist() == dual.lams.tolist() and again.records == dual.records
+    assert again.lams.tolist() == dual.lams.tolist() and again.window == dual.window
 
 
 def test_config_checks() -> None:

@@ -127,7 +127,7 @@ def test_trainer_feeds_lambda_from_greedy_episodes_only(tmp_path) -> None:  # ty
     trainer = Trainer(toy_config(**{"train.steps": 300}), Corridor, tmp_path, progress=False)
     trainer.train()
     greedy_episodes = trainer.counters.episodes // trainer.config.train.n_envs
-    assert len(trainer.dual.episodes) == min(greedy_episodes, trainer.config.constraint.window)
+    assert len(trainer.dual.window) == min(greedy_episodes, trainer.config.constraint.window)
 
 
 def test_configs_saved_before_the_current_schema_are_refused_naming_the_commit() -> None:

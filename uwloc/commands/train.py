@@ -145,12 +145,6 @@ def _budget(args: argparse.Namespace) -> dict[str, Any]:
     return {"train.steps": args.steps, "train.minutes": args.minutes}
 
 
-def _sinks(args: argparse.Namespace) -> list[Any]:
-    from uwloc.record.training import TrainingRecorder
-
-    return [TrainingRecorder(args.rerun)] if args.rerun else []
-
-
 def run(args: argparse.Namespace) -> int:
     check_writable(args.out, folder=True)
     if args.population < 1:
@@ -172,7 +166,12 @@ def run(args: argparse.Namespace) -> int:
     def factory(map_name: str | None = None) -> LocalizeEnv:
         return LocalizeEnv(**{**env_config, **({"map": map_name} if map_name else {})})
 
-    trainer = Trainer(config, factory, Path(args.out), sinks=_sinks(args), resume=args.resume,
+    sinks = []
+    if args.rerun:
+        from uwloc.record.training import TrainingRecorder
+
+        sinks.append(TrainingRecorder(args.rerun))
+    trainer = Trainer(config, factory, Path(args.out), sinks=sinks, resume=args.resume,
                       overwrite=args.overwrite, progress=not args.quiet)
     result = trainer.train()
     b, c = result.best, result.counters

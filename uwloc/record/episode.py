@@ -193,7 +193,7 @@ class _Rows:
 def _step_chunks(chunks: list[Chunk], env: LocalizeEnv, trace: EpisodeTrace) -> None:
     """One chunk per per-step entity, each holding all the episode's steps."""
     z = env.map.cruise_depth
-    rows = _Rows(trace.step_array, np.asarray(trace.sim_time, dtype=float))
+    rows = _Rows(np.asarray(trace.steps, dtype=np.int64), np.asarray(trace.sim_time, dtype=float))
     every = rows.index()
     poses, means = trace.poses, trace.means
     n = trace.n

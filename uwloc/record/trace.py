@@ -55,10 +55,6 @@ class EpisodeTrace:
         return len(self.steps)
 
     @property
-    def step_array(self) -> np.ndarray:
-        return np.asarray(self.steps, dtype=np.int64)
-
-    @property
     def poses(self) -> np.ndarray:
         """True poses (n, 4): x, y, z, yaw."""
         return np.asarray(self._poses, dtype=float).reshape(-1, 4)

@@ -35,10 +35,9 @@ class DualVariable:
         self.gamma = gamma
         self.centres = np.asarray(config.bin_centres, dtype=float)  # (K,)
         self.lams = np.full(len(self.centres), config.lambda_init if config.enabled else 0.0)
-        # per episode: the step at which it failed, or -1 (the shaped mode's horizon)
-        self.episodes: deque[float] = deque(maxlen=config.window)
-        # per episode: (its c_hat, its signal, its target)
-        self.records: deque[tuple[float, float, float]] = deque(maxlen=config.window)
+        # per episode: its c_hat, signal and target, and the step at which it failed or -1
+        # (the shaped mode's horizon)
+        self.window: deque[tuple[float, float, float, float]] = deque(maxlen=config.window)
 
     @property
     def lam(self) -> float:
@@ -66,13 +65,13 @@ class DualVariable:
         signal = float(failed) if cfg.dual_signal == "failure" else float(ledger or 0.0)
         if cfg.cost == "overspend":  # the risk spent beyond the episode's budget
             signal = max(0.0, float(ledger or 0.0) - c)
-        self.episodes.append(float(length - 1) if failed else -1.0)
-        self.records.append((c, signal, cfg.episode_target(c, floor0)))
+        self.window.append((c, signal, cfg.episode_target(c, floor0),
+                            float(length - 1) if failed else -1.0))
         self.lams = np.clip(self.lams + cfg.lambda_lr * self.violations(), 0.0,
                             cfg.lambda_max)
 
     def _fail_steps(self) -> np.ndarray:
-        steps = np.asarray(self.episodes, dtype=float)
+        steps = np.asarray([r[3] for r in self.window], dtype=float)
         return steps[steps >= 0]
 
     @property
@@ -90,24 +89,22 @@ class DualVariable:
     def violations(self) -> np.ndarray:
         """Per bin (K,): the smoothed constraint estimate minus its target (positive:
         violated); 0 for a bin no episode in the window touches."""
-        if not self.records:
+        if not self.window:
             return np.zeros(len(self.centres))
         if self.config.mode == "shaped":
             # E[1_fail gamma^(tau - T)] - target  ==  (c - U)(1 - gamma) / gamma^T
             weighted = self.gamma ** (self._fail_steps() - self.horizon)
-            return np.array([float(weighted.sum()) / len(self.episodes) - self.config.target])
-        c, signal, target = np.asarray(self.records, dtype=float).T  # (n,) each
+            return np.array([float(weighted.sum()) / len(self.window) - self.config.target])
+        c, signal, target, _ = np.asarray(self.window, dtype=float).T  # (n,) each
         w = self.weights(c)  # (n, K)
         mass = w.sum(0)  # (K,)
         gap = (w * (signal - target)[:, None]).sum(0)  # (K,)
         return np.where(mass > 0, gap / np.maximum(mass, 1e-12), 0.0)
 
     def state_dict(self) -> dict[str, object]:
-        return {"lam": self.lams.tolist(), "episodes": list(self.episodes),
-                "records": [list(r) for r in self.records]}
+        return {"lam": self.lams.tolist(), "window": [list(r) for r in self.window]}
 
     def load_state_dict(self, state: dict[str, object]) -> None:
         self.lams = np.asarray(state["lam"], dtype=float).reshape(self.centres.shape)
-        self.episodes = deque(state["episodes"], maxlen=self.config.window)  # type: ignore[call-overload]
-        self.records = deque((tuple(r) for r in state["records"]),  # type: ignore[attr-defined]
-                             maxlen=self.config.window)
+        self.window = deque((tuple(r) for r in state["window"]),  # type: ignore[attr-defined]
+                            maxlen=self.config.window)

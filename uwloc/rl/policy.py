@@ -26,10 +26,6 @@ class PolicyState:
     prev_actions: torch.Tensor  # (n, 2) one-hot, zeros before the first action
     tracker: FeatureTracker
 
-    @property
-    def n(self) -> int:
-        return int(self.prev_actions.shape[0])
-
 
 def init_actor_bias(actor: RecurrentNet, localize_prob: float) -> None:
     """Start near a constant policy that localizes with ``localize_prob`` (docs/rl.md)."""
