@@ -100,11 +100,11 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return kwargs
 
 
-def check_seed(seed: int, what: str = "--seed") -> int:
-    """Episode seeds are non-negative (numpy and gymnasium refuse others)."""
-    if seed < 0:
-        raise UwlocError(f"{what} must be 0 or more, got {seed}")
-    return seed
+def check_at_least(value: int, low: int, what: str) -> int:
+    """A count or a seed as given, refused below ``low`` (seeds: 0, as numpy and gymnasium)."""
+    if value < low:
+        raise UwlocError(f"{what} must be at least {low}, got {value}")
+    return value
 
 
 def check_writable(path: str | Path, what: str = "--out", folder: bool = False) -> Path:

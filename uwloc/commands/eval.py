@@ -12,7 +12,7 @@ from pathlib import Path
 
 from uwloc.commands.common import (
     add_eval_args,
-    check_seed,
+    check_at_least,
     check_writable,
     env_kwargs,
     split_specs,
@@ -67,13 +67,12 @@ def run(args: argparse.Namespace) -> int:
     from uwloc.eval.table import TABLE_NOTE
     from uwloc.sim.maps import check_map_name
 
-    if args.episodes < 1:
-        raise UwlocError(f"--episodes must be at least 1, got {args.episodes}")
+    check_at_least(args.episodes, 1, "--episodes")
     if args.address and args.backend != "ray":
         raise UwlocError("--address is for --backend ray")
     if args.resume and args.out is None:
         raise UwlocError("--resume needs the --out folder of the run to complete")
-    check_seed(args.seed)
+    check_at_least(args.seed, 0, "--seed")
     out = check_writable(args.out or time.strftime("results/eval-%Y%m%d-%H%M%S"), folder=True)
     maps = split_specs(args.maps, "--maps")
     settings = []

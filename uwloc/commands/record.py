@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from uwloc.commands.common import add_env_args, check_seed, check_writable, env_kwargs
+from uwloc.commands.common import add_env_args, check_at_least, check_writable, env_kwargs
 
 
 def add_episode_args(p: argparse.ArgumentParser, suffix: str) -> None:
@@ -30,7 +30,7 @@ def episode_setup(args: argparse.Namespace, suffix: str) -> tuple[Any, Any]:
     from uwloc.sim.env import LocalizeEnv
 
     output_path(check_writable(args.out, "--out"), suffix, "--out")
-    check_seed(args.seed)
+    check_at_least(args.seed, 0, "--seed")
     env = LocalizeEnv(**env_kwargs(args))
     return env, make_planner(args.planner, env_config=env.config, env=env)
 

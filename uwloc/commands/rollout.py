@@ -9,8 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from uwloc.commands.common import add_env_args, check_seed, env_kwargs
-from uwloc.errors import UwlocError
+from uwloc.commands.common import add_env_args, check_at_least, env_kwargs
 
 TIMING_KEYS = ("decision_ms_median", "decision_ms_p99")  # what --json keeps under "timing"
 
@@ -35,9 +34,8 @@ def run(args: argparse.Namespace) -> int:
     from uwloc.planners.base import make_planner
     from uwloc.sim.env import LocalizeEnv
 
-    if args.episodes < 1:
-        raise UwlocError(f"--episodes must be at least 1, got {args.episodes}")
-    check_seed(args.seed)
+    check_at_least(args.episodes, 1, "--episodes")
+    check_at_least(args.seed, 0, "--seed")
     kwargs = env_kwargs(args)
     env = LocalizeEnv(**kwargs)
     planner = make_planner(args.planner, env_config=env.config, env=env)

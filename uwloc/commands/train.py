@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from uwloc.commands.common import add_env_args, check_writable, env_kwargs
+from uwloc.commands.common import add_env_args, check_at_least, check_writable, env_kwargs
 from uwloc.config import apply_overrides, parse_override, to_dict
 from uwloc.errors import UwlocError
 
@@ -147,8 +147,7 @@ def _budget(args: argparse.Namespace) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     check_writable(args.out, folder=True)
-    if args.population < 1:
-        raise UwlocError(f"--population must be at least 1, got {args.population}")
+    check_at_least(args.population, 1, "--population")
     if args.resume and args.overwrite:
         raise UwlocError("--resume continues the run in --out, --overwrite discards it: "
                          "pass one")
