@@ -139,7 +139,7 @@ def test_chunks_never_mix_cells_and_cover_every_task() -> None:
     tasks = small_plan(["m2xl", "never"], episodes=7).tasks()
     chunks = chunked(tasks, workers=2)
     assert [t for c in chunks for t in c] == tasks
-    assert all(len({(t.setting, t.planner) for t in c}) == 1 for c in chunks)
+    assert all(len({t.cell.key for t in c}) == 1 for c in chunks)
 
 
 def test_plan_rejects_bad_input() -> None:

@@ -59,19 +59,15 @@ class Cell:
 
 @dataclass(frozen=True)
 class Task:
-    """One episode to run: everything a worker needs, nothing it must share."""
+    """One episode of a cell: everything a worker needs, nothing it must share."""
 
-    setting: str
-    env: dict[str, Any]
-    planner: str
+    cell: Cell
     episode: int
     seed: int
-    collect_cells: bool = False
-    c_hat: float = DEFAULT_C_HAT  # handed to budget-aware planners whose spec names no c
 
     @property
     def key(self) -> tuple[str, str, int]:
-        return (self.setting, self.planner, self.episode)
+        return (*self.cell.key, self.episode)
 
 
 @dataclass(frozen=True)
@@ -110,8 +106,7 @@ class EvalPlan:
         return list(dict.fromkeys(c.planner for c in self.cells))
 
     def tasks(self) -> list[Task]:
-        return [Task(c.setting.name, c.setting.env, c.planner, i, self.seed + i, c.collect_cells,
-                     c.c_hat) for c in self.cells for i in range(self.episodes)]
+        return [Task(c, i, self.seed + i) for c in self.cells for i in range(self.episodes)]
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description; two plans that describe alike produce the same episodes."""
@@ -141,8 +136,7 @@ def chunked(tasks: list[Task], workers: int, max_chunk: int = 16) -> list[list[T
     chunks: list[list[Task]] = []
     for task in tasks:
         last = chunks[-1] if chunks else None
-        if (last is not None and len(last) < size and last[0].setting == task.setting
-                and last[0].planner == task.planner):
+        if last is not None and len(last) < size and last[0].cell.key == task.cell.key:
             last.append(task)
         else:
             chunks.append([task])

@@ -50,9 +50,8 @@ class _Setting:
 _SETTINGS: Memo[str, _Setting] = Memo(8)
 
 
-def _setting(task: Task) -> _Setting:
-    key = Setting(task.setting, task.env).env_key
-    return _SETTINGS.get(key, lambda: _Setting(LocalizeEnv(**task.env)))
+def _setting(setting: Setting) -> _Setting:
+    return _SETTINGS.get(setting.env_key, lambda: _Setting(LocalizeEnv(**setting.env)))
 
 
 def init_pool_worker() -> None:
@@ -98,13 +97,14 @@ class CellCounter:
 
 def run_task(task: Task) -> dict[str, Any]:
     """One episode as a flat JSON-ready row (``decision_ms`` kept for latency percentiles)."""
-    setting = _setting(task)
-    env, planner = setting.env, setting.planner(task.planner, task.c_hat)
-    counter = CellCounter(env) if task.collect_cells else None
+    cell = task.cell
+    setting = _setting(cell.setting)
+    env, planner = setting.env, setting.planner(cell.planner, cell.c_hat)
+    counter = CellCounter(env) if cell.collect_cells else None
     result = run_episode(env, planner, task.seed,
                          on_step=counter.on_step if counter else None,
                          on_reset=counter.on_reset if counter else None)
-    row: dict[str, Any] = {"setting": task.setting, "spec": task.planner,
+    row: dict[str, Any] = {"setting": cell.setting.name, "spec": cell.planner,
                            "episode": task.episode, **asdict(result)}
     row["decision_ms"] = [round(v, LATENCY_DECIMALS) for v in result.decision_ms]
     if counter is not None:
