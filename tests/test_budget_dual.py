@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.errors import UwlocError
 from uwloc.rl.config import ConstraintConfig
 from uwloc.rl.lagrange import DualVariable
 from uwloc.rl.sac import Multiplier
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
 RANGE = ConstraintConfig(c_range=(0.1, 0.5), bins=5, lambda_init=10.0, lambda_lr=0.5,
@@ -69,7 +69,7 @@ def test_ledger_and_failure_signals_and_the_state_round_trip() -> None:
     assert dual.lams[2] > cc.lambda_init
     again = DualVariable(cc, 0.9)
     again.load_state_dict(dual.state_dict())
-    assert again.lams.tolist() == dual.lams.tolist() and again.records == dual.records
+    assert again.lams.tolist() == dual.lams.tolist() and again.window == dual.window
 
 
 def test_config_checks() -> None:

@@ -8,13 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
+from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.errors import UwlocError
 from uwloc.rl.config import ConstraintConfig, FeatureConfig, NetConfig, SACConfig
 from uwloc.rl.lagrange import DualVariable
 from uwloc.rl.replay import EpisodeReplay
 from uwloc.rl.sac import DiscreteSAC, Multiplier, NonFiniteError
-from uwloc.rl.toy import Corridor, toy_config
 from uwloc.rl.trainer import Trainer
 
 NET = NetConfig(obs_embed=8, action_embed=4, lstm_hidden=8, actor_layers=(16,),
@@ -127,7 +127,7 @@ def test_trainer_feeds_lambda_from_greedy_episodes_only(tmp_path) -> None:  # ty
     trainer = Trainer(toy_config(**{"train.steps": 300}), Corridor, tmp_path, progress=False)
     trainer.train()
     greedy_episodes = trainer.counters.episodes // trainer.config.train.n_envs
-    assert len(trainer.dual.episodes) == min(greedy_episodes, trainer.config.constraint.window)
+    assert len(trainer.dual.window) == min(greedy_episodes, trainer.config.constraint.window)
 
 
 def test_configs_saved_before_the_current_schema_are_refused_naming_the_commit() -> None:

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from uwloc.commands.common import add_env_args, check_writable, env_kwargs
+from uwloc.commands.common import add_env_args, check_at_least, check_writable, env_kwargs
 from uwloc.config import apply_overrides, parse_override, to_dict
 from uwloc.errors import UwlocError
 
@@ -92,9 +92,7 @@ def build_config(args: argparse.Namespace) -> Any:
         fresh["sac.mask_repeat_localize"] = exact_fixes(env)
     if args.algo == "riskrl":
         fresh["constraint.c_hat"] = args.risk
-    config = apply_overrides(base, {**fresh, **overrides})
-    check_training_maps(config)
-    return config
+    return apply_overrides(base, {**fresh, **overrides})  # refuses the test maps
 
 
 def exact_fixes(env: dict[str, Any]) -> bool:
@@ -107,15 +105,6 @@ def exact_fixes(env: dict[str, Any]) -> bool:
         return str(value.get("kind", "exact") if isinstance(value, dict) else value)
 
     return kind(env.get("world_fix")) == "exact" and kind(env.get("filter_fix")) == "exact"
-
-
-def check_training_maps(config: Any) -> None:
-    """Refuse to train or select on the test maps (the harbours, the test seeds)."""
-    from uwloc.rl.config import check_not_test_maps
-
-    check_not_test_maps((config.env.get("map", "train"),), "--map")
-    check_not_test_maps(config.train.maps, "train.maps")
-    check_not_test_maps(config.selection.maps, "selection.maps")
 
 
 def _refuse_disagreements(args: argparse.Namespace, config: Any,
@@ -156,16 +145,9 @@ def _budget(args: argparse.Namespace) -> dict[str, Any]:
     return {"train.steps": args.steps, "train.minutes": args.minutes}
 
 
-def _sinks(args: argparse.Namespace) -> list[Any]:
-    from uwloc.record.training import TrainingRecorder
-
-    return [TrainingRecorder(args.rerun)] if args.rerun else []
-
-
 def run(args: argparse.Namespace) -> int:
     check_writable(args.out, folder=True)
-    if args.population < 1:
-        raise UwlocError(f"--population must be at least 1, got {args.population}")
+    check_at_least(args.population, 1, "--population")
     if args.resume and args.overwrite:
         raise UwlocError("--resume continues the run in --out, --overwrite discards it: "
                          "pass one")
@@ -183,7 +165,12 @@ def run(args: argparse.Namespace) -> int:
     def factory(map_name: str | None = None) -> LocalizeEnv:
         return LocalizeEnv(**{**env_config, **({"map": map_name} if map_name else {})})
 
-    trainer = Trainer(config, factory, Path(args.out), sinks=_sinks(args), resume=args.resume,
+    sinks = []
+    if args.rerun:
+        from uwloc.record.training import TrainingRecorder
+
+        sinks.append(TrainingRecorder(args.rerun))
+    trainer = Trainer(config, factory, Path(args.out), sinks=sinks, resume=args.resume,
                       overwrite=args.overwrite, progress=not args.quiet)
     result = trainer.train()
     b, c = result.best, result.counters

@@ -276,13 +276,7 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class SelectionConfig:
-    """How the policy to ship is chosen from the run's screenings (``uwloc.rl.selection``).
-
-    Every screening offers its greedy actor to a pool of ``pool``; at the end each pool member
-    is scored on ``final_episodes`` fresh held-out episodes at every decision threshold, the
-    ``shortlist`` best points are played on ``confirm_episodes`` more, and the choice is made
-    on those pooled episodes (``docs/rl.md``).
-    """
+    """How the policy to ship is chosen from the run's screenings (:mod:`uwloc.rl.selection`)."""
 
     pool: int = 8
     screen_margin: float = 0.0  # a screening is within budget at failure <= c_hat - this
@@ -340,6 +334,8 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         _check(self.algo in ("riskrl", "baserl"), "algo", self.algo, "riskrl or baserl")
+        if "map" in self.env:  # train.maps and selection.maps are checked by their configs
+            check_not_test_maps([self.env["map"]], "env.map")
         if self.algo == "baserl" and self.constraint.enabled:
             raise UwlocError("algo = 'baserl' takes constraint.mode = 'none' (it has no lambda)")
         if self.algo == "riskrl" and not self.constraint.enabled:
