@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from uwloc.estimation.goal import Goal, first_goal_probe
 from uwloc.estimation.lookahead import RouteRisk, route_fix_risk
 from uwloc.estimation.noise import MotionModel, MotionNoise
 from uwloc.sim.env import LOCALIZE, MOVE, LocalizeEnv
@@ -24,6 +25,39 @@ def test_outcomes_of_many_commands_match_one_at_a_time(kind):
             continue
         np.testing.assert_allclose(d, one_d, atol=1e-12)
         np.testing.assert_allclose(probs, one_p)
+
+
+def probed_fix_risk(field, motion, waypoints, spacing, goal):
+    """The fix risk probed with the field's numpy calls, every probe of every move: what the
+    compiled kernel must reproduce."""
+    disp, probs = motion.outcomes_many(np.diff(waypoints, axis=0))
+    probes = field.probes(waypoints[:-1, None, :], disp, spacing)
+    first_hit = field.first_hit(probes)
+    fail = first_hit < probes.shape[-2]
+    if goal is not None:
+        fail &= ~(first_goal_probe(probes, goal) < first_hit)
+    return fail.astype(float) @ probs
+
+
+@pytest.mark.parametrize("kind", ["paper", "gaussian"])
+def test_compiled_fix_risk_is_the_probed_one(kind):
+    env = LocalizeEnv(map="train", n_particles=20, world_motion=kind)
+    b = env.belief
+    rng = np.random.default_rng(3)
+    risky = 0
+    for seed in range(6):
+        env.reset(seed=seed)
+        route = env.navigator.waypoints
+        # the route itself, the same route pushed towards rock (replans start off the
+        # waypoints), without a goal and with the goal on a waypoint the route passes
+        shifted = route + rng.normal(0.0, 0.4 * env.map.cell_size, size=route.shape)
+        for waypoints in (route, shifted):
+            for goal in (env.goal, None, Goal(waypoints[len(waypoints) // 2], env.goal.radius)):
+                got = route_fix_risk(b.field, b.motion, waypoints, b.spacing, goal)
+                want = probed_fix_risk(b.field, b.motion, waypoints, b.spacing, goal)
+                np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+                risky += int((want > 0).sum())
+    assert risky > 20  # the comparison saw moves that hit
 
 
 def test_suffix_sums_read_at_the_navigator_index():

@@ -7,40 +7,96 @@ over the moves still ahead (``floor_ahead``) is the least risk any planner must 
 up to the filter's model: localizing before every move (``static:1``) spends about that much.
 Computed from the planned route and the filter's own motion model and collision field only,
 never from the truth, once per replan; afterwards each step reads a suffix sum.
+
+The env replans after every LOCALIZE, so this runs about once every ten steps; the probing is
+one compiled kernel (:func:`_fix_risk`), which walks each move's probes and stops at the first
+rock or goal probe, with the same arithmetic as the numpy path it replaced (tested to 1e-12).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from uwloc.estimation.field import CollisionField
-from uwloc.estimation.goal import Goal, first_goal_probe
+from uwloc.estimation.goal import Goal
+from uwloc.estimation.kernels import bilinear
 from uwloc.estimation.noise import MotionModel
 
 
 def route_fix_risk(field: CollisionField, motion: MotionModel, waypoints: np.ndarray,
                    spacing: float, goal: Goal | None = None) -> np.ndarray:
-    """P(move i fails | it starts exactly at ``waypoints[i]``), for each of the (m - 1) moves."""
-    waypoints = np.asarray(waypoints, dtype=float)
+    """P(move i fails | it starts exactly at ``waypoints[i]``), for each of the (m - 1) moves.
+
+    A move fails when one of its probes (``CollisionField.probes``) touches rock before any
+    probe enters the goal region."""
+    waypoints = np.ascontiguousarray(waypoints, dtype=float)
     if len(waypoints) < 2:
         return np.zeros(0)
-    starts = waypoints[:-1]
     disp, probs = motion.outcomes_many(np.diff(waypoints, axis=0))  # (m-1, M, 2), (M,)
-    risk = np.zeros(len(starts))
-    # a move that starts farther from rock than it is long (plus the radius and twice the grid
-    # resolution, the bound of a 1-Lipschitz field's interpolation error) cannot hit: in open
-    # water this skips nearly every move, as the filter's own sweeps do
-    reach = np.sqrt((disp * disp).sum(-1)).max(axis=1) + field.radius + 2 * field.resolution
-    near = np.flatnonzero(field.distance(starts) < reach)
-    if not len(near):
-        return risk
-    probes = field.probes(starts[near, None, :], disp[near], spacing)  # (u, M, K, 2)
-    k = probes.shape[-2]
-    first_hit = field.first_hit(probes)  # (u, M)
-    fail = first_hit < k
-    if goal is not None:
-        fail &= ~(first_goal_probe(probes, goal) < first_hit)  # reached the goal first
-    risk[near] = fail.astype(float) @ probs
+    gx, gy, r2 = ((float(goal.position[0]), float(goal.position[1]), float(goal.radius) ** 2)
+                  if goal is not None else (0.0, 0.0, -1.0))  # r2 < 0: no goal region
+    return _fix_risk(*field._grid, field.radius, 2 * field.resolution,  # type: ignore[attr-defined]
+                     waypoints, np.ascontiguousarray(disp, dtype=float),
+                     np.ascontiguousarray(probs, dtype=float), float(spacing), gx, gy, r2)
+
+
+@njit(cache=True)
+def _fix_risk(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gmax_x: float,
+              gmax_y: float, radius: float, two_res: float, waypoints: np.ndarray,
+              disp: np.ndarray, probs: np.ndarray, spacing: float, gx: float, gy: float,
+              r2: float) -> np.ndarray:
+    """Fix risk (n,) of the moves ``waypoints[i] -> + disp[i, o]`` (n = len(waypoints) - 1).
+
+    A move that starts farther from rock than its longest outcome (plus the radius and twice
+    the grid resolution, the bound of a 1-Lipschitz field's interpolation error) cannot hit:
+    in open water that skips nearly every move. The others are probed every ``spacing``
+    metres, K probes for all (K from the longest move probed, each clamped to its own end, as
+    ``CollisionField.probes`` lays them out), until the first probe in rock (a failure) or in
+    the goal disc of squared radius ``r2`` (reached; ``r2 < 0``: no goal)."""
+    n, n_out = disp.shape[0], disp.shape[1]
+    lengths = np.empty((n, n_out))
+    near = np.zeros(n, dtype=np.bool_)
+    longest = 0.0
+    for i in range(n):
+        reach = 0.0
+        for o in range(n_out):
+            dx, dy = disp[i, o, 0], disp[i, o, 1]
+            lengths[i, o] = math.sqrt(dx * dx + dy * dy)
+            reach = max(reach, lengths[i, o])
+        start = bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, waypoints[i, 0], waypoints[i, 1])
+        if start < reach + radius + two_res:
+            near[i] = True
+            longest = max(longest, reach)
+    k = max(1, int(np.ceil(longest / spacing)))
+    risk = np.zeros(n)
+    for i in range(n):
+        if not near[i]:
+            continue
+        sx, sy = waypoints[i, 0], waypoints[i, 1]
+        total = 0.0
+        for o in range(n_out):
+            length = lengths[i, o]
+            denom = max(length, 1e-12)
+            dx, dy = disp[i, o, 0], disp[i, o, 1]
+            failed = False
+            for j in range(1, k + 1):
+                at = min(spacing * j, length)
+                frac = at / denom
+                px = sx + frac * dx
+                py = sy + frac * dy
+                if bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, px, py) < radius:
+                    failed = True
+                    break
+                if (px - gx) * (px - gx) + (py - gy) * (py - gy) <= r2:
+                    break  # reached the goal first
+                if at >= length:
+                    break  # the remaining probes repeat the move's end
+            if failed:
+                total += probs[o]
+        risk[i] = total
     return risk
 
 
