@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from uwloc.estimation.goal import Goal, first_goal_probe
-from uwloc.estimation.lookahead import RouteRisk, route_fix_risk
+from uwloc.estimation.lookahead import RouteRisk, route_fix_risk, route_outcomes
 from uwloc.estimation.noise import MotionModel, MotionNoise
 from uwloc.sim.env import LOCALIZE, MOVE, LocalizeEnv
 from uwloc.stats import wilson_interval
@@ -25,6 +25,18 @@ def test_outcomes_of_many_commands_match_one_at_a_time(kind):
             continue
         np.testing.assert_allclose(d, one_d, atol=1e-12)
         np.testing.assert_allclose(probs, one_p)
+
+
+@pytest.mark.parametrize("kind", ["paper", "gaussian", "none"])
+@pytest.mark.parametrize("current", [(0.0, 0.0), (0.3, -0.17)])
+def test_the_route_outcomes_are_the_motion_models_to_the_bit(kind, current):
+    model = MotionModel(MotionNoise(kind=kind, current=current, drift=0.7), 10.0, 10.0)
+    commands = np.random.default_rng(1).normal(size=(500, 2)) * 7
+    commands[:3] = 0.0
+    commands[3:6, 0] = 0.0
+    disp, probs = route_outcomes(model, commands)
+    want_disp, want_probs = model.outcomes_many(commands)
+    assert np.array_equal(disp, want_disp) and np.array_equal(probs, want_probs)
 
 
 def probed_fix_risk(field, motion, waypoints, spacing, goal):

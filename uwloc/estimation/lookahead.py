@@ -35,12 +35,45 @@ def route_fix_risk(field: CollisionField, motion: MotionModel, waypoints: np.nda
     waypoints = np.ascontiguousarray(waypoints, dtype=float)
     if len(waypoints) < 2:
         return np.zeros(0)
-    disp, probs = motion.outcomes_many(np.diff(waypoints, axis=0))  # (m-1, M, 2), (M,)
+    disp, probs = route_outcomes(motion, np.diff(waypoints, axis=0))  # (m-1, M, 2), (M,)
     gx, gy, r2 = ((float(goal.position[0]), float(goal.position[1]), float(goal.radius) ** 2)
                   if goal is not None else (0.0, 0.0, -1.0))  # r2 < 0: no goal region
     return _fix_risk(*field._grid, field.radius, 2 * field.resolution,  # type: ignore[attr-defined]
                      waypoints, np.ascontiguousarray(disp, dtype=float),
                      np.ascontiguousarray(probs, dtype=float), float(spacing), gx, gy, r2)
+
+
+def route_outcomes(motion: MotionModel, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``motion.outcomes_many(commands)``; the paper's model (three outcomes) compiled, with
+    the same operations in the same order (the same bits, tested): numpy's dozen calls on
+    (n, 2) arrays cost more than the probing."""
+    noise = motion.noise
+    if noise.kind != "paper" or not motion.step > 0:
+        return motion.outcomes_many(commands)
+    side = (1.0 - noise.forward_prob) / 2.0
+    disp = _paper_outcomes(np.ascontiguousarray(commands, dtype=float), motion.step,
+                           float(noise.current[0]), float(noise.current[1]),
+                           noise.drift * motion.cell)
+    return disp, np.array([noise.forward_prob, side, side])
+
+
+@njit(cache=True)
+def _paper_outcomes(u: np.ndarray, step: float, cx: float, cy: float,
+                    lateral_per_step: float) -> np.ndarray:
+    """(n, 3, 2): as commanded, drifted left, drifted right (``MotionModel.outcomes_many``)."""
+    out = np.empty((u.shape[0], 3, 2))
+    for i in range(u.shape[0]):
+        ux, uy = u[i, 0], u[i, 1]
+        length = math.hypot(ux, uy)
+        safe = length if length > 0 else 1.0
+        scale = length / step
+        lateral = lateral_per_step * scale
+        lx, ly = lateral * (-(uy / safe)), lateral * (ux / safe)
+        bx, by = ux + cx * scale, uy + cy * scale
+        out[i, 0, 0], out[i, 0, 1] = bx, by
+        out[i, 1, 0], out[i, 1, 1] = bx + lx, by + ly
+        out[i, 2, 0], out[i, 2, 1] = bx - lx, by - ly
+    return out
 
 
 @njit(cache=True)
