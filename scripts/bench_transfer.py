@@ -12,6 +12,13 @@ Three stages, each an ordinary ``uwloc.eval`` run (resumable, paired seeds 0..N-
    member per map and budget is an oracle no deployed robot has) and each map's floor;
 3. a verdict per map and budget against the issue's bars, as a Markdown table, a JSON summary
    and a plot of measured failure against c_hat with the diagonal.
+
+``--shields-only`` runs just the shielded policy at every c_hat and mode, and each map's floor
+(one plan, ``OUT/shields``), and prints each cell against the issue's bound (a few minutes
+where the whole benchmark takes about 13):
+
+    python scripts/bench_transfer.py --shields-only --episodes 200 --workers 2 \
+        --out results/transfer_shields
 """
 
 from __future__ import annotations
@@ -113,6 +120,55 @@ def markdown(rows: list[dict[str, Any]], shields: tuple[str, ...]) -> str:
     return "\n".join(lines)
 
 
+def shield_rows(aggs: list[dict[str, Any]], rl: str, budgets: tuple[float, ...],
+                shields: tuple[str, ...]) -> list[dict[str, Any]]:
+    """Per map, budget and shield mode: failure (its 95 % upper bound), localizations and the
+    ledger against the issue's bound max(c_hat, floor + 0.03)."""
+    by = {(a["map"], a["spec"]): a for a in aggs}
+    rows = []
+    for m in dict.fromkeys(a["map"] for a in aggs):
+        floor = by[m, "static:1"]["failure_rate"]
+        for spec, c in budget_specs(rl, budgets):
+            bound = max(c, floor + FLOOR_MARGIN)
+            for mode in shields:
+                a = by[m, f"{spec},shield={mode}"]
+                rows.append({"map": m, "c_hat": c, "floor": floor, "bound": bound,
+                             "shield": mode, "failure": a["failure_rate"],
+                             "failure_ucb95": a["failure_ucb95"],
+                             "localizations": a["mean_localizations"],
+                             "ledger": a["predicted_failure_rate"],
+                             "within_bound": bool(a["failure_rate"] <= bound)})
+    return rows
+
+
+def shield_markdown(rows: list[dict[str, Any]]) -> str:
+    lines = ["| map | c_hat | floor | bound | shield | failure | ucb95 | ledger | locs | within |",
+             "|---" * 10 + "|"]
+    lines += [f"| {r['map']} | {r['c_hat']:g} | {r['floor']:.2f} | {r['bound']:.2f} | "
+              f"{r['shield']} | {r['failure']:.3f} | {r['failure_ucb95']:.2f} | "
+              f"{r['ledger']:.3f} | {r['localizations']:.1f} | "
+              f"{'yes' if r['within_bound'] else 'NO'} |" for r in rows]
+    return "\n".join(lines)
+
+
+def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
+                     shields: tuple[str, ...]) -> None:
+    maps = args.maps.split(",")
+    cells = [(m, f"{spec},shield={mode}", c) for m in maps for mode in shields
+             for spec, c in budget_specs(args.riskrl, budgets)]
+    aggs = run_cells(cells, args.episodes, args.out / "shields", args.workers, args.particles)
+    rows = shield_rows(aggs, args.riskrl, budgets, shields)
+    table = shield_markdown(rows)
+    print(table)
+    (args.out / "shields_summary.json").write_text(json.dumps(
+        {"episodes": args.episodes, "seeds": f"0..{args.episodes - 1}", "rows": rows}, indent=1))
+    (args.out / "shields_summary.md").write_text(table + "\n")
+    for mode in shields:
+        mine = [r for r in rows if r["shield"] == mode]
+        print(f"shield={mode}: within the bound in {sum(r['within_bound'] for r in mine)} of "
+              f"{len(mine)} (map, c_hat)")
+
+
 def plot(rows: list[dict[str, Any]], out: Path) -> None:
     import matplotlib
 
@@ -147,12 +203,18 @@ def main() -> None:
     p.add_argument("--budgets", default=",".join(f"{c:g}" for c in BUDGETS))
     p.add_argument("--shields", default="1,floor",
                    help="shield modes of the policy to measure (riskrl:c=X,shield=MODE)")
+    p.add_argument("--shields-only", action="store_true",
+                   help="only the shielded policy (every c_hat and --shields mode) and each "
+                   "map's floor, against the issue's bound")
     p.add_argument("--validation", default=family("validation", 16))
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
     p.add_argument("--plot", type=Path, default=Path("docs/images/transfer_failure_vs_budget.png"))
     args = p.parse_args()
     budgets = tuple(float(c) for c in args.budgets.split(","))
     shields = tuple(m for m in args.shields.split(",") if m)
+    if args.shields_only:
+        run_shields_only(args, budgets, shields)
+        return
     tps = [f"tp:{t:g}" for t in THRESHOLDS]
 
     val = run_cells([(args.validation, s, 0.4) for s in tps], args.episodes,
