@@ -5,8 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uwloc.estimation.goal import Goal, first_goal_probe
-from uwloc.estimation.lookahead import RouteRisk, route_fix_risk, route_outcomes
+from uwloc.estimation.goal import Goal
+from uwloc.estimation.lookahead import (
+    RouteRisk,
+    probed_fix_risk,
+    route_fix_risk,
+    route_outcomes,
+)
 from uwloc.estimation.noise import MotionModel, MotionNoise
 from uwloc.sim.env import LOCALIZE, MOVE, LocalizeEnv
 from uwloc.stats import wilson_interval
@@ -37,18 +42,6 @@ def test_the_route_outcomes_are_the_motion_models_to_the_bit(kind, current):
     disp, probs = route_outcomes(model, commands)
     want_disp, want_probs = model.outcomes_many(commands)
     assert np.array_equal(disp, want_disp) and np.array_equal(probs, want_probs)
-
-
-def probed_fix_risk(field, motion, waypoints, spacing, goal):
-    """The fix risk probed with the field's numpy calls, every probe of every move: what the
-    compiled kernel must reproduce."""
-    disp, probs = motion.outcomes_many(np.diff(waypoints, axis=0))
-    probes = field.probes(waypoints[:-1, None, :], disp, spacing)
-    first_hit = field.first_hit(probes)
-    fail = first_hit < probes.shape[-2]
-    if goal is not None:
-        fail &= ~(first_goal_probe(probes, goal) < first_hit)
-    return fail.astype(float) @ probs
 
 
 @pytest.mark.parametrize("kind", ["paper", "gaussian"])

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from uwloc.estimation.field import CollisionField
-from uwloc.estimation.goal import Goal
+from uwloc.estimation.goal import Goal, first_goal_probe
 from uwloc.estimation.kernels import bilinear
 from uwloc.estimation.noise import MotionModel
 
@@ -41,6 +41,23 @@ def route_fix_risk(field: CollisionField, motion: MotionModel, waypoints: np.nda
     return _fix_risk(*field._grid, field.radius, 2 * field.resolution,  # type: ignore[attr-defined]
                      waypoints, np.ascontiguousarray(disp, dtype=float),
                      np.ascontiguousarray(probs, dtype=float), float(spacing), gx, gy, r2)
+
+
+def probed_fix_risk(field: CollisionField, motion: MotionModel, waypoints: np.ndarray,
+                    spacing: float, goal: Goal | None = None) -> np.ndarray:
+    """:func:`route_fix_risk` from the field's numpy calls, every probe of every move: the
+    reference the kernel is tested against, and the old path ``scripts/bench_floor.py``
+    times it against."""
+    waypoints = np.asarray(waypoints, dtype=float)
+    if len(waypoints) < 2:
+        return np.zeros(0)
+    disp, probs = motion.outcomes_many(np.diff(waypoints, axis=0))
+    probes = field.probes(waypoints[:-1, None, :], disp, spacing)  # (m-1, M, K, 2)
+    first_hit = field.first_hit(probes)
+    fail = first_hit < probes.shape[-2]
+    if goal is not None:
+        fail &= ~(first_goal_probe(probes, goal) < first_hit)  # reached the goal first
+    return fail.astype(float) @ probs
 
 
 def route_outcomes(motion: MotionModel, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
