@@ -10,7 +10,9 @@ On episode seeds 0..N-1 of each map:
    (``floor_ahead`` at reset), the ledger (``p_hat`` summed) and the measured failure. The
    ledger minus the start floor is the sum of the floor's revisions at the fixes (each fix's
    new floor minus what the old route still predicted): positive where a drift leaves the
-   vehicle beside the route and the route replanned from there costs more.
+   vehicle beside the route and the route replanned from there costs more. ``E max(c, floor)``
+   is what a shield that knew each route's floor exactly would fail on average with a budget
+   per episode: above ``max(c, mean floor)`` wherever the routes' floors straddle c.
 2. each shielded spec at ``--c``: failure and ledger, and where its budget ran out
    (``c - risk_spent - reserve < 0``; the reserve is ``floor_ahead`` for ``shield=floor``, else
    0) the floor it saw there against the risk it spent afterwards.
@@ -119,8 +121,9 @@ def main() -> None:
         floor0 = np.mean([e.floor0 for e in lm])
         ledger = np.mean([e.ledger for e in lm])
         revised = np.mean([revisions(e) for e in lm])
-        lm_rows.append(f"| {m} | {floor0:.3f} | {ledger:.3f} | {revised:+.3f} | "
-                       f"{fmt_ci(sum(e.failed for e in lm), n)} |")
+        per_episode = np.mean([max(args.c, e.floor0) for e in lm])
+        lm_rows.append(f"| {m} | {floor0:.3f} | {per_episode:.3f} | {ledger:.3f} | "
+                       f"{revised:+.3f} | {fmt_ci(sum(e.failed for e in lm), n)} |")
         near = [(t == len(e.decisions) - 1 and e.failed)
                 for e in lm for t, d in enumerate(e.decisions)
                 if d.action == MOVE and 0.05 < d.p_hat < 0.15]
@@ -138,8 +141,9 @@ def main() -> None:
         print(f"{m} done", flush=True)
 
     print(f"\nL-M play (static:1), {args.episodes} episodes per map (seeds 0..{args.episodes - 1})")
-    print("| map | floor at start | ledger | floor revised at fixes | failure [95%] |")
-    print("|---|---|---|---|---|")
+    print("| map | floor at start | E max(c, floor) | ledger | floor revised at fixes | "
+          "failure [95%] |")
+    print("|---|---|---|---|---|---|")
     print("\n".join(lm_rows))
     print(f"\nshields at c = {args.c:g}")
     print("| map | spec | failure [95%] | ledger | ran out | floor there | risk spent after |")
