@@ -3,10 +3,19 @@
 A budget says what is left to spend, not what the route will take. ``route_fix_risk`` gives,
 for every remaining move of the navigator's route, the probability that the move fails when
 the vehicle starts it from exactly its waypoint (what a fresh, exact fix would leave). Its sum
-over the moves still ahead (``floor_ahead``) is the least risk any planner must still spend,
-up to the filter's model: localizing before every move (``static:1``) spends about that much.
-Computed from the planned route and the filter's own motion model and collision field only,
-never from the truth, once per replan; afterwards each step reads a suffix sum.
+over the moves still ahead (``floor_ahead``) is the least risk any planner must still spend on
+this route, up to the filter's model. Computed from the planned route and the filter's own
+motion model and collision field only, never from the truth, once per replan; afterwards each
+step reads a suffix sum.
+
+It falls short of what localizing before every move (``static:1``, L-M play) spends: it
+assumes each move starts on its waypoint, but a drifted move leaves the vehicle a cell beside
+the route, and the route replanned from there keeps off the middle for several moves, where
+moves cost more. On the validation maps L-M play spends 1.0-2.1 times the floor at the start,
+and 0.01-0.12 where it reads 0 (``scripts/diagnose_floor.py``, ``BENCHMARKS.md``); where
+single moves are very risky the plain sum overstates it instead (it is no probability: 0.96
+against 0.58 spent on ``gen:1005``). The expectation needs the navigator's replanning from
+every drifted position, which this room does not have (``BENCHMARKS.md`` sketches a design).
 
 The env replans after every LOCALIZE, so this runs about once every ten steps; the probing is
 one compiled kernel (:func:`_fix_risk`), which walks each move's probes and stops at the first

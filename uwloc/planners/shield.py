@@ -13,6 +13,14 @@ fix before every move. Reserving it (``shield=floor``) spends on a move only wha
 the budget after the route's unavoidable risk, so a feasible budget is not spent early and
 then overrun by the floor; where the floor alone exceeds the budget it localizes before every
 move from the start.
+
+Both overshoot small budgets on maps they never saw, for reasons outside the rule (measured on
+the validation maps, ``scripts/diagnose_floor.py`` and ``BENCHMARKS.md``): the floor falls
+short of what the localize-before-every-move play they fall back on costs (a drift leaves the
+vehicle beside the route), so after the budget runs out they spend 1.1-1.4 times the floor
+they saw there on most maps; on some maps ``p_hat`` reads low, on one even right after exact
+fixes; and a budget kept per episode fails ``E[max(c_hat, floor_i)]`` on average, above
+``max(c_hat, mean floor)`` wherever the routes' floors straddle ``c_hat``.
 """
 
 from __future__ import annotations
