@@ -18,9 +18,9 @@ Both overshoot small budgets on maps they never saw, for reasons outside the rul
 the validation maps, ``scripts/diagnose_floor.py`` and ``BENCHMARKS.md``): the floor falls
 short of what the localize-before-every-move play they fall back on costs (a drift leaves the
 vehicle beside the route), so after the budget runs out they spend 1.1-1.4 times the floor
-they saw there on most maps; on some maps ``p_hat`` reads low, on one even right after exact
-fixes; and a budget kept per episode fails ``E[max(c_hat, floor_i)]`` on average, above
-``max(c_hat, mean floor)`` wherever the routes' floors straddle ``c_hat``.
+they saw there on most maps; on a few maps ``p_hat`` reads low; and a budget kept per
+episode fails ``E[max(c_hat, floor_i)]`` on average, above ``max(c_hat, mean floor)``
+wherever the routes' floors straddle ``c_hat``.
 """
 
 from __future__ import annotations
