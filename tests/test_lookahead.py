@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uwloc.estimation.lookahead import RouteRisk, route_fix_risk
+from uwloc.estimation.goal import Goal
+from uwloc.estimation.lookahead import (
+    RouteRisk,
+    probed_fix_risk,
+    route_fix_risk,
+    route_outcomes,
+)
 from uwloc.estimation.noise import MotionModel, MotionNoise
 from uwloc.sim.env import LOCALIZE, MOVE, LocalizeEnv
 from uwloc.stats import wilson_interval
@@ -24,6 +30,39 @@ def test_outcomes_of_many_commands_match_one_at_a_time(kind):
             continue
         np.testing.assert_allclose(d, one_d, atol=1e-12)
         np.testing.assert_allclose(probs, one_p)
+
+
+@pytest.mark.parametrize("kind", ["paper", "gaussian", "none"])
+@pytest.mark.parametrize("current", [(0.0, 0.0), (0.3, -0.17)])
+def test_the_route_outcomes_are_the_motion_models_to_the_bit(kind, current):
+    model = MotionModel(MotionNoise(kind=kind, current=current, drift=0.7), 10.0, 10.0)
+    commands = np.random.default_rng(1).normal(size=(500, 2)) * 7
+    commands[:3] = 0.0
+    commands[3:6, 0] = 0.0
+    disp, probs = route_outcomes(model, commands)
+    want_disp, want_probs = model.outcomes_many(commands)
+    assert np.array_equal(disp, want_disp) and np.array_equal(probs, want_probs)
+
+
+@pytest.mark.parametrize("kind", ["paper", "gaussian"])
+def test_compiled_fix_risk_is_the_probed_one(kind):
+    env = LocalizeEnv(map="train", n_particles=20, world_motion=kind)
+    b = env.belief
+    rng = np.random.default_rng(3)
+    risky = 0
+    for seed in range(6):
+        env.reset(seed=seed)
+        route = env.navigator.waypoints
+        # the route itself, the same route pushed towards rock (replans start off the
+        # waypoints), without a goal and with the goal on a waypoint the route passes
+        shifted = route + rng.normal(0.0, 0.4 * env.map.cell_size, size=route.shape)
+        for waypoints in (route, shifted):
+            for goal in (env.goal, None, Goal(waypoints[len(waypoints) // 2], env.goal.radius)):
+                got = route_fix_risk(b.field, b.motion, waypoints, b.spacing, goal)
+                want = probed_fix_risk(b.field, b.motion, waypoints, b.spacing, goal)
+                np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+                risky += int((want > 0).sum())
+    assert risky > 20  # the comparison saw moves that hit
 
 
 def test_suffix_sums_read_at_the_navigator_index():
