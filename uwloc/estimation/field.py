@@ -45,6 +45,17 @@ class CollisionField:
         object.__setattr__(self, "_margin", self.radius + 2 * self.resolution)
         object.__setattr__(self, "_scalar", (flat.tolist(), *grid[1:]))
 
+    @property
+    def kernel_grid(self) -> tuple:
+        """The compiled lookup's leading arguments (``kernels.bilinear``): samples, row length,
+        origin, 1 / resolution and the clamping limits."""
+        return self._grid  # type: ignore[attr-defined, no-any-return]
+
+    @property
+    def kernel_margin(self) -> float:
+        """Beyond the longest move plus this from rock, a start cannot hit."""
+        return self._margin  # type: ignore[attr-defined, no-any-return]
+
     # ------------------------------------------------------------------ building
     @classmethod
     def from_polygons(

@@ -131,56 +131,282 @@ def inverse_cdf(cdf: np.ndarray, values: np.ndarray) -> np.ndarray:
     return out
 
 
-# ---------------------------------------------------------------------- particle lineages
-@njit(cache=True)
-def lineages(ids: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distinct lineage ids, numbered in increasing id order: a particle of each (U,), the
-    lineage of each particle (N,) and the total weight of each lineage (U,), summed in
-    particle order (as ``np.bincount`` sums)."""
-    n = ids.shape[0]
-    size = 0
-    for i in range(n):
-        size = max(size, ids[i] + 1)
-    remap = np.zeros(size, dtype=np.intp)
-    for i in range(n):
-        remap[ids[i]] = 1
-    count = 0
-    for v in range(size):
-        if remap[v]:
-            remap[v] = count
-            count += 1
-    first = np.empty(count, dtype=np.intp)
-    inverse = np.empty(n, dtype=np.intp)
-    totals = np.zeros(count)
-    for i in range(n):
-        j = remap[ids[i]]
-        inverse[i] = j
-        first[j] = i
-        totals[j] += weights[i]
-    return first, inverse, totals
+# ---------------------------------------------------------------------- batched filter steps
+# The filter's per-step arithmetic for E beliefs at once (rows of (E, N, ...) arrays), each
+# belief in its own sequential loop: a belief gets exactly the same operations whether it is
+# stepped alone (E = 1, the single env) or beside others (the vector env), so both give the
+# same episodes bit for bit. Sums run in particle order.
+
+
+@njit(cache=True, inline="always")
+def _weighted_mean(weights: np.ndarray, positions: np.ndarray) -> tuple[float, float]:
+    mx = 0.0
+    my = 0.0
+    for i in range(weights.shape[0]):
+        mx += weights[i] * positions[i, 0]
+        my += weights[i] * positions[i, 1]
+    return mx, my
 
 
 @njit(cache=True)
-def draw_moves(positions: np.ndarray, inverse: np.ndarray, outcome: np.ndarray,
-               disp: np.ndarray, first_hit: np.ndarray, first_goal: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Each particle's drawn outcome (N,) of the outcome sweeps (U, M): its displacement
-    (N, 2), end position (N, 2), first hit and first goal probe (N,), and its new lineage id
-    (distinct position, outcome)."""
-    n, n_out = positions.shape[0], disp.shape[0]
-    moved = np.empty((n, 2))
-    ends = np.empty((n, 2))
-    first = np.empty(n, dtype=np.intp)
-    goal = np.empty(n, dtype=np.intp)
-    cell = np.empty(n, dtype=np.intp)
+def weighted_mean(weights: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """The belief mean (2,): weights (N,) times positions (N, 2), summed in particle order."""
+    mx, my = _weighted_mean(weights, positions)
+    out = np.empty(2)
+    out[0] = mx
+    out[1] = my
+    return out
+
+
+@njit(cache=True)
+def sweep_batch(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gmax_x: float,
+                gmax_y: float, radius: float, margin: float, spacing: float,
+                positions: np.ndarray, weights: np.ndarray, ids: np.ndarray,
+                collapsed: np.ndarray, disp: np.ndarray, n_out: np.ndarray,
+                probs: np.ndarray, goal: np.ndarray, goal_radius: np.ndarray,
+                final: np.ndarray):
+    """Outcome sweeps and ``p_hat`` of E beliefs' next commands on one collision field.
+
+    Per belief e: its distinct lineages (``count[e]`` starts, numbered in increasing id order
+    a particle's lineage in ``inverse[e]``, their total
+    weight; one start of weight 1 when ``collapsed``), the first colliding probe and the first
+    probe inside the goal disc of every (start, outcome) move (``disp[e, :n_out[e]]``), the
+    probe count K_e, whether no move hits, and ``p_hat``: the weight of the moves that hit
+    before reaching the goal (on the ``final`` approach: that do not reach it). A negative goal
+    radius means no goal. Per-start arrays are (E, U_max, ...), belief e's in its first
+    ``count[e]`` rows.
+    """
+    n_env, n = positions.shape[0], positions.shape[1]
+    m_max = disp.shape[1]
+    first_of = np.empty((n_env, n), dtype=np.intp)  # a particle of each lineage
+    inverse = np.zeros((n_env, n), dtype=np.intp)
+    count = np.ones(n_env, dtype=np.intp)
+    size = 1
+    for e in range(n_env):
+        if not collapsed[e]:
+            for i in range(n):
+                size = max(size, ids[e, i] + 1)
+    remap = np.empty(size, dtype=np.intp)
+    for e in range(n_env):
+        first_of[e, 0] = 0
+        if collapsed[e]:
+            continue
+        remap[:] = 0
+        for i in range(n):
+            remap[ids[e, i]] = 1
+        c = 0
+        for v in range(size):
+            if remap[v]:
+                remap[v] = c
+                c += 1
+        for i in range(n):
+            j = remap[ids[e, i]]
+            inverse[e, i] = j
+            first_of[e, j] = i
+        count[e] = c
+    u_max = 1
+    for e in range(n_env):
+        u_max = max(u_max, count[e])
+    starts = np.zeros((n_env, u_max, 2))
+    totals = np.zeros((n_env, u_max))
+    first_hit = np.zeros((n_env, u_max, m_max), dtype=np.intp)
+    first_goal = np.zeros((n_env, u_max, m_max), dtype=np.intp)
+    k_out = np.empty(n_env, dtype=np.intp)
+    clear_out = np.empty(n_env, dtype=np.bool_)
+    p_hat = np.zeros(n_env)
+    for e in range(n_env):
+        c = count[e]
+        for j in range(c):
+            i = first_of[e, j]
+            starts[e, j, 0] = positions[e, i, 0]
+            starts[e, j, 1] = positions[e, i, 1]
+        if collapsed[e]:
+            totals[e, 0] = 1.0
+        else:
+            for i in range(n):
+                totals[e, inverse[e, i]] += weights[e, i]
+        m_e = n_out[e]
+        hits, k, clear = move_first_hits(flat, nx, ox, oy, inv, gmax_x, gmax_y, radius,
+                                         margin, starts[e, :c], disp[e, :m_e], spacing)
+        k_out[e] = k
+        clear_out[e] = clear
+        first_hit[e, :c, :m_e] = hits
+        first_goal[e, :c, :m_e] = k
+        # goal probes only from the starts within reach of the goal
+        r = goal_radius[e]
+        near = False
+        if r >= 0.0:
+            max_move = 0.0
+            for m in range(m_e):
+                max_move = max(max_move, abs(disp[e, m, 0]), abs(disp[e, m, 1]))
+            reach = 1.5 * max_move + r
+            gx, gy = goal[e, 0], goal[e, 1]
+            r2 = r * r
+            for j in range(c):
+                sx, sy = starts[e, j, 0], starts[e, j, 1]
+                if max(abs(sx - gx), abs(sy - gy)) > reach:
+                    continue
+                near = True
+                for m in range(m_e):
+                    dx, dy = disp[e, m, 0], disp[e, m, 1]
+                    length = np.sqrt(dx * dx + dy * dy)
+                    denom = max(length, 1e-12)
+                    for q in range(k):
+                        frac = min(spacing * (q + 1), length) / denom
+                        ex = (sx + frac * dx) - gx
+                        ey = (sy + frac * dy) - gy
+                        if ex * ex + ey * ey <= r2:
+                            first_goal[e, j, m] = q
+                            break
+        if not final[e] and clear and not near:
+            continue  # no outcome of any particle touches rock or goal: p_hat is 0
+        p = 0.0
+        for j in range(c):
+            acc = 0.0
+            for m in range(m_e):
+                reached = first_goal[e, j, m] < first_hit[e, j, m]
+                fail = not reached if final[e] else (first_hit[e, j, m] < k and not reached)
+                if fail:
+                    acc += probs[e, m]
+            p += totals[e, j] * acc
+        p_hat[e] = p
+    return count, inverse, starts, totals, first_hit, first_goal, k_out, clear_out, p_hat
+
+
+@njit(cache=True, inline="always")
+def _condition(weights: np.ndarray, collided: np.ndarray, reached: np.ndarray,
+               out: np.ndarray, threshold: float) -> int:
+    """Zero the weight of particles that collided or reached the goal and renormalise into
+    ``out``. Returns 1 (done), 2 (done; the effective sample size fell below ``threshold``, so
+    resample) or 3 (no weight left: the caller recovers)."""
+    n = weights.shape[0]
+    total = 0.0
     for i in range(n):
-        m = outcome[i]
-        u = inverse[i]
-        cell[i] = u * n_out + m
-        moved[i, 0] = disp[m, 0]
-        moved[i, 1] = disp[m, 1]
-        ends[i, 0] = positions[i, 0] + disp[m, 0]
-        ends[i, 1] = positions[i, 1] + disp[m, 1]
-        first[i] = first_hit[u, m]
-        goal[i] = first_goal[u, m]
-    return moved, ends, first, goal, cell
+        w = 0.0 if (collided[i] or reached[i]) else weights[i]
+        out[i] = w
+        total += w
+    if not total > 0.0:
+        return 3
+    again = 0.0
+    for i in range(n):
+        out[i] = out[i] / total
+        again += out[i]
+    squares = 0.0
+    for i in range(n):
+        w = out[i] / again
+        squares += w * w
+    return 2 if 1.0 / squares < threshold else 1
+
+
+@njit(cache=True)
+def move_batch(rows: np.ndarray, positions: np.ndarray, weights: np.ndarray,
+               inverse: np.ndarray, disp: np.ndarray, n_out: np.ndarray, probs: np.ndarray,
+               first_hit: np.ndarray, first_goal: np.ndarray, k: np.ndarray,
+               uniforms: np.ndarray, survive: np.ndarray, threshold: float):
+    """Predict E beliefs through their drawn outcomes and, where ``survive``, condition them.
+
+    Belief e is row ``rows[e]`` of :func:`sweep_batch`'s inputs and outputs (``positions`` to
+    ``k``); ``uniforms`` and ``survive`` are its own. Particle i draws the outcome
+    ``inverse CDF(uniforms[e, i] * cdf[-1])`` of the CDF of ``probs[r, :n_out[r]]`` and moves
+    by it; its collision and goal probes come from
+    :func:`sweep_batch`'s rows of its lineage ``inverse[e, i]``. Returns the ends (E, N, 2),
+    new lineage ids (E, N: lineage * outcomes + outcome), collided and reached flags (E, N),
+    the weights (E, N), a status per belief (0: not conditioned, else :func:`_condition`'s)
+    and the mean (E, 2) of every belief left at status 0 or 1. Outputs are few on purpose:
+    at 10,000 particles a batch's fresh arrays are megabytes, paid in page faults.
+    """
+    n_env, n = rows.shape[0], positions.shape[1]
+    ends = np.empty((n_env, n, 2))
+    cell = np.empty((n_env, n), dtype=np.intp)
+    collided = np.empty((n_env, n), dtype=np.bool_)
+    reached = np.empty((n_env, n), dtype=np.bool_)
+    new_weights = np.empty((n_env, n))
+    status = np.zeros(n_env, dtype=np.intp)
+    mean = np.zeros((n_env, 2))
+    cdf = np.empty(disp.shape[1])
+    for e in range(n_env):
+        r = rows[e]
+        m_e = n_out[r]
+        acc = 0.0
+        for m in range(m_e):
+            acc += probs[r, m]
+            cdf[m] = acc
+        for i in range(n):
+            m = 0
+            if m_e > 1:
+                v = uniforms[e, i] * acc
+                while m < m_e - 1 and cdf[m] <= v:
+                    m += 1
+            u = inverse[r, i]
+            cell[e, i] = u * m_e + m
+            ends[e, i, 0] = positions[r, i, 0] + disp[r, m, 0]
+            ends[e, i, 1] = positions[r, i, 1] + disp[r, m, 1]
+            f = first_hit[r, u, m]
+            g = first_goal[r, u, m]
+            reached[e, i] = g < f
+            collided[e, i] = f < k[r] and not g < f
+        if survive[e]:
+            status[e] = _condition(weights[r], collided[e], reached[e], new_weights[e],
+                                   threshold)
+        else:
+            new_weights[e] = weights[r]
+        if status[e] <= 1:
+            mx, my = _weighted_mean(new_weights[e], ends[e])
+            mean[e, 0] = mx
+            mean[e, 1] = my
+    return ends, cell, collided, reached, new_weights, status, mean
+
+
+@njit(cache=True)
+def condition_batch(weights: np.ndarray, collided: np.ndarray, reached: np.ndarray,
+                    positions: np.ndarray, threshold: float):
+    """:func:`_condition` for E beliefs (continuous motion, whose moves are drawn apart):
+    weights (E, N), a status per belief and the mean (E, 2) where the status is 1."""
+    n_env = weights.shape[0]
+    out = np.empty_like(weights)
+    status = np.empty(n_env, dtype=np.intp)
+    mean = np.zeros((n_env, 2))
+    for e in range(n_env):
+        status[e] = _condition(weights[e], collided[e], reached[e], out[e], threshold)
+        if status[e] == 1:
+            mx, my = _weighted_mean(out[e], positions[e])
+            mean[e, 0] = mx
+            mean[e, 1] = my
+    return out, status, mean
+
+
+@njit(cache=True)
+def resample_batch(positions: np.ndarray, weights: np.ndarray, ids: np.ndarray,
+                   uniforms: np.ndarray):
+    """Systematic resampling of E beliefs (one uniform each): new positions (E, N, 2), lineage
+    ids (E, N) and means (E, 2); the weights become uniform. Particle j takes the first index
+    whose normalised cumulative weight exceeds ``(u + j) / N`` (``searchsorted`` right)."""
+    n_env, n = weights.shape[0], weights.shape[1]
+    out = np.empty((n_env, n, 2))
+    out_ids = np.empty((n_env, n), dtype=ids.dtype)
+    mean = np.zeros((n_env, 2))
+    cdf = np.empty(n)
+    share = 1.0 / n
+    for e in range(n_env):
+        acc = 0.0
+        for i in range(n):
+            acc += weights[e, i]
+            cdf[i] = acc
+        for i in range(n):
+            cdf[i] = cdf[i] / acc
+        idx = 0
+        mx = 0.0
+        my = 0.0
+        for j in range(n):
+            at = (uniforms[e] + j) / n
+            while idx < n and cdf[idx] <= at:
+                idx += 1
+            src = min(idx, n - 1)
+            out[e, j, 0] = positions[e, src, 0]
+            out[e, j, 1] = positions[e, src, 1]
+            out_ids[e, j] = ids[e, src]
+            mx += share * out[e, j, 0]
+            my += share * out[e, j, 1]
+        mean[e, 0] = mx
+        mean[e, 1] = my
+    return out, out_ids, mean

@@ -14,6 +14,7 @@ reused when that command is executed.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from uwloc.errors import UwlocError
 from uwloc.estimation import kernels
 from uwloc.estimation.field import CollisionField
-from uwloc.estimation.goal import Goal, first_goal_probe, goal_in_reach, starts_in_reach
+from uwloc.estimation.goal import Goal, first_goal_probe, goal_in_reach
 from uwloc.estimation.noise import FixModel, MotionModel
 
 
@@ -55,52 +56,103 @@ class MoveDraw:
     ids: np.ndarray  # (N,) lineage after the move
 
 
-_UNSET = object()
+class _DrawnMove:
+    """A discrete move as drawn by ``kernels.move_batch``: enough to rebuild its
+    :class:`MoveDraw` when a recovery needs it (rare), instead of building it every move."""
+
+    def __init__(self, batch: SweepBatch, row: int, ends: np.ndarray, cell: np.ndarray) -> None:
+        self.batch, self.row, self.ends, self.cell = batch, row, ends, cell
+
+    def draw(self) -> tuple[np.ndarray, MoveDraw]:
+        """The starts (N, 2) and the move of every particle."""
+        b, r = self.batch, self.row
+        m = self.cell % b.n_out[r]
+        inverse = b.inverse[r]
+        k = int(b.k[r])
+        return b.positions[r], MoveDraw(disp=b.disp[r][m], ends=self.ends,
+                                        first=b.first_hit[r][inverse, m],
+                                        goal_first=b.first_goal[r][inverse, m], k=k,
+                                        ids=self.cell)
+
+
+class SweepBatch:
+    """What one :func:`assess` call computed for E beliefs on one collision field: the state it
+    read and the outcome sweeps of each belief's next command (rows of (E, ...) arrays, per-start
+    ones padded to the most distinct positions). Executing the commands reads them back."""
+
+    def __init__(self, positions: np.ndarray, weights: np.ndarray, disp: np.ndarray,
+                 n_out: np.ndarray, probs: np.ndarray, outputs: tuple[np.ndarray, ...]) -> None:
+        self.positions, self.weights = positions, weights  # (E, N, 2), (E, N)
+        self.disp, self.n_out, self.probs = disp, n_out, probs  # (E, M, 2), (E,), (E, M)
+        (self.count, self.inverse, self.starts, self.totals, self.first_hit, self.first_goal,
+         self.k, self.clear, self.p_hat) = outputs
+
+    def __len__(self) -> int:
+        return len(self.n_out)
 
 
 class OutcomeSweeps:
-    """Every motion outcome of one command from every distinct particle position.
+    """Every motion outcome of one command from every distinct particle position, and the
+    ``p_hat`` they give: one belief's row of a :class:`SweepBatch`."""
 
-    Collision indices are computed up front (compiled, see ``sweep_first_hits``); probe points
-    are built only for the starts near the goal, and only when a goal check asks.
-    """
+    def __init__(self, batch: SweepBatch, row: int, command: tuple[float, float],
+                 goal: Goal | None, final: bool) -> None:
+        self.batch, self.row = batch, row
+        self.command, self.goal, self.final = command, goal, final
+        self.p_hat = float(batch.p_hat[row])
 
-    def __init__(self, belief: ParticleBelief, command: tuple[float, float], starts: np.ndarray,
-                 inverse: np.ndarray, weights: np.ndarray) -> None:
-        self.command = command
-        self.starts = starts  # (U, 2) distinct particle positions
-        self.inverse = inverse  # (N,) particle -> distinct position
-        self.weights = weights  # (U,) total weight of each distinct position
-        self.disp, self.probs = belief.motion.outcomes(np.asarray(command))  # (M, 2), (M,)
-        self.max_move = float(np.abs(self.disp).max())
-        self._field = belief.field
-        self._spacing = belief.spacing
-        self.first_hit, self.k, self.clear = belief.field.sweep_first_hits(
-            starts, self.disp, belief.spacing)
-        self._goal_key: object = _UNSET  # the goal the two caches below answer for
-        self._near = False
-        self._first_goal: np.ndarray | None = None
+    @property
+    def _u(self) -> int:
+        return int(self.batch.count[self.row])
 
-    def goal_in_reach(self, goal: Goal | None) -> bool:
-        """Can any outcome from any start touch the goal region? (cached per goal)"""
-        if self._goal_key is not goal:
-            self._goal_key, self._first_goal = goal, None
-            self._near = goal_in_reach(goal, self.starts, self.max_move)
-        return self._near
+    @property
+    def _m(self) -> int:
+        return int(self.batch.n_out[self.row])
 
-    def first_goal(self, goal: Goal | None) -> np.ndarray:
-        """(U, M) first probe inside the goal region (K when none; cached per goal)."""
-        near = self.goal_in_reach(goal)
-        if self._first_goal is None:
-            first = np.full(self.first_hit.shape, self.k, dtype=np.intp)
-            if near:  # probe only the starts within reach of the goal
-                assert goal is not None
-                rows = np.flatnonzero(starts_in_reach(goal, self.starts, self.max_move))
-                first[rows] = first_goal_probe(
-                    self._field.probes(self.starts[rows, None, :], self.disp[None],
-                                       self._spacing), goal)
-            self._first_goal = first
-        return self._first_goal
+    @property
+    def starts(self) -> np.ndarray:
+        """(U, 2) distinct particle positions."""
+        return self.batch.starts[self.row, : self._u]
+
+    @property
+    def inverse(self) -> np.ndarray:
+        """(N,) particle -> distinct position."""
+        return self.batch.inverse[self.row]
+
+    @property
+    def weights(self) -> np.ndarray:
+        """(U,) total weight of each distinct position."""
+        return self.batch.totals[self.row, : self._u]
+
+    @property
+    def disp(self) -> np.ndarray:
+        """(M, 2) outcome displacements."""
+        return self.batch.disp[self.row, : self._m]
+
+    @property
+    def probs(self) -> np.ndarray:
+        """(M,) their probabilities."""
+        return self.batch.probs[self.row, : self._m]
+
+    @property
+    def first_hit(self) -> np.ndarray:
+        """(U, M) first colliding probe (k when none)."""
+        return self.batch.first_hit[self.row, : self._u, : self._m]
+
+    @property
+    def first_goal(self) -> np.ndarray:
+        """(U, M) first probe inside the goal region (k when none)."""
+        return self.batch.first_goal[self.row, : self._u, : self._m]
+
+    @property
+    def k(self) -> int:
+        """Probes per move."""
+        return int(self.batch.k[self.row])
+
+    @property
+    def clear(self) -> bool:
+        """No move hits rock."""
+        return bool(self.batch.clear[self.row])
 
 
 @dataclass(frozen=True)
@@ -116,6 +168,156 @@ class FilterConfig:
                              f"{self.n_particles!r}")
         if not 0.0 <= self.resample_threshold <= 1.0:
             raise UwlocError("FilterConfig.resample_threshold must lie in [0, 1]")
+
+
+# ---------------------------------------------------------------------- batched steps
+# The filter's hot steps run on lists of beliefs, one compiled call per collision field:
+# the single env passes one belief, the vector env all of its sub-envs' (kernels.py: the same
+# arithmetic either way, so both give the same episodes).
+
+
+def _stack(arrays: list[np.ndarray]) -> np.ndarray:
+    """The arrays as rows of one (one array: a view, no copy)."""
+    return arrays[0][None] if len(arrays) == 1 else np.stack(arrays)
+
+
+def _groups(beliefs: Sequence[ParticleBelief]) -> list[list[int]]:
+    """Indices of the beliefs that share a collision field (one map), in order of first use."""
+    groups: dict[int, list[int]] = {}
+    for i, b in enumerate(beliefs):
+        groups.setdefault(id(b.field), []).append(i)
+    return list(groups.values())
+
+
+def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
+           goals: Sequence[Goal | None], finals: Sequence[bool]) -> np.ndarray:
+    """``p_hat`` of each belief's next command, on the final approach or not. The outcome
+    sweeps are kept on the belief and reused when the command is executed."""
+    out = np.zeros(len(beliefs))
+    for group in _groups(beliefs):
+        bs = [beliefs[i] for i in group]
+        outcomes = [b.motion.outcomes(np.asarray(commands[i], dtype=float))
+                    for b, i in zip(bs, group, strict=True)]
+        n_out = np.array([len(p) for _, p in outcomes], dtype=np.intp)
+        if (n_out == n_out[0]).all():
+            disp = _stack([d for d, _ in outcomes])
+            probs = _stack([p for _, p in outcomes])
+        else:  # a zero-length command has one outcome: pad the others
+            disp = np.zeros((len(bs), int(n_out.max()), 2))
+            probs = np.zeros(disp.shape[:2])
+            for e, (d, p) in enumerate(outcomes):
+                disp[e, : len(p)], probs[e, : len(p)] = d, p
+        goal_xy = np.zeros((len(bs), 2))
+        goal_r = np.full(len(bs), -1.0)
+        for e, i in enumerate(group):
+            goal = goals[i]
+            if goal is not None:
+                goal_xy[e], goal_r[e] = goal.position, goal.radius
+        field = bs[0].field
+        final = np.array([bool(finals[i]) for i in group])
+        positions = _stack([b.positions for b in bs])
+        weights = _stack([b.weights for b in bs])
+        batch = SweepBatch(positions, weights, disp, n_out, probs, kernels.sweep_batch(
+            *field.kernel_grid, field.radius, field.kernel_margin, bs[0].spacing, positions,
+            weights, _stack([b.ids for b in bs]), np.array([b._collapsed for b in bs]), disp,
+            n_out, probs, goal_xy, goal_r, final))
+        for e, (b, i) in enumerate(zip(bs, group, strict=True)):
+            u = commands[i]
+            b._sweeps = OutcomeSweeps(batch, e, (float(u[0]), float(u[1])), goals[i],
+                                      bool(final[e]))
+        out[group] = batch.p_hat
+    return out
+
+
+def advance(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
+            goals: Sequence[Goal | None], survive: Sequence[bool]) -> None:
+    """Predict each belief through its command and, where ``survive`` (the robot neither hit
+    nor reached the goal), condition it on that: :meth:`ParticleBelief.predict` followed by
+    :meth:`ParticleBelief.condition_on_survival`, for many beliefs in one compiled call."""
+    continuous = [i for i, b in enumerate(beliefs) if not b.motion.discrete]
+    for i in continuous:
+        beliefs[i].predict(commands[i], goals[i])
+    conditioned = [i for i in continuous if survive[i]]
+    for group in _groups(beliefs):
+        group = [i for i in group if beliefs[i].motion.discrete]
+        if group:
+            _advance_discrete([beliefs[i] for i in group], [commands[i] for i in group],
+                              [goals[i] for i in group], [bool(survive[i]) for i in group])
+    if conditioned:
+        _condition([beliefs[i] for i in conditioned])
+
+
+def _advance_discrete(bs: list[ParticleBelief], commands: list[np.ndarray],
+                      goals: list[Goal | None], survive: list[bool]) -> None:
+    sweeps = [b.outcome_sweeps(u, goal) for b, u, goal in zip(bs, commands, goals, strict=True)]
+    batch = sweeps[0].batch
+    if not all(sw.batch is batch for sw in sweeps):  # assessed apart: assess them together
+        assess(bs, commands, goals, [sw.final for sw in sweeps])
+        sweeps = [b._sweeps for b in bs]  # type: ignore[misc]
+        batch = sweeps[0].batch
+    rows = np.array([sw.row for sw in sweeps], dtype=np.intp)
+    n = bs[0].n
+    uniforms = np.zeros((len(bs), n))
+    for e, (b, r) in enumerate(zip(bs, rows.tolist(), strict=True)):
+        if batch.n_out[r] > 1:  # one uniform per particle; a single outcome draws nothing
+            b._rng.random(n, out=uniforms[e])
+    ends, cell, collided, reached, new_weights, status, mean = (
+        kernels.move_batch(rows, batch.positions, batch.weights, batch.inverse, batch.disp,
+                           batch.n_out, batch.probs, batch.first_hit, batch.first_goal,
+                           batch.k, uniforms, np.array(survive),
+                           bs[0].config.resample_threshold * n))
+    resample: list[ParticleBelief] = []
+    for e, (b, s) in enumerate(zip(bs, status.tolist(), strict=True)):
+        b._last_move = _DrawnMove(batch, int(rows[e]), ends[e], cell[e])
+        b.positions, b.collided, b.reached = ends[e], collided[e], reached[e]
+        b._set_ids(cell[e])
+        if s == 3:
+            b._recover()
+            continue
+        b.weights = new_weights[e]
+        if survive[e]:
+            b.recovered = False
+        if s == 2:
+            resample.append(b)
+        else:
+            b._mean = mean[e]
+    if resample:
+        _resample(resample)
+
+
+def _condition(bs: list[ParticleBelief]) -> None:
+    """Condition beliefs whose moves were drawn apart (continuous motion) on survival."""
+    weights, status, mean = kernels.condition_batch(
+        _stack([b.weights for b in bs]), _stack([b.collided for b in bs]),
+        _stack([b.reached for b in bs]), _stack([b.positions for b in bs]),
+        bs[0].config.resample_threshold * bs[0].n)
+    resample = []
+    for e, b in enumerate(bs):
+        if status[e] == 3:
+            b._recover()
+            continue
+        b.weights = weights[e]
+        b.recovered = False
+        b._invalidate()
+        if status[e] == 2:
+            resample.append(b)
+        else:
+            b._mean = mean[e]
+    if resample:
+        _resample(resample)
+
+
+def _resample(bs: list[ParticleBelief]) -> None:
+    """Systematic resampling, one uniform from each belief's own generator."""
+    uniforms = np.array([b._rng.random() for b in bs])
+    positions, ids, mean = kernels.resample_batch(
+        _stack([b.positions for b in bs]), _stack([b.weights for b in bs]),
+        _stack([b.ids for b in bs]), uniforms)
+    for e, b in enumerate(bs):
+        b.positions = positions[e]
+        b.weights = np.full(b.n, 1.0 / b.n)
+        b._set_ids(ids[e])
+        b._mean = mean[e]
 
 
 class ParticleBelief:
@@ -141,14 +343,12 @@ class ParticleBelief:
         self.recovered = False
         self._zeros = np.zeros(n, dtype=np.intp)
         self._arange = np.arange(n)
-        self._first0 = np.zeros(1, dtype=np.intp)
-        self._one = np.ones(1)
         self.ids = self._zeros
         self._collapsed = True
         self._rng = np.random.default_rng(0)
         self._sweeps: OutcomeSweeps | None = None
         self._mean: np.ndarray | None = None
-        self._last_move: tuple[np.ndarray, MoveDraw] | None = None
+        self._last_move: _DrawnMove | tuple[np.ndarray, MoveDraw] | None = None
 
     @property
     def n(self) -> int:
@@ -166,17 +366,19 @@ class ParticleBelief:
         self._last_move = None
         self._set_ids(self._zeros, collapsed=True)
 
-    def outcome_sweeps(self, u: np.ndarray) -> OutcomeSweeps:
-        """Sweeps of all outcomes of command ``u`` from the distinct positions (cached)."""
+    def outcome_sweeps(self, u: np.ndarray, goal: Goal | None = None,
+                       final: bool | None = None) -> OutcomeSweeps:
+        """Sweeps of all outcomes of command ``u`` from the distinct positions, with goal
+        probes for ``goal`` (cached: the env's ``p_hat`` computes them, the move reuses them;
+        ``final`` None takes the cached ones whatever their ``final``)."""
+        sw = self._sweeps
         key = (float(u[0]), float(u[1]))
-        if self._sweeps is not None and self._sweeps.command == key:
-            return self._sweeps
-        if self._collapsed:  # one distinct position
-            first, inverse, weights = self._first0, self._zeros, self._one
-        else:  # distinct lineage ids by counting (ids are small integers), not by sorting
-            first, inverse, weights = kernels.lineages(self.ids, self.weights)
-        self._sweeps = OutcomeSweeps(self, key, self.positions[first], inverse, weights)
-        return self._sweeps
+        if (sw is None or sw.command != key or sw.goal is not goal
+                or (final is not None and sw.final != final)):
+            assess([self], [u], [goal], [bool(final)])
+            sw = self._sweeps
+            assert sw is not None
+        return sw
 
     def predict(self, u: np.ndarray, goal: Goal | None = None) -> None:
         """Propagate every particle through its own draw of the motion model for command ``u``.
@@ -185,22 +387,15 @@ class ParticleBelief:
         the same probe points as the world uses; :meth:`condition_on_survival` then uses them.
         """
         u = np.asarray(u, dtype=float)
-        step = (self._draw_outcomes if self.motion.discrete else self._draw_continuous)(u, goal)
+        if self.motion.discrete:
+            advance([self], [u], [goal], [False])
+            return
+        step = self._draw_continuous(u, goal)
         self.reached = step.goal_first < step.first
         self.collided = (step.first < step.k) & ~self.reached
         self._last_move = (self.positions, step)  # for a recovery's last free probes
         self.positions = step.ends
         self._set_ids(step.ids)
-
-    def _draw_outcomes(self, u: np.ndarray, goal: Goal | None) -> MoveDraw:
-        """Discrete motion: each particle draws one outcome; collisions come from the cached
-        sweeps of every (distinct position, outcome) pair."""
-        sw = self.outcome_sweeps(u)
-        m = self.motion.sample_outcomes(sw.probs, self.n, self._rng)
-        disp, ends, first, goal_first, cell = kernels.draw_moves(
-            self.positions, sw.inverse, m, sw.disp, sw.first_hit, sw.first_goal(goal))
-        return MoveDraw(disp=disp, ends=ends, first=first, goal_first=goal_first, k=sw.k,
-                        ids=cell)
 
     def _draw_continuous(self, u: np.ndarray, goal: Goal | None) -> MoveDraw:
         """Continuous motion: every particle its own displacement, swept on its own."""
@@ -221,19 +416,16 @@ class ParticleBelief:
         If no particle is left (the models were wrong), the belief recovers by keeping each
         particle at its last collision-free probe with uniform weights, instead of NaN.
         """
-        weights = np.where(self.collided | self.reached, 0.0, self.weights)
-        total = weights.sum()
-        self.recovered = not total > 0
-        if self.recovered:
-            self.positions = self._last_free()
-            self.weights = np.full(self.n, 1.0 / self.n)
-            self.collided = np.zeros(self.n, dtype=bool)
-            self.reached = self.collided
-            self._set_ids(self.ids)
-            return
-        self.weights = weights / total
-        self._invalidate()
-        self._maybe_resample()
+        _condition([self])
+
+    def _recover(self) -> None:
+        """No weight survived: each particle at its last collision-free probe, uniform."""
+        self.recovered = True
+        self.positions = self._last_free()
+        self.weights = np.full(self.n, 1.0 / self.n)
+        self.collided = np.zeros(self.n, dtype=bool)
+        self.reached = self.collided
+        self._set_ids(self.ids)
 
     def update(self, fix: np.ndarray) -> None:
         """Condition the belief on a surfacing fix.
@@ -270,7 +462,7 @@ class ParticleBelief:
     def mean(self) -> np.ndarray:
         if self._mean is None:  # a collapsed belief's mean is exactly its one position
             self._mean = self.positions[0].copy() if self._collapsed else (
-                self.weights @ self.positions)
+                kernels.weighted_mean(self.weights, self.positions))
         return self._mean
 
     @property
@@ -283,7 +475,8 @@ class ParticleBelief:
         the move was free). Built only when a recovery needs it (rare), not every move."""
         if self._last_move is None:
             return self.positions
-        starts, step = self._last_move
+        last = self._last_move
+        starts, step = last.draw() if isinstance(last, _DrawnMove) else last
         hit = np.flatnonzero(step.first < step.k)
         if not len(hit):
             return step.ends
@@ -305,13 +498,6 @@ class ParticleBelief:
         self.positions = np.repeat(position[None, :], self.n, axis=0)
         self.weights = np.full(self.n, 1.0 / self.n)
         self._set_ids(self._zeros, collapsed=True)
-
-    def _maybe_resample(self) -> None:
-        if self.ess < self.config.resample_threshold * self.n:
-            idx = systematic_resample(self.weights, self._rng)
-            self.positions = self.positions[idx]
-            self.weights = np.full(self.n, 1.0 / self.n)
-            self._set_ids(self.ids[idx])
 
     def _prior_density(self, points: np.ndarray, center: np.ndarray) -> np.ndarray:
         """Prior weight near each point: bilinear splat of the particles on a local bin grid."""

@@ -15,7 +15,7 @@ for the current state.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -25,10 +25,10 @@ import numpy as np
 
 from uwloc.config import from_dict
 from uwloc.errors import UwlocError
-from uwloc.estimation.features import Goal, failure_probability
+from uwloc.estimation.features import Goal
 from uwloc.estimation.lookahead import RouteRisk, route_fix_risk
 from uwloc.estimation.noise import FixModel, FixNoise, MotionModel, MotionNoise
-from uwloc.estimation.particle_filter import FilterConfig, ParticleBelief
+from uwloc.estimation.particle_filter import FilterConfig, ParticleBelief, advance, assess
 from uwloc.sim.assembly import GeometryConfig, MapAssets, load_assets
 from uwloc.sim.maps import Cell, GridMap, family_members, load_map, member_index
 from uwloc.sim.navigation import Navigator
@@ -136,6 +136,32 @@ class _MapBinding:
     navigator: Navigator
 
 
+def observe_next(envs: Sequence[LocalizeEnv]) -> None:
+    """``o_{t+1}`` of each env: its next command from the belief mean, then the ``p_hat`` of
+    all of them in one batched call (``assess``), then ``d_hat``."""
+    commands = [env._plan_next() for env in envs]
+    p_hats = assess([env.belief for env in envs], [u for u, _ in commands],
+                    [env.goal for env in envs], [final for _, final in commands])
+    for env, p_hat in zip(envs, p_hats.tolist(), strict=True):
+        env._observed(p_hat)
+
+
+@dataclass
+class PendingStep:
+    """One step in the making, handed between the phases of :meth:`LocalizeEnv.step`."""
+
+    move: MoveResult | None = None  # what the world did on a MOVE
+    command: np.ndarray | None = None  # the command moved
+    survive: bool = False  # a MOVE that neither failed nor reached the goal
+    success: bool = False
+    failure: str = ""
+    reward: float = 0.0
+    terminated: bool = False
+    truncated: bool = False
+    observe: bool = False  # the episode goes on: assess the next move
+    extra: dict[str, Any] = field(default_factory=dict)  # fix, sweep, surfacing
+
+
 class LocalizeEnv(gym.Env):
     """Move or localize? A vehicle among rocks, its particle filter and its navigator."""
 
@@ -213,6 +239,12 @@ class LocalizeEnv(gym.Env):
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        self._begin_reset(seed, options)
+        observe_next([self])
+        return self._end_reset()
+
+    def _begin_reset(self, seed: int | None, options: dict[str, Any] | None) -> None:
+        """A new episode up to its first observation (the caller assesses the first move)."""
         super().reset(seed=seed)
         if len(self.family) > 1:
             self._bind(self.family[member_index(len(self.family), seed, self.np_random)])
@@ -243,7 +275,8 @@ class LocalizeEnv(gym.Env):
         self._start_xy = start_xy
         self._fixes = []
         self._done = False
-        self._observe()
+
+    def _end_reset(self) -> tuple[np.ndarray, dict[str, Any]]:
         info = self._info()
         if self.heavy_info:
             info.update(self.details())
@@ -252,64 +285,80 @@ class LocalizeEnv(gym.Env):
         return self._obs.copy(), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        step = self._begin_step(action)
+        if step.move is not None:
+            advance([self.belief], [step.command], [self.goal], [step.survive])
+        self._settle(step)
+        if step.observe:
+            observe_next([self])
+        return self._end_step(step)
+
+    # The phases of a step: the vector env runs each for all of its envs, the filter's
+    # (``advance``, ``assess``) in one batched call, so its episodes are the single env's.
+    def _begin_step(self, action: Any) -> PendingStep:
+        """Validate ``action``; for a MOVE, move the world (the belief is advanced next, by
+        the caller); for a LOCALIZE, surface, condition the belief on the fix and replan."""
         if self._done:
             raise UwlocError("step() called on a finished episode; call reset() first")
         if action not in (MOVE, LOCALIZE) or isinstance(action, bool):
             raise UwlocError(f"action must be 0 (move) or 1 (localize), got {action!r}")
         cfg = self.config
-        heavy = self.heavy_info
-        extra: dict[str, Any] = {}
-        failure = ""
-        success = False
+        step = PendingStep()
         if int(action) == MOVE:
             self.risk_spent += float(self._obs[0])  # the p_hat the agent saw choosing MOVE
             u, final = self._command
             move = self.world.move(u)
-            self.belief.predict(u, self.goal)
-            if heavy:
-                extra["sweep"] = move.probes.tolist()
-            success = self._reached_goal(move)
-            if not success:
+            step.move, step.command = move, u
+            if self.heavy_info:
+                step.extra["sweep"] = move.probes.tolist()
+            step.success = self._reached_goal(move)
+            if not step.success:
                 if move.collided:
-                    failure = "collision"
+                    step.failure = "collision"
                 elif move.out_of_bounds:
-                    failure = "out_of_bounds"
+                    step.failure = "out_of_bounds"
                 elif final:
-                    failure = "missed_goal"
-            if not success and not failure:
-                self.belief.condition_on_survival()
-                self.navigator.advance()
-            reward = cfg.reward_move
+                    step.failure = "missed_goal"
+            step.survive = not step.success and not step.failure
+            step.reward = cfg.reward_move
         else:
             surf = self.world.surface()
             self.belief.update(surf.fix)
             self.navigator.replan(self.belief.mean)
             self.localizations += 1
             self._fixes.append(surf.fix)
-            extra["fix"] = surf.fix.copy()
-            if heavy:
-                extra["surfacing"] = surf.trajectory
-            reward = cfg.reward_localize
+            step.extra["fix"] = surf.fix.copy()
+            if self.heavy_info:
+                step.extra["surfacing"] = surf.trajectory
+            step.reward = cfg.reward_localize
+        return step
+
+    def _settle(self, step: PendingStep) -> None:
+        """After the belief has moved: advance the navigator, count, end the episode or not."""
+        cfg = self.config
+        if step.survive:
+            self.navigator.advance()
         self.steps += 1
-        terminated = success or bool(failure)
-        if success:
-            reward += cfg.reward_goal
-        if failure:
-            reward += cfg.reward_fail
-        truncated = not terminated and self.steps >= self.max_steps
-        self._done = terminated or truncated
-        if terminated:  # no next move to assess; d_hat still comes from the belief alone
+        step.terminated = step.success or bool(step.failure)
+        if step.success:
+            step.reward += cfg.reward_goal
+        if step.failure:
+            step.reward += cfg.reward_fail
+        step.truncated = not step.terminated and self.steps >= self.max_steps
+        self._done = step.terminated or step.truncated
+        step.observe = not step.terminated
+        if step.terminated:  # no next move to assess; d_hat still comes from the belief alone
             self._obs = np.array([0.0, self.navigator.steps_to_goal(self.belief.mean)],
                                  dtype=np.float32)
-        else:
-            self._observe()
-        info = self._info(success=success, failure=failure, timeout=truncated)
-        info.update(extra)
-        if heavy:
+
+    def _end_step(self, step: PendingStep) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        info = self._info(success=step.success, failure=step.failure, timeout=step.truncated)
+        info.update(step.extra)
+        if self.heavy_info:
             info.update(self.details())
         if self.render_mode == "human":
             self.render()
-        return self._obs.copy(), float(reward), terminated, truncated, info
+        return self._obs.copy(), float(step.reward), step.terminated, step.truncated, info
 
     # ------------------------------------------------------------------ heavy info, render
     def details(self) -> dict[str, Any]:
@@ -371,13 +420,15 @@ class LocalizeEnv(gym.Env):
                                     self.goal.position, self.world.position)
 
     # ------------------------------------------------------------------ internals
-    def _observe(self) -> None:
-        """``o_{t+1}``: risk of the NEXT move and steps to go, from the belief alone."""
-        mean = self.belief.mean
-        self._command = self.navigator.next_command(mean)
-        u, final = self._command
-        p_hat = failure_probability(self.belief, u, self.goal, final)
-        d_hat = self.navigator.steps_to_goal(mean)
+    def _plan_next(self) -> tuple[np.ndarray, bool]:
+        """The next command, from the belief mean (the first half of ``o_{t+1}``)."""
+        self._command = self.navigator.next_command(self.belief.mean)
+        return self._command
+
+    def _observed(self, p_hat: float) -> None:
+        """``o_{t+1}``: ``p_hat`` of the NEXT move (assessed by the caller) and steps to go,
+        from the belief alone; a new route's floor after a replan."""
+        d_hat = self.navigator.steps_to_goal(self.belief.mean)
         self._obs = np.array([p_hat, d_hat], dtype=np.float32)
         if self.navigator.waypoints is not self._risk_route:  # replanned: a new route's floor
             self._risk_route = self.navigator.waypoints

@@ -21,7 +21,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from uwloc.errors import UwlocError
-from uwloc.sim.env import LocalizeEnv
+from uwloc.estimation.particle_filter import advance
+from uwloc.sim.env import LocalizeEnv, PendingStep, observe_next
 
 
 def batch_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
@@ -99,31 +100,53 @@ class LocalizeVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise UwlocError(f"reset: {len(seeds)} seeds for {self.num_envs} envs")
+        for env, s in zip(self.envs, seeds, strict=True):
+            env._begin_reset(s, options)
+        observe_next(self.envs)
         infos = []
-        for i, (env, s) in enumerate(zip(self.envs, seeds, strict=True)):
-            self._obs[i], info = env.reset(seed=s, options=options)
+        for i, env in enumerate(self.envs):
+            self._obs[i], info = env._end_reset()
             infos.append(info)
         self._autoreset[:] = False
         return self._obs.copy(), batch_infos(infos)
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
+        """One step of every env, each phase of :meth:`LocalizeEnv.step` for all envs at once
+        (the filter's in one compiled call per map); an env whose episode ended last step is
+        reset instead (reward 0, not terminated)."""
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,):
             raise UwlocError(f"step: expected {self.num_envs} actions, got shape "
                              f"{actions.shape}")
+        envs = self.envs
+        steps: list[PendingStep | None] = []
+        for env, action, reset in zip(envs, actions.tolist(), self._autoreset.tolist(),
+                                      strict=True):
+            if reset:
+                env._begin_reset(None, None)
+                steps.append(None)
+            else:
+                steps.append(env._begin_step(int(action)))
+        moving = [(env, st) for env, st in zip(envs, steps, strict=True)
+                  if st is not None and st.move is not None]
+        if moving:
+            advance([env.belief for env, _ in moving], [st.command for _, st in moving],
+                    [env.goal for env, _ in moving], [st.survive for _, st in moving])
+        for env, st in zip(envs, steps, strict=True):
+            if st is not None:
+                env._settle(st)
+        observe_next([env for env, st in zip(envs, steps, strict=True)
+                      if st is None or st.observe])
         infos = []
-        for i, env in enumerate(self.envs):
-            if self._autoreset[i]:
-                self._obs[i], info = env.reset()
+        for i, (env, st) in enumerate(zip(envs, steps, strict=True)):
+            if st is None:
+                self._obs[i], info = env._end_reset()
                 self._rewards[i] = 0.0
                 self._terminated[i] = self._truncated[i] = False
             else:
-                obs, reward, terminated, truncated, info = env.step(int(actions[i]))
-                self._obs[i] = obs
-                self._rewards[i] = reward
-                self._terminated[i] = terminated
-                self._truncated[i] = truncated
+                self._obs[i], self._rewards[i], self._terminated[i], self._truncated[i], info = (
+                    env._end_step(st))
             infos.append(info)
         self._autoreset = self._terminated | self._truncated
         return (self._obs.copy(), self._rewards.copy(), self._terminated.copy(),
