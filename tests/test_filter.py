@@ -155,3 +155,59 @@ def test_ten_thousand_particles_work():
         if terminated or truncated:
             break
     assert info["particles"].shape == (10_000, 2)
+
+
+def _stepped_beliefs(n_beliefs: int, fix: FixNoise | None = None,
+                     motion: MotionNoise | None = None):
+    """Beliefs of the same map after different random histories (moves, fixes)."""
+    beliefs = []
+    for k in range(n_beliefs):
+        belief, assets = _belief(fix, n=150, motion=motion)
+        rng = np.random.default_rng(k)
+        start = assets.map.cell_center(assets.map.start)
+        belief.reset(start, rng)
+        cs = assets.map.cell_size
+        for t in range(k + 1):
+            belief.predict(np.array([cs, 0.0]))
+            belief.condition_on_survival()
+            if t == 1:
+                belief.update(belief.mean)
+        beliefs.append(belief)
+    return beliefs, assets
+
+
+@pytest.mark.parametrize("noise", [{}, {"fix": FixNoise(kind="pattern")},
+                                   {"motion": MotionNoise(kind="gaussian")}])
+def test_a_batch_of_beliefs_steps_as_each_alone(noise):
+    """``assess`` and ``advance`` on several beliefs at once (some of them moving, some
+    surviving, one losing all weight and recovering) give each belief bit for bit what it
+    gets stepped alone: the vector env's contract, at the filter's level."""
+    from uwloc.estimation.features import Goal
+    from uwloc.estimation.particle_filter import advance, assess
+
+    together, assets = _stepped_beliefs(4, **noise)
+    alone, _ = _stepped_beliefs(4, **noise)
+    cs = assets.map.cell_size
+    goal = Goal(assets.map.cell_center(assets.map.goal), 0.6 * cs)
+    recovered = 0
+    for t in range(6):
+        commands = [np.array([cs * (0.5 + 0.2 * k), cs * 0.1 * (t - 2)]) for k in range(4)]
+        if t == 3:  # far off the map: every particle of belief 1 "collides"
+            commands[1] = np.array([0.0, -50.0 * cs])
+        finals = [k == 3 and t == 5 for k in range(4)]
+        p_together = assess(together, commands, [goal] * 4, finals)
+        p_alone = [assess([b], [u], [goal], [f])[0]
+                   for b, u, f in zip(alone, commands, finals, strict=True)]
+        assert p_together.tolist() == p_alone
+        moving = [k for k in range(4) if (k + t) % 3]  # a subset of those assessed
+        survive = [bool(t % 2) or k == 0 for k in moving]
+        advance([together[k] for k in moving], [commands[k] for k in moving],
+                [goal] * len(moving), survive)
+        for k, s in zip(moving, survive, strict=True):
+            advance([alone[k]], [commands[k]], [goal], [s])
+        for a, b in zip(together, alone, strict=True):
+            assert np.array_equal(a.positions, b.positions)
+            assert np.array_equal(a.weights, b.weights)
+            assert np.array_equal(a.mean, b.mean) and a.recovered == b.recovered
+        recovered += together[1].recovered
+    assert recovered

@@ -63,6 +63,20 @@ def test_same_episodes_as_single_envs_with_autoreset(mix):
     sync.close()
 
 
+@pytest.mark.parametrize(("map", "noise"), [
+    ("train", {"world_motion": "gaussian", "world_fix": "pattern"}),  # moves drawn apart
+    ("chesapeake", {"filter_motion": "none"}),  # a wrong model with one outcome per move
+])
+def test_same_episodes_under_other_noise_models(map, noise):
+    """The batched filter's other paths (moves drawn apart and conditioned together; a model
+    of one outcome, which draws nothing) give the single envs' episodes too."""
+    native, sync = (_make(mode, 3, map=map, max_steps=25, **noise)
+                    for mode in ("vector_entry_point", "sync"))
+    assert _assert_same_steps(native, sync, _random_mix(0.1), 120, seed=2) >= 6
+    native.close()
+    sync.close()
+
+
 def test_family_members_change_per_episode_as_in_single_envs():
     """On ``gen:0-3`` each sub-env binds another member map per episode; the vector env
     still gives the single envs' episodes (and the members do change)."""

@@ -146,6 +146,15 @@ def observe_next(envs: Sequence[LocalizeEnv]) -> None:
         env._observed(p_hat)
 
 
+def advance_beliefs(envs: Sequence[LocalizeEnv], steps: Sequence[PendingStep]) -> None:
+    """The belief side of each env's MOVE (predict, and condition on survival), for all of
+    them in one batched call (``advance``); LOCALIZE steps have done theirs."""
+    moving = [(env, st) for env, st in zip(envs, steps, strict=True) if st.move is not None]
+    if moving:
+        advance([env.belief for env, _ in moving], [st.command for _, st in moving],
+                [env.goal for env, _ in moving], [st.survive for _, st in moving])
+
+
 @dataclass
 class PendingStep:
     """One step in the making, handed between the phases of :meth:`LocalizeEnv.step`."""
@@ -286,8 +295,7 @@ class LocalizeEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         step = self._begin_step(action)
-        if step.move is not None:
-            advance([self.belief], [step.command], [self.goal], [step.survive])
+        advance_beliefs([self], [step])
         self._settle(step)
         if step.observe:
             observe_next([self])

@@ -21,8 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from uwloc.errors import UwlocError
-from uwloc.estimation.particle_filter import advance
-from uwloc.sim.env import LocalizeEnv, PendingStep, observe_next
+from uwloc.sim.env import LocalizeEnv, PendingStep, advance_beliefs, observe_next
 
 
 def batch_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
@@ -32,31 +31,75 @@ def batch_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
     of first appearance. Nested dicts and ``final_obs`` are left to gymnasium (none here)."""
     n = len(infos)
     out: dict[str, Any] = {}
-    for key in dict.fromkeys(k for info in infos for k in info):
-        present = [i for i, info in enumerate(infos) if key in info]
-        values = [infos[i][key] for i in present]
-        first = values[0]
-        if key == "final_obs" or isinstance(first, dict):
-            raise UwlocError(f"batch_infos: nested info field {key!r} is not supported")
-        if type(first) in (int, float, bool) or isinstance(first, np.number):
-            dtype, shape = np.dtype(type(first)), (n,)
-        elif isinstance(first, np.ndarray):
-            dtype, shape = first.dtype, (n, *first.shape)
+    everywhere = set(infos[0]).intersection(*infos[1:])  # usually all but "fix"
+    scalars = _scalar_columns(infos, [k for k in infos[0] if k in everywhere])
+    order = dict.fromkeys(infos[0])
+    for info in infos[1:]:
+        if not order.keys() >= info.keys():  # a key the earlier envs lack ("fix")
+            for key in info:
+                order.setdefault(key)
+    everyone = np.ones(n, dtype=np.bool_)
+    for key in order:
+        if key in scalars:
+            out[key], out[f"_{key}"] = scalars[key], everyone.copy()
+            continue
+        if key in everywhere:
+            present: list[int] | None = None
+            values = [info[key] for info in infos]
         else:
-            array = np.full(n, None, dtype=object)
-            for i, v in zip(present, values, strict=True):
+            present = [i for i, info in enumerate(infos) if key in info]
+            values = [infos[i][key] for i in present]
+        out[key], out[f"_{key}"] = _column(key, values, present, n)
+    return out
+
+
+def _scalar_columns(infos: list[dict[str, Any]], keys: list[str]) -> dict[str, np.ndarray]:
+    """The keys that every env has and whose first value is a Python scalar, as ``_column``
+    builds them, one ``np.array`` call per scalar type instead of one per key."""
+    by_type: dict[type, list[str]] = {}
+    for key in keys:
+        kind = type(infos[0][key])
+        if kind in (int, float, bool):
+            by_type.setdefault(kind, []).append(key)
+    out: dict[str, np.ndarray] = {}
+    for kind, group in by_type.items():
+        table = np.array([[info[k] for k in group] for info in infos], dtype=np.dtype(kind))
+        if table.shape != (len(infos), len(group)):
+            continue  # a value that is no scalar: these keys go one by one
+        for j, key in enumerate(group):
+            out[key] = table[:, j].copy()
+    return out
+
+
+def _column(key: str, values: list[Any], present: list[int] | None,
+            n: int) -> tuple[np.ndarray, np.ndarray]:
+    """One key's array and mask; ``present`` lists the envs that have it (None: all)."""
+    first = values[0]
+    if key == "final_obs" or isinstance(first, dict):
+        raise UwlocError(f"batch_infos: nested info field {key!r} is not supported")
+    index = range(n) if present is None else present
+    if type(first) in (int, float, bool) or isinstance(first, np.number):
+        dtype, shape = np.dtype(type(first)), (n,)
+    elif isinstance(first, np.ndarray):
+        dtype, shape = first.dtype, (n, *first.shape)
+    else:
+        dtype, shape = None, (n,)
+    if dtype is None:
+        array = np.full(n, None, dtype=object)
+        for i, v in zip(index, values, strict=True):
+            array[i] = v
+    else:
+        array = _stacked(values, dtype, shape) if present is None else None
+        if array is None:  # some envs lack the key, or shapes differ: one by one
+            array = np.zeros(shape, dtype=dtype)
+            for i, v in zip(index, values, strict=True):
                 array[i] = v
-            dtype = None
-        if dtype is not None:
-            array = _stacked(values, dtype, shape) if len(present) == n else None
-            if array is None:  # some envs lack the key, or shapes differ: one by one
-                array = np.zeros(shape, dtype=dtype)
-                for i, v in zip(present, values, strict=True):
-                    array[i] = v
+    if present is None:
+        mask = np.full(n, True)
+    else:
         mask = np.zeros(n, dtype=np.bool_)
         mask[present] = True
-        out[key], out[f"_{key}"] = array, mask
-    return out
+    return array, mask
 
 
 def _stacked(values: list[Any], dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray | None:
@@ -128,11 +171,8 @@ class LocalizeVectorEnv(VectorEnv):
                 steps.append(None)
             else:
                 steps.append(env._begin_step(int(action)))
-        moving = [(env, st) for env, st in zip(envs, steps, strict=True)
-                  if st is not None and st.move is not None]
-        if moving:
-            advance([env.belief for env, _ in moving], [st.command for _, st in moving],
-                    [env.goal for env, _ in moving], [st.survive for _, st in moving])
+        stepped = [(env, st) for env, st in zip(envs, steps, strict=True) if st is not None]
+        advance_beliefs([env for env, _ in stepped], [st for _, st in stepped])
         for env, st in zip(envs, steps, strict=True):
             if st is not None:
                 env._settle(st)

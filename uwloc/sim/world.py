@@ -58,6 +58,9 @@ class World:
         self.spacing = scene.vehicle.radius
         self._size = scene.map.size_m
         self.data = mujoco.MjData(scene.model)  # per world: scenes are shared between envs
+        self._qpos = self.data.qpos  # a view, fetched once: each attribute access builds one
+        self._sweep_q = scene.sweep_qpos
+        self._vehicle_q = scene.vehicle_qpos
         self.position = np.zeros(2)
         self.heading = 0.0
         self.time = 0.0
@@ -136,17 +139,23 @@ class World:
         """Index of the first probe (at ``steps`` metres along ``disp``) touching rock, MuJoCo.
 
         Inner probes ride on the sweep body, the end point on the vehicle's hull, so a move of
-        up to ``SWEEP_PROBES`` inner probes costs one collision call.
+        up to ``SWEEP_PROBES`` inner probes costs one collision call. Poses are set in plain
+        Python floats (a handful of numpy scalar calls per query would cost more than MuJoCo's
+        collision pass on a small map).
         """
         length = float(steps[-1])
-        direction = disp / length if length > 0 else np.array([1.0, 0.0])
-        yaw = float(np.arctan2(direction[1], direction[0]))
+        sx, sy = start.tolist()
+        dx, dy = disp.tolist()
+        ux, uy = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
+        half = math.atan2(uy, ux) / 2
+        qw, qz = math.cos(half), math.sin(half)  # the yaw as a quaternion about z
         n_inner = len(steps) - 1
         for chunk in range(0, max(n_inner, 1), SWEEP_PROBES):
             count = min(SWEEP_PROBES, n_inner - chunk)
-            origin = start + direction * (chunk * self.spacing)
+            at = chunk * self.spacing
             last_chunk = chunk + SWEEP_PROBES >= n_inner
-            hits = self._collide(origin, yaw, count, start + disp if last_chunk else None)
+            hits = self._collide(sx + ux * at, sy + uy * at, qw, qz, count,
+                                 (sx + dx, sy + dy) if last_chunk else None)
             if hits is not None:
                 k, is_end = hits
                 return len(steps) - 1 if is_end else chunk + k
@@ -164,22 +173,24 @@ class World:
         return hit
 
     # ------------------------------------------------------------------ internals
-    def _collide(self, origin: np.ndarray, yaw: float, count: int,
-                 end: np.ndarray | None) -> tuple[int, bool] | None:
-        m, d, sc = self.scene.model, self.data, self.scene
-        q = sc.sweep_qpos
-        d.qpos[q : q + 3] = (origin[0], origin[1], self.depth)
-        d.qpos[q + 3 : q + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+    def _collide(self, ox: float, oy: float, qw: float, qz: float, count: int,
+                 end: tuple[float, float] | None) -> tuple[int, bool] | None:
+        """One collision query: the sweep body's probes from (ox, oy) along the yaw of the
+        quaternion (qw, 0, 0, qz), and the hull at ``end`` (parked far above when None)."""
+        m, d, sc, qpos = self.scene.model, self.data, self.scene, self._qpos
+        q, v, z = self._sweep_q, self._vehicle_q, self.depth
+        qpos[q : q + 7] = (ox, oy, z, qw, 0.0, 0.0, qz)
         if end is not None:
-            self._place_vehicle(end, yaw)
+            qpos[v : v + 7] = (end[0], end[1], z, qw, 0.0, 0.0, qz)
         else:
-            self._place_vehicle(np.array([origin[0], origin[1]]), yaw, parked=True)
+            qpos[v : v + 7] = (ox, oy, 1000.0 + 10.0, qw, 0.0, 0.0, qz)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
-        self._park_sweep()
-        if d.ncon == 0:
+        qpos[q : q + 3] = (0.0, 0.0, 1000.0)  # park the sweep
+        ncon = d.ncon
+        if ncon == 0:
             return None
-        idx = sc.geom_probe[d.contact.geom[: d.ncon]].max(axis=1)  # the non-rock side
+        idx = sc.geom_probe[d.contact.geom[:ncon]].max(axis=1)  # the non-rock side
         idx = idx[(idx >= 0) & ((idx < count) | (idx == SWEEP_PROBES))]
         if len(idx) == 0:
             return None
@@ -187,11 +198,10 @@ class World:
         return (k, k == SWEEP_PROBES)
 
     def _place_vehicle(self, xy: np.ndarray, yaw: float, parked: bool = False) -> None:
-        d, q = self.data, self.scene.vehicle_qpos
         z = 1000.0 + 10.0 if parked else self.depth
-        d.qpos[q : q + 3] = (xy[0], xy[1], z)
-        d.qpos[q + 3 : q + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        v = self._vehicle_q
+        self._qpos[v : v + 7] = (xy[0], xy[1], z, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
     def _park_sweep(self) -> None:
-        d, q = self.data, self.scene.sweep_qpos
-        d.qpos[q : q + 3] = (0.0, 0.0, 1000.0)
+        q = self._sweep_q
+        self._qpos[q : q + 3] = (0.0, 0.0, 1000.0)
