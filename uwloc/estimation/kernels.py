@@ -174,7 +174,8 @@ def sweep_batch(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gma
     probe count K_e, whether no move hits, and ``p_hat``: the weight of the moves that hit
     before reaching the goal (on the ``final`` approach: that do not reach it). A negative goal
     radius means no goal. Per-start arrays are (E, U_max, ...), belief e's in its first
-    ``count[e]`` rows.
+    ``count[e]`` rows. Returned packed in an int and a float buffer and the clear flags;
+    :func:`sweep_arrays` unpacks them.
     """
     n_env, n = positions.shape[0], positions.shape[1]
     m_max = disp.shape[1]
@@ -207,13 +208,20 @@ def sweep_batch(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gma
     u_max = 1
     for e in range(n_env):
         u_max = max(u_max, count[e])
-    starts = np.zeros((n_env, u_max, 2))
-    totals = np.zeros((n_env, u_max))
-    first_hit = np.zeros((n_env, u_max, m_max), dtype=np.intp)
-    first_goal = np.zeros((n_env, u_max, m_max), dtype=np.intp)
-    k_out = np.empty(n_env, dtype=np.intp)
+    # two buffers (every array handed back to Python costs about a call), see sweep_arrays
+    per = n_env * u_max * m_max
+    ints = np.zeros(2 * n_env + n_env * n + 2 * per, dtype=np.intp)
+    floats = np.zeros(n_env * u_max * 3 + n_env)
+    ints[:n_env] = count
+    k_out = ints[n_env : 2 * n_env]
+    ints[2 * n_env : 2 * n_env + n_env * n] = inverse.ravel()
+    at = 2 * n_env + n_env * n
+    first_hit = ints[at : at + per].reshape((n_env, u_max, m_max))
+    first_goal = ints[at + per : at + 2 * per].reshape((n_env, u_max, m_max))
+    starts = floats[: n_env * u_max * 2].reshape((n_env, u_max, 2))
+    totals = floats[n_env * u_max * 2 : n_env * u_max * 3].reshape((n_env, u_max))
+    p_hat = floats[n_env * u_max * 3 :]
     clear_out = np.empty(n_env, dtype=np.bool_)
-    p_hat = np.zeros(n_env)
     for e in range(n_env):
         c = count[e]
         for j in range(c):
@@ -270,7 +278,25 @@ def sweep_batch(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gma
                     acc += probs[e, m]
             p += totals[e, j] * acc
         p_hat[e] = p
-    return count, inverse, starts, totals, first_hit, first_goal, k_out, clear_out, p_hat
+    return ints, floats, clear_out
+
+
+@njit(cache=True)
+def sweep_arrays(ints: np.ndarray, floats: np.ndarray, n_env: int, n: int, m_max: int):
+    """:func:`sweep_batch`'s two buffers as its arrays (views): count, k (E,), inverse (E, N),
+    first hit and first goal (E, U, M), starts (E, U, 2), totals (E, U), p_hat (E,). The one
+    definition of the layout: :func:`move_batch` reads it, Python calls it when it asks."""
+    u_max = 1
+    for e in range(n_env):
+        u_max = max(u_max, ints[e])
+    per = n_env * u_max * m_max
+    at = 2 * n_env + n_env * n
+    return (ints[:n_env], ints[n_env : 2 * n_env], ints[2 * n_env : at].reshape((n_env, n)),
+            ints[at : at + per].reshape((n_env, u_max, m_max)),
+            ints[at + per : at + 2 * per].reshape((n_env, u_max, m_max)),
+            floats[: n_env * u_max * 2].reshape((n_env, u_max, 2)),
+            floats[n_env * u_max * 2 : n_env * u_max * 3].reshape((n_env, u_max)),
+            floats[n_env * u_max * 3 :])
 
 
 @njit(cache=True, inline="always")
@@ -300,29 +326,36 @@ def _condition(weights: np.ndarray, collided: np.ndarray, reached: np.ndarray,
 
 @njit(cache=True)
 def move_batch(rows: np.ndarray, positions: np.ndarray, weights: np.ndarray,
-               inverse: np.ndarray, disp: np.ndarray, n_out: np.ndarray, probs: np.ndarray,
-               first_hit: np.ndarray, first_goal: np.ndarray, k: np.ndarray,
-               uniforms: np.ndarray, survive: np.ndarray, threshold: float):
+               disp: np.ndarray, n_out: np.ndarray, probs: np.ndarray, sweep_ints: np.ndarray,
+               sweep_floats: np.ndarray, uniforms: np.ndarray, survive: np.ndarray,
+               threshold: float):
     """Predict E beliefs through their drawn outcomes and, where ``survive``, condition them.
 
-    Belief e is row ``rows[e]`` of :func:`sweep_batch`'s inputs and outputs (``positions`` to
-    ``k``); ``uniforms`` and ``survive`` are its own. Particle i draws the outcome
-    ``inverse CDF(uniforms[e, i] * cdf[-1])`` of the CDF of ``probs[r, :n_out[r]]`` and moves
-    by it; its collision and goal probes come from
+    Belief e is row ``rows[e]`` of :func:`sweep_batch`'s inputs (``positions`` to ``probs``)
+    and outputs (its buffers); ``uniforms`` and ``survive`` are its own. Particle i draws
+    the outcome ``inverse CDF(uniforms[e, i] * cdf[-1])`` of the CDF of ``probs[r, :n_out[r]]``
+    and moves by it; its collision and goal probes come from
     :func:`sweep_batch`'s rows of its lineage ``inverse[e, i]``. Returns the ends (E, N, 2),
     new lineage ids (E, N: lineage * outcomes + outcome), collided and reached flags (E, N),
     the weights (E, N), a status per belief (0: not conditioned, else :func:`_condition`'s)
-    and the mean (E, 2) of every belief left at status 0 or 1. Outputs are few on purpose:
-    at 10,000 particles a batch's fresh arrays are megabytes, paid in page faults.
+    and the mean (E, 2) of every belief left at status 0 or 1, packed in three buffers
+    (:func:`move_views` unpacks them). Outputs are few on purpose: at 10,000 particles a
+    batch's fresh arrays are megabytes, paid in page faults.
     """
     n_env, n = rows.shape[0], positions.shape[1]
-    ends = np.empty((n_env, n, 2))
-    cell = np.empty((n_env, n), dtype=np.intp)
-    collided = np.empty((n_env, n), dtype=np.bool_)
-    reached = np.empty((n_env, n), dtype=np.bool_)
-    new_weights = np.empty((n_env, n))
-    status = np.zeros(n_env, dtype=np.intp)
-    mean = np.zeros((n_env, 2))
+    _, k, inverse, first_hit, first_goal, _, _, _ = sweep_arrays(
+        sweep_ints, sweep_floats, positions.shape[0], n, disp.shape[1])
+    # three buffers (every array handed back to Python costs about a call), see move_views
+    floats = np.zeros(n_env * n * 3 + n_env * 2)
+    ints = np.zeros(n_env * n + n_env, dtype=np.intp)
+    flags = np.empty(2 * n_env * n, dtype=np.bool_)
+    ends = floats[: n_env * n * 2].reshape((n_env, n, 2))
+    new_weights = floats[n_env * n * 2 : n_env * n * 3].reshape((n_env, n))
+    mean = floats[n_env * n * 3 :].reshape((n_env, 2))
+    cell = ints[: n_env * n].reshape((n_env, n))
+    status = ints[n_env * n :]
+    collided = flags[: n_env * n].reshape((n_env, n))
+    reached = flags[n_env * n :].reshape((n_env, n))
     cdf = np.empty(disp.shape[1])
     for e in range(n_env):
         r = rows[e]
@@ -354,7 +387,18 @@ def move_batch(rows: np.ndarray, positions: np.ndarray, weights: np.ndarray,
             mx, my = _weighted_mean(new_weights[e], ends[e])
             mean[e, 0] = mx
             mean[e, 1] = my
-    return ends, cell, collided, reached, new_weights, status, mean
+    return floats, ints, flags
+
+
+def move_views(floats: np.ndarray, ints: np.ndarray, flags: np.ndarray, n_env: int,
+               n: int) -> tuple[np.ndarray, ...]:
+    """:func:`move_batch`'s buffers as its arrays (views): ends (E, N, 2), lineage ids,
+    collided, reached, weights (E, N), status (E,), mean (E, 2)."""
+    size = n_env * n
+    return (floats[: 2 * size].reshape(n_env, n, 2), ints[:size].reshape(n_env, n),
+            flags[:size].reshape(n_env, n), flags[size:].reshape(n_env, n),
+            floats[2 * size : 3 * size].reshape(n_env, n), ints[size:],
+            floats[3 * size :].reshape(n_env, 2))
 
 
 @njit(cache=True)

@@ -84,8 +84,43 @@ class SweepBatch:
                  n_out: np.ndarray, probs: np.ndarray, outputs: tuple[np.ndarray, ...]) -> None:
         self.positions, self.weights = positions, weights  # (E, N, 2), (E, N)
         self.disp, self.n_out, self.probs = disp, n_out, probs  # (E, M, 2), (E,), (E, M)
-        (self.count, self.inverse, self.starts, self.totals, self.first_hit, self.first_goal,
-         self.k, self.clear, self.p_hat) = outputs
+        self.ints, self.floats, self.clear = outputs  # kernels.sweep_arrays' layout
+        self.p_hat = self.floats[len(self.floats) - len(n_out) :]
+        self._arrays: tuple[np.ndarray, ...] | None = None
+
+    def _unpacked(self) -> tuple[np.ndarray, ...]:
+        if self._arrays is None:
+            self._arrays = kernels.sweep_arrays(self.ints, self.floats, len(self.n_out),
+                                                self.weights.shape[1], self.disp.shape[1])
+        return self._arrays
+
+    @property
+    def count(self) -> np.ndarray:
+        return self._unpacked()[0]
+
+    @property
+    def k(self) -> np.ndarray:
+        return self.ints[len(self.n_out) : 2 * len(self.n_out)]
+
+    @property
+    def inverse(self) -> np.ndarray:
+        return self._unpacked()[2]
+
+    @property
+    def first_hit(self) -> np.ndarray:
+        return self._unpacked()[3]
+
+    @property
+    def first_goal(self) -> np.ndarray:
+        return self._unpacked()[4]
+
+    @property
+    def starts(self) -> np.ndarray:
+        return self._unpacked()[5]
+
+    @property
+    def totals(self) -> np.ndarray:
+        return self._unpacked()[6]
 
     def __len__(self) -> int:
         return len(self.n_out)
@@ -261,11 +296,10 @@ def _advance_discrete(bs: list[ParticleBelief], commands: list[np.ndarray],
     for e, (b, r) in enumerate(zip(bs, rows.tolist(), strict=True)):
         if batch.n_out[r] > 1:  # one uniform per particle; a single outcome draws nothing
             b._rng.random(n, out=uniforms[e])
-    ends, cell, collided, reached, new_weights, status, mean = (
-        kernels.move_batch(rows, batch.positions, batch.weights, batch.inverse, batch.disp,
-                           batch.n_out, batch.probs, batch.first_hit, batch.first_goal,
-                           batch.k, uniforms, np.array(survive),
-                           bs[0].config.resample_threshold * n))
+    ends, cell, collided, reached, new_weights, status, mean = kernels.move_views(
+        *kernels.move_batch(rows, batch.positions, batch.weights, batch.disp, batch.n_out,
+                           batch.probs, batch.ints, batch.floats, uniforms, np.array(survive),
+                           bs[0].config.resample_threshold * n), len(bs), n)
     resample: list[ParticleBelief] = []
     for e, (b, s) in enumerate(zip(bs, status.tolist(), strict=True)):
         b._last_move = _DrawnMove(batch, int(rows[e]), ends[e], cell[e])
