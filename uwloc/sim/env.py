@@ -232,11 +232,15 @@ class LocalizeEnv(gym.Env):
                 gmap = gmap.with_task(cfg.start or gmap.start, cfg.goal or gmap.goal)
             assets = load_assets(gmap, cfg.vehicle, cfg.geometry)
             cs = step = gmap.cell_size
-            world = World(assets.scene, MotionModel(cfg.world_motion, cs, step),
-                          FixModel(cfg.world_fix, cs))
+            world_motion = MotionModel(cfg.world_motion, cs, step)
+            # the same model when the robot assumes the truth: the world's draw then reuses the
+            # outcomes the filter built for p_hat (a model keeps no state but that cache)
+            assumed_motion = (world_motion if cfg.assumed_motion == cfg.world_motion
+                              else MotionModel(cfg.assumed_motion, cs, step))
+            world = World(assets.scene, world_motion, FixModel(cfg.world_fix, cs))
             belief = ParticleBelief(
                 assets.field,
-                MotionModel(cfg.assumed_motion, cs, step),
+                assumed_motion,
                 FixModel(cfg.assumed_fix, cs),
                 FilterConfig(cfg.n_particles, cfg.resample_threshold),
             )
