@@ -1,14 +1,16 @@
 """Env steps per second on one core under realistic action mixes, resets included.
 
-    python scripts/bench_env.py [--steps 20000] [--profile]
+    python scripts/bench_env.py [--steps 20000] [--profile] [--vector-envs 16] [--vector-only]
 
 Through ``gym.make`` (the wrappers users get), for train and chesapeake with 100 and 10,000
 particles, under three action mixes: random play with P(localize) = 0.1 (a trained planner
 mostly moves), the ``tp:0.02`` threshold planner's own actions, and the old 50/50 random mix.
 Rates are per second of the process's CPU time (``time.process_time``; the machine this was
 written on is shared, so wall time counts other users' work). Then the native vector env: 16
-envs in one process at P(localize) = 0.1 and under the ``tp:0.02`` rule. ``--profile`` prints
-cProfile's Python calls per step for the P(localize) = 0.1 mix on chesapeake, 100 particles.
+envs in one process at P(localize) = 0.1 and under the ``tp:0.02`` rule (``--vector-only``:
+that table alone). ``--profile`` prints cProfile's Python calls per step and top functions for
+the P(localize) = 0.1 mix on chesapeake, 100 particles, for the single env and then for the
+vector env.
 Targets (issue 13): >= 6,000 steps/s (100 particles), >= 1,500 (10,000), >= 25,000 (16 envs).
 """
 
@@ -96,16 +98,24 @@ def vector_steps_per_second(name: str, n_particles: int, num_envs: int, steps: i
     return rate
 
 
-def profile(steps: int) -> None:
+def profile(steps: int, num_envs: int) -> None:
     env = gym.make(uwloc.ENV_ID, map="chesapeake", n_particles=100)
     choose = MIXES["P(loc)=0.1"](env)
     steps_per_second(env, choose, 500)
+    _print_profile("single env", lambda: steps_per_second(env, choose, steps), steps)
+    if num_envs:
+        _print_profile(f"vector env, {num_envs} envs",
+                       lambda: vector_steps_per_second("chesapeake", 100, num_envs, steps,
+                                                       "P(loc)=0.1"), steps)
+
+
+def _print_profile(label: str, run: Callable[[], float], steps: int) -> None:
     prof = cProfile.Profile()
     prof.enable()
-    steps_per_second(env, choose, steps)
+    run()
     prof.disable()
     stats = pstats.Stats(prof)
-    print(f"\ncProfile: {stats.total_calls / steps:.0f} Python calls per step")
+    print(f"\ncProfile, {label}: {stats.total_calls / steps:.0f} Python calls per env step")
     stats.sort_stats("tottime").print_stats(15)
 
 
@@ -114,6 +124,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--vector-envs", type=int, default=16)
     parser.add_argument("--profile", action="store_true")
+    parser.add_argument("--vector-only", action="store_true",
+                        help="only the vector env's table")
     parser.add_argument("--without-floor", action="store_true",
                         help="measure the env with the route's floor (floor_ahead) zeroed: "
                         "what computing it costs")
@@ -126,9 +138,10 @@ def main() -> None:
         env_module.route_fix_risk = (  # type: ignore[assignment]
             lambda field, motion, waypoints, spacing, goal=None:
             np.zeros(max(len(waypoints) - 1, 0)))
-    print(f"{'map':<12}{'particles':>10}" + "".join(f"{m:>14}" for m in MIXES)
-          + "   (steps per CPU second, gym.make, one core)")
-    for name in ("train", "chesapeake"):
+    if not args.vector_only:
+        print(f"{'map':<12}{'particles':>10}" + "".join(f"{m:>14}" for m in MIXES)
+              + "   (steps per CPU second, gym.make, one core)")
+    for name in () if args.vector_only else ("train", "chesapeake"):
         for n in (100, 10_000):
             steps = args.steps if n == 100 else max(args.steps // 5, 1000)
             row = f"{name:<12}{n:>10}"
@@ -149,7 +162,7 @@ def main() -> None:
                 print(f"{name:<12}{n:>10}" + "".join(f"{r:>14,.0f}" for r in rates),
                       flush=True)
     if args.profile:
-        profile(args.steps)
+        profile(args.steps, args.vector_envs)
 
 
 if __name__ == "__main__":

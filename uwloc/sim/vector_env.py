@@ -5,11 +5,14 @@ after an episode ends resets that env and returns its first observation with rew
 vector-env ``info`` layout (one array per key plus a ``_key`` mask). The sub-envs share one
 map's scene, collision field and route cache, so N envs cost little more memory than one.
 
-Measured in ``BENCHMARKS.md``: the sub-envs step one after another in Python (no process or
-pickling overhead, unlike ``AsyncVectorEnv``) and their infos are batched key by key in one
-pass (:func:`batch_infos`, gymnasium's layout without its per-env, per-key calls); the filter,
-features and navigator are not yet batched across envs. The episodes are those of N single envs
-seeded ``seed + i``, exactly as ``SyncVectorEnv`` gives them (tested).
+A step runs each phase of :meth:`LocalizeEnv.step` for all envs in turn: the world's moves and
+the navigators one env at a time (MuJoCo takes one query per env), the particle filters' in
+one compiled call over (envs, particles) per map (predict, condition on survival, resample,
+then ``p_hat`` of every next command: ``uwloc.estimation.particle_filter.advance`` and
+``assess``); a family (``gen:0-3``) groups the sub-envs by the member map each has bound.
+The single env runs the same calls with one env, so the episodes are those of N single envs
+seeded ``seed + i``, bit for bit, exactly as ``SyncVectorEnv`` gives them (tested). Speed in
+``BENCHMARKS.md`` (issue 13).
 """
 
 from __future__ import annotations
