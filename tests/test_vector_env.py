@@ -77,6 +77,21 @@ def test_same_episodes_under_other_noise_models(map, noise):
     sync.close()
 
 
+def test_stepping_each_env_whole_gives_the_same_episodes():
+    """With many particles the vector env steps each env whole instead of batching phases
+    (``batched`` is False beyond ``BATCH_PARTICLES``); the episodes stay the same."""
+    from uwloc.sim.vector_env import BATCH_PARTICLES
+
+    native, sync = _make("vector_entry_point", 3, max_steps=25), _make("sync", 3, max_steps=25)
+    assert native.unwrapped.batched
+    native.unwrapped.batched = False
+    assert _assert_same_steps(native, sync, _threshold_mix, 120, seed=9) >= 6
+    many = LocalizeVectorEnv(num_envs=2, map="train", n_particles=BATCH_PARTICLES + 1)
+    assert not many.batched
+    native.close()
+    sync.close()
+
+
 def test_family_members_change_per_episode_as_in_single_envs():
     """On ``gen:0-3`` each sub-env binds another member map per episode; the vector env
     still gives the single envs' episodes (and the members do change)."""

@@ -192,11 +192,14 @@ def sweep_batch(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gma
         first_of[e, 0] = 0
         if collapsed[e]:
             continue
-        remap[:] = 0
+        own = 1  # this belief's id range: another's may be far longer
+        for i in range(n):
+            own = max(own, ids[e, i] + 1)
+        remap[:own] = 0
         for i in range(n):
             remap[ids[e, i]] = 1
         c = 0
-        for v in range(size):
+        for v in range(own):
             if remap[v]:
                 remap[v] = c
                 c += 1

@@ -114,6 +114,11 @@ def _stacked(values: list[Any], dtype: np.dtype, shape: tuple[int, ...]) -> np.n
     return array if array.shape == shape else None
 
 
+# At most this many particles per env, the vector env batches its steps' phases across envs
+# (measured in BENCHMARKS.md, issue 13); beyond, it steps each env whole.
+BATCH_PARTICLES = 4000
+
+
 class LocalizeVectorEnv(VectorEnv):
     """``num_envs`` :class:`LocalizeEnv` episodes stepped in one process."""
 
@@ -136,6 +141,9 @@ class LocalizeVectorEnv(VectorEnv):
         self._terminated = np.zeros(num_envs, dtype=bool)
         self._truncated = np.zeros(num_envs, dtype=bool)
         self._autoreset = np.zeros(num_envs, dtype=bool)
+        # one batched call per phase pays with few particles; with many, the compiled work
+        # dominates and runs faster on one belief's arrays at a time, hot in cache
+        self.batched = first.config.n_particles <= BATCH_PARTICLES
 
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -165,10 +173,33 @@ class LocalizeVectorEnv(VectorEnv):
         if actions.shape != (self.num_envs,):
             raise UwlocError(f"step: expected {self.num_envs} actions, got shape "
                              f"{actions.shape}")
+        if self.batched:
+            infos = self._step_batched(actions.tolist())
+        else:
+            infos = self._step_each(actions.tolist())
+        self._autoreset = self._terminated | self._truncated
+        return (self._obs.copy(), self._rewards.copy(), self._terminated.copy(),
+                self._truncated.copy(), batch_infos(infos))
+
+    def _step_each(self, actions: list[int]) -> list[dict[str, Any]]:
+        """The envs one after another, each whole step at once (many particles: each belief's
+        arrays stay in cache through its step)."""
+        infos = []
+        for i, (env, action) in enumerate(zip(self.envs, actions, strict=True)):
+            if self._autoreset[i]:
+                self._obs[i], info = env.reset()
+                self._rewards[i] = 0.0
+                self._terminated[i] = self._truncated[i] = False
+            else:
+                self._obs[i], self._rewards[i], self._terminated[i], self._truncated[i], info = (
+                    env.step(int(action)))
+            infos.append(info)
+        return infos
+
+    def _step_batched(self, actions: list[int]) -> list[dict[str, Any]]:
         envs = self.envs
         steps: list[PendingStep | None] = []
-        for env, action, reset in zip(envs, actions.tolist(), self._autoreset.tolist(),
-                                      strict=True):
+        for env, action, reset in zip(envs, actions, self._autoreset.tolist(), strict=True):
             if reset:
                 env._begin_reset(None, None)
                 steps.append(None)
@@ -191,9 +222,7 @@ class LocalizeVectorEnv(VectorEnv):
                 self._obs[i], self._rewards[i], self._terminated[i], self._truncated[i], info = (
                     env._end_step(st))
             infos.append(info)
-        self._autoreset = self._terminated | self._truncated
-        return (self._obs.copy(), self._rewards.copy(), self._terminated.copy(),
-                self._truncated.copy(), batch_infos(infos))
+        return infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode != "rgb_array":
