@@ -236,7 +236,9 @@ def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
         n_out = np.array([len(p) for _, p in outcomes], dtype=np.intp)
         if (n_out == n_out[0]).all():
             disp = _stack([d for d, _ in outcomes])
-            probs = _stack([p for _, p in outcomes])
+            # a copy even for one belief: the shared outcome probabilities are read-only, and
+            # a read-only argument would compile the kernel a second time
+            probs = np.stack([p for _, p in outcomes])
         else:  # a zero-length command has one outcome: pad the others
             disp = np.zeros((len(bs), int(n_out.max()), 2))
             probs = np.zeros(disp.shape[:2])
