@@ -218,38 +218,43 @@ def _stack(arrays: list[np.ndarray]) -> np.ndarray:
 
 def _groups(beliefs: Sequence[ParticleBelief]) -> list[list[int]]:
     """Indices of the beliefs that share a collision field (one map), in order of first use."""
+    field = beliefs[0].field
+    if all(b.field is field for b in beliefs):  # one map: the usual case
+        return [list(range(len(beliefs)))]
     groups: dict[int, list[int]] = {}
     for i, b in enumerate(beliefs):
         groups.setdefault(id(b.field), []).append(i)
     return list(groups.values())
 
 
+_NO_GOAL = (0.0, 0.0)  # where no goal is: its radius -1 tells the kernel to check none
+
+
 def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
            goals: Sequence[Goal | None], finals: Sequence[bool]) -> np.ndarray:
     """``p_hat`` of each belief's next command, on the final approach or not. The outcome
     sweeps are kept on the belief and reused when the command is executed."""
-    out = np.zeros(len(beliefs))
-    for group in _groups(beliefs):
+    groups = _groups(beliefs)
+    out = np.zeros(len(beliefs)) if len(groups) > 1 else None
+    for group in groups:
         bs = [beliefs[i] for i in group]
         outcomes = [b.motion.outcomes(np.asarray(commands[i], dtype=float))
                     for b, i in zip(bs, group, strict=True)]
-        n_out = np.array([len(p) for _, p in outcomes], dtype=np.intp)
-        if (n_out == n_out[0]).all():
+        lengths = [len(p) for _, p in outcomes]
+        n_out = np.array(lengths, dtype=np.intp)
+        if min(lengths) == max(lengths):
             disp = _stack([d for d, _ in outcomes])
             # a copy even for one belief: the shared outcome probabilities are read-only, and
             # a read-only argument would compile the kernel a second time
             probs = np.stack([p for _, p in outcomes])
         else:  # a zero-length command has one outcome: pad the others
-            disp = np.zeros((len(bs), int(n_out.max()), 2))
+            disp = np.zeros((len(bs), max(lengths), 2))
             probs = np.zeros(disp.shape[:2])
             for e, (d, p) in enumerate(outcomes):
                 disp[e, : len(p)], probs[e, : len(p)] = d, p
-        goal_xy = np.zeros((len(bs), 2))
-        goal_r = np.full(len(bs), -1.0)
-        for e, i in enumerate(group):
-            goal = goals[i]
-            if goal is not None:
-                goal_xy[e], goal_r[e] = goal.position, goal.radius
+        targets = [goals[i] for i in group]
+        goal_xy = np.array([_NO_GOAL if g is None else g.position for g in targets], dtype=float)
+        goal_r = np.array([-1.0 if g is None else g.radius for g in targets])
         field = bs[0].field
         final = np.array([bool(finals[i]) for i in group])
         positions = _stack([b.positions for b in bs])
@@ -262,7 +267,10 @@ def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
             u = commands[i]
             b._sweeps = OutcomeSweeps(batch, e, (float(u[0]), float(u[1])), goals[i],
                                       bool(final[e]))
+        if out is None:
+            return batch.p_hat.copy()
         out[group] = batch.p_hat
+    assert out is not None
     return out
 
 
