@@ -455,8 +455,7 @@ class LocalizeEnv(gym.Env):
         return self._route_risk.floor_ahead(self.navigator.index)
 
     def _reached_goal(self, move: MoveResult) -> bool:
-        free = move.probes[: move.first_hit]
-        if len(free) == 0:
+        if move.first_hit == 0:  # no free probe
             return False
         # every probe lies within the move's length of its start: a goal farther than that
         # (plus its radius and a rounding margin) cannot be touched, and usually is not
@@ -465,7 +464,7 @@ class LocalizeEnv(gym.Env):
         reach = math.hypot(*move.displacement.tolist()) + self.goal.radius
         if math.hypot(sx - gx, sy - gy) > reach * (1.0 + 1e-9) + 1e-9:
             return False
-        off = free - self.goal.position
+        off = move.probes[: move.first_hit] - self.goal.position
         return bool(((off * off).sum(axis=1) <= self.goal.radius**2).any())
 
     def _info(self, success: bool = False, failure: str = "",

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import mujoco
@@ -32,11 +33,26 @@ class MoveResult:
     start: np.ndarray  # (2,) true position before
     end: np.ndarray  # (2,) true position after (the last free probe when the move collided)
     displacement: np.ndarray  # (2,) the executed (noisy) displacement
-    probes: np.ndarray  # (K, 2) true positions checked along the move, the last is the end
     first_hit: int  # index of the first probe in contact (K when none)
     collided: bool  # touched a rock
     out_of_bounds: bool  # left the map
     duration: float  # simulated seconds
+    n_probes: int  # K, the probes checked along the move
+    spacing: float  # metres between probes
+
+    @cached_property
+    def probes(self) -> np.ndarray:
+        """(K, 2) true positions checked along the move, the last is its end: every
+        ``spacing`` metres and at the end (built when asked: most steps never do)."""
+        return _probes(self.start, self.displacement, self.n_probes, self.spacing)
+
+
+def _probes(start: np.ndarray, disp: np.ndarray, k: int, spacing: float) -> np.ndarray:
+    length = math.hypot(*disp.tolist())
+    steps = spacing * np.arange(1, k + 1, dtype=float)
+    steps[-1] = length
+    frac = steps / length if length > 0 else np.zeros(1)
+    return start + frac[:, None] * disp
 
 
 @dataclass(frozen=True)
@@ -89,39 +105,40 @@ class World:
         """Execute command ``u`` with the world's motion noise; contacts come from MuJoCo."""
         start = self.position
         disp = self.motion.sample(np.asarray(u, dtype=float), 1, self._rng_motion)[0]
-        dx, dy = float(disp[0]), float(disp[1])
+        dx, dy = disp.tolist()
         length = math.hypot(dx, dy)
         if length > 0:
             self.heading = math.atan2(dy, dx)
-        n_inner = max(math.ceil(length / self.spacing) - 1, 0)
-        steps = self.spacing * np.arange(1, n_inner + 2, dtype=float)
-        steps[-1] = length
-        frac = steps / length if length > 0 else np.zeros(1)
-        probes = start + frac[:, None] * disp
-        first = self.first_contact(start, disp, steps)
+        k = max(math.ceil(length / self.spacing) - 1, 0) + 1  # probes: inner ones, the end
+        first = self._first_contact(start, disp, length, k - 1)
         # the map is a rectangle, so a straight move leaves it only if its end point does
-        first_out = len(probes)
+        first_out = k
+        sx, sy = start.tolist()
         w, h = self._size
-        ex, ey = float(probes[-1, 0]), float(probes[-1, 1])
-        if not (0.0 <= ex <= w and 0.0 <= ey <= h):  # GridMap.in_bounds, on two floats
-            first_out = int(np.argmin(self.scene.map.in_bounds(probes)))
+        if not (0.0 <= sx + dx <= w and 0.0 <= sy + dy <= h):  # GridMap.in_bounds
+            first_out = int(np.argmin(self.scene.map.in_bounds(
+                _probes(start, disp, k, self.spacing))))
         first_hit = min(first, first_out)
-        k = len(probes)
-        end = probes[-1] if first_hit == k else (probes[first_hit - 1] if first_hit > 0 else start)
-        self.position = end.copy()
+        # the end: probe first_hit - 1 (the last free one) as _probes places it, in floats
+        if first_hit == 0 or length == 0:
+            ex, ey = sx, sy
+        else:
+            f = 1.0 if first_hit == k else self.spacing * first_hit / length
+            ex, ey = sx + f * dx, sy + f * dy
+        self.position = np.array([ex, ey])
         self._place_vehicle(self.position, self.heading)
-        duration = math.hypot(float(end[0]) - float(start[0]),
-                              float(end[1]) - float(start[1])) / self.scene.vehicle.speed
+        duration = math.hypot(ex - sx, ey - sy) / self.scene.vehicle.speed
         self.time += duration
         return MoveResult(
             start=start,
             end=self.position.copy(),
             displacement=disp,
-            probes=probes,
             first_hit=first_hit,
             collided=first < k and first <= first_out,
             out_of_bounds=first_out < k and first_out < first,
             duration=duration,
+            n_probes=k,
+            spacing=self.spacing,
         )
 
     def surface(self) -> SurfaceResult:
@@ -139,17 +156,20 @@ class World:
         """Index of the first probe (at ``steps`` metres along ``disp``) touching rock, MuJoCo.
 
         Inner probes ride on the sweep body, the end point on the vehicle's hull, so a move of
-        up to ``SWEEP_PROBES`` inner probes costs one collision call. Poses are set in plain
-        Python floats (a handful of numpy scalar calls per query would cost more than MuJoCo's
-        collision pass on a small map).
+        up to ``SWEEP_PROBES`` inner probes costs one collision call.
         """
-        length = float(steps[-1])
+        return self._first_contact(start, disp, float(steps[-1]), len(steps) - 1)
+
+    def _first_contact(self, start: np.ndarray, disp: np.ndarray, length: float,
+                       n_inner: int) -> int:
+        """:meth:`first_contact` of a move with ``n_inner`` probes before its end. Poses are
+        set in plain Python floats (a handful of numpy scalar calls per query would cost more
+        than MuJoCo's collision pass on a small map)."""
         sx, sy = start.tolist()
         dx, dy = disp.tolist()
         ux, uy = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
         half = math.atan2(uy, ux) / 2
         qw, qz = math.cos(half), math.sin(half)  # the yaw as a quaternion about z
-        n_inner = len(steps) - 1
         for chunk in range(0, max(n_inner, 1), SWEEP_PROBES):
             count = min(SWEEP_PROBES, n_inner - chunk)
             at = chunk * self.spacing
@@ -158,8 +178,8 @@ class World:
                                  (sx + dx, sy + dy) if last_chunk else None)
             if hits is not None:
                 k, is_end = hits
-                return len(steps) - 1 if is_end else chunk + k
-        return len(steps)
+                return n_inner if is_end else chunk + k
+        return n_inner + 1
 
     def hull_in_contact(self, position: np.ndarray) -> bool:
         """Does the hull sphere at ``position`` (cruise depth) touch a rock? For tests."""
