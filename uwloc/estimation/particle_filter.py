@@ -10,6 +10,12 @@ id (equal ids, equal positions), so collision sweeps run once per distinct posit
 paper's discrete motion model and exact fixes that is a handful of positions, not thousands.
 The sweeps of every motion outcome for the next command are computed once, for ``p_hat``, and
 reused when that command is executed.
+
+The hot steps take lists of beliefs: :func:`assess` (the sweeps and ``p_hat`` of each belief's
+next command) and :func:`advance` (predict and condition on survival) run one compiled call
+per collision field over (beliefs, particles), each belief in its own sequential loop, so a
+belief stepped beside others gets the same bits as one stepped alone (the vector env's
+contract). :class:`ParticleBelief`'s methods are those calls with one belief.
 """
 
 from __future__ import annotations
