@@ -211,3 +211,5 @@ def test_a_batch_of_beliefs_steps_as_each_alone(noise):
             assert np.array_equal(a.mean, b.mean) and a.recovered == b.recovered
         recovered += together[1].recovered
     assert recovered
+    assert assess([], [], [], []).shape == (0,)  # a vector env whose episodes all ended
+    advance([], [], [], [])

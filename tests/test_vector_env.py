@@ -92,6 +92,14 @@ def test_stepping_each_env_whole_gives_the_same_episodes():
     sync.close()
 
 
+def test_all_envs_ending_on_the_same_step():
+    """One step per episode: every env ends together, then every env resets together."""
+    native, sync = _make("vector_entry_point", 3, max_steps=1), _make("sync", 3, max_steps=1)
+    assert _assert_same_steps(native, sync, _random_mix(0.5), 10, seed=4) == 15
+    native.close()
+    sync.close()
+
+
 def test_family_members_change_per_episode_as_in_single_envs():
     """On ``gen:0-3`` each sub-env binds another member map per episode; the vector env
     still gives the single envs' episodes (and the members do change)."""

@@ -240,6 +240,8 @@ def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
            goals: Sequence[Goal | None], finals: Sequence[bool]) -> np.ndarray:
     """``p_hat`` of each belief's next command, on the final approach or not. The outcome
     sweeps are kept on the belief and reused when the command is executed."""
+    if not beliefs:
+        return np.zeros(0)
     groups = _groups(beliefs)
     out = np.zeros(len(beliefs)) if len(groups) > 1 else None
     for group in groups:
@@ -285,6 +287,8 @@ def advance(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
     """Predict each belief through its command and, where ``survive`` (the robot neither hit
     nor reached the goal), condition it on that: :meth:`ParticleBelief.predict` followed by
     :meth:`ParticleBelief.condition_on_survival`, for many beliefs in one compiled call."""
+    if not beliefs:
+        return
     continuous = [i for i, b in enumerate(beliefs) if not b.motion.discrete]
     for i in continuous:
         beliefs[i].predict(commands[i], goals[i])
