@@ -5,11 +5,14 @@ after an episode ends resets that env and returns its first observation with rew
 vector-env ``info`` layout (one array per key plus a ``_key`` mask). The sub-envs share one
 map's scene, collision field and route cache, so N envs cost little more memory than one.
 
-Measured in ``BENCHMARKS.md``: the sub-envs step one after another in Python (no process or
-pickling overhead, unlike ``AsyncVectorEnv``) and their infos are batched key by key in one
-pass (:func:`batch_infos`, gymnasium's layout without its per-env, per-key calls); the filter,
-features and navigator are not yet batched across envs. The episodes are those of N single envs
-seeded ``seed + i``, exactly as ``SyncVectorEnv`` gives them (tested).
+A step runs each phase of :meth:`LocalizeEnv.step` for all envs in turn: the world's moves and
+the navigators one env at a time (MuJoCo takes one query per env), the particle filters' in
+one compiled call over (envs, particles) per map (predict, condition on survival, resample,
+then ``p_hat`` of every next command: ``uwloc.estimation.particle_filter.advance`` and
+``assess``); a family (``gen:0-3``) groups the sub-envs by the member map each has bound.
+The single env runs the same calls with one env, so the episodes are those of N single envs
+seeded ``seed + i``, bit for bit, exactly as ``SyncVectorEnv`` gives them (tested). Speed in
+``BENCHMARKS.md`` (issue 13).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from uwloc.errors import UwlocError
-from uwloc.sim.env import LocalizeEnv
+from uwloc.sim.env import LocalizeEnv, PendingStep, advance_beliefs, observe_next
 
 
 def batch_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
@@ -31,31 +34,75 @@ def batch_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
     of first appearance. Nested dicts and ``final_obs`` are left to gymnasium (none here)."""
     n = len(infos)
     out: dict[str, Any] = {}
-    for key in dict.fromkeys(k for info in infos for k in info):
-        present = [i for i, info in enumerate(infos) if key in info]
-        values = [infos[i][key] for i in present]
-        first = values[0]
-        if key == "final_obs" or isinstance(first, dict):
-            raise UwlocError(f"batch_infos: nested info field {key!r} is not supported")
-        if type(first) in (int, float, bool) or isinstance(first, np.number):
-            dtype, shape = np.dtype(type(first)), (n,)
-        elif isinstance(first, np.ndarray):
-            dtype, shape = first.dtype, (n, *first.shape)
+    everywhere = set(infos[0]).intersection(*infos[1:])  # usually all but "fix"
+    scalars = _scalar_columns(infos, [k for k in infos[0] if k in everywhere])
+    order = dict.fromkeys(infos[0])
+    for info in infos[1:]:
+        if not order.keys() >= info.keys():  # a key the earlier envs lack ("fix")
+            for key in info:
+                order.setdefault(key)
+    everyone = np.ones(n, dtype=np.bool_)
+    for key in order:
+        if key in scalars:
+            out[key], out[f"_{key}"] = scalars[key], everyone.copy()
+            continue
+        if key in everywhere:
+            present: list[int] | None = None
+            values = [info[key] for info in infos]
         else:
-            array = np.full(n, None, dtype=object)
-            for i, v in zip(present, values, strict=True):
+            present = [i for i, info in enumerate(infos) if key in info]
+            values = [infos[i][key] for i in present]
+        out[key], out[f"_{key}"] = _column(key, values, present, n)
+    return out
+
+
+def _scalar_columns(infos: list[dict[str, Any]], keys: list[str]) -> dict[str, np.ndarray]:
+    """The keys that every env has and whose first value is a Python scalar, as ``_column``
+    builds them, one ``np.array`` call per scalar type instead of one per key."""
+    by_type: dict[type, list[str]] = {}
+    for key in keys:
+        kind = type(infos[0][key])
+        if kind in (int, float, bool):
+            by_type.setdefault(kind, []).append(key)
+    out: dict[str, np.ndarray] = {}
+    for kind, group in by_type.items():
+        table = np.array([[info[k] for k in group] for info in infos], dtype=np.dtype(kind))
+        if table.shape != (len(infos), len(group)):
+            continue  # a value that is no scalar: these keys go one by one
+        for j, key in enumerate(group):
+            out[key] = table[:, j].copy()
+    return out
+
+
+def _column(key: str, values: list[Any], present: list[int] | None,
+            n: int) -> tuple[np.ndarray, np.ndarray]:
+    """One key's array and mask; ``present`` lists the envs that have it (None: all)."""
+    first = values[0]
+    if key == "final_obs" or isinstance(first, dict):
+        raise UwlocError(f"batch_infos: nested info field {key!r} is not supported")
+    index = range(n) if present is None else present
+    if type(first) in (int, float, bool) or isinstance(first, np.number):
+        dtype, shape = np.dtype(type(first)), (n,)
+    elif isinstance(first, np.ndarray):
+        dtype, shape = first.dtype, (n, *first.shape)
+    else:
+        dtype, shape = None, (n,)
+    if dtype is None:
+        array = np.full(n, None, dtype=object)
+        for i, v in zip(index, values, strict=True):
+            array[i] = v
+    else:
+        array = _stacked(values, dtype, shape) if present is None else None
+        if array is None:  # some envs lack the key, or shapes differ: one by one
+            array = np.zeros(shape, dtype=dtype)
+            for i, v in zip(index, values, strict=True):
                 array[i] = v
-            dtype = None
-        if dtype is not None:
-            array = _stacked(values, dtype, shape) if len(present) == n else None
-            if array is None:  # some envs lack the key, or shapes differ: one by one
-                array = np.zeros(shape, dtype=dtype)
-                for i, v in zip(present, values, strict=True):
-                    array[i] = v
+    if present is None:
+        mask = np.full(n, True)
+    else:
         mask = np.zeros(n, dtype=np.bool_)
         mask[present] = True
-        out[key], out[f"_{key}"] = array, mask
-    return out
+    return array, mask
 
 
 def _stacked(values: list[Any], dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray | None:
@@ -65,6 +112,11 @@ def _stacked(values: list[Any], dtype: np.dtype, shape: tuple[int, ...]) -> np.n
     except ValueError:
         return None
     return array if array.shape == shape else None
+
+
+# At most this many particles per env, the vector env batches its steps' phases across envs
+# (measured in BENCHMARKS.md, issue 13); beyond, it steps each env whole.
+BATCH_PARTICLES = 4000
 
 
 class LocalizeVectorEnv(VectorEnv):
@@ -89,6 +141,9 @@ class LocalizeVectorEnv(VectorEnv):
         self._terminated = np.zeros(num_envs, dtype=bool)
         self._truncated = np.zeros(num_envs, dtype=bool)
         self._autoreset = np.zeros(num_envs, dtype=bool)
+        # one batched call per phase pays with few particles; with many, the compiled work
+        # dominates and runs faster on one belief's arrays at a time, hot in cache
+        self.batched = first.config.n_particles <= BATCH_PARTICLES
 
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -99,35 +154,75 @@ class LocalizeVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise UwlocError(f"reset: {len(seeds)} seeds for {self.num_envs} envs")
+        for env, s in zip(self.envs, seeds, strict=True):
+            env._begin_reset(s, options)
+        observe_next(self.envs)
         infos = []
-        for i, (env, s) in enumerate(zip(self.envs, seeds, strict=True)):
-            self._obs[i], info = env.reset(seed=s, options=options)
+        for i, env in enumerate(self.envs):
+            self._obs[i], info = env._end_reset()
             infos.append(info)
         self._autoreset[:] = False
         return self._obs.copy(), batch_infos(infos)
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
+        """One step of every env, each phase of :meth:`LocalizeEnv.step` for all envs at once
+        (the filter's in one compiled call per map); an env whose episode ended last step is
+        reset instead (reward 0, not terminated)."""
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,):
             raise UwlocError(f"step: expected {self.num_envs} actions, got shape "
                              f"{actions.shape}")
+        if self.batched:
+            infos = self._step_batched(actions.tolist())
+        else:
+            infos = self._step_each(actions.tolist())
+        self._autoreset = self._terminated | self._truncated
+        return (self._obs.copy(), self._rewards.copy(), self._terminated.copy(),
+                self._truncated.copy(), batch_infos(infos))
+
+    def _step_each(self, actions: list[int]) -> list[dict[str, Any]]:
+        """The envs one after another, each whole step at once (many particles: each belief's
+        arrays stay in cache through its step)."""
         infos = []
-        for i, env in enumerate(self.envs):
+        for i, (env, action) in enumerate(zip(self.envs, actions, strict=True)):
             if self._autoreset[i]:
                 self._obs[i], info = env.reset()
                 self._rewards[i] = 0.0
                 self._terminated[i] = self._truncated[i] = False
             else:
-                obs, reward, terminated, truncated, info = env.step(int(actions[i]))
-                self._obs[i] = obs
-                self._rewards[i] = reward
-                self._terminated[i] = terminated
-                self._truncated[i] = truncated
+                self._obs[i], self._rewards[i], self._terminated[i], self._truncated[i], info = (
+                    env.step(int(action)))
             infos.append(info)
-        self._autoreset = self._terminated | self._truncated
-        return (self._obs.copy(), self._rewards.copy(), self._terminated.copy(),
-                self._truncated.copy(), batch_infos(infos))
+        return infos
+
+    def _step_batched(self, actions: list[int]) -> list[dict[str, Any]]:
+        envs = self.envs
+        steps: list[PendingStep | None] = []
+        for env, action, reset in zip(envs, actions, self._autoreset.tolist(), strict=True):
+            if reset:
+                env._begin_reset(None, None)
+                steps.append(None)
+            else:
+                steps.append(env._begin_step(int(action)))
+        stepped = [(env, st) for env, st in zip(envs, steps, strict=True) if st is not None]
+        advance_beliefs([env for env, _ in stepped], [st for _, st in stepped])
+        for env, st in zip(envs, steps, strict=True):
+            if st is not None:
+                env._settle(st)
+        observe_next([env for env, st in zip(envs, steps, strict=True)
+                      if st is None or st.observe])
+        infos = []
+        for i, (env, st) in enumerate(zip(envs, steps, strict=True)):
+            if st is None:
+                self._obs[i], info = env._end_reset()
+                self._rewards[i] = 0.0
+                self._terminated[i] = self._truncated[i] = False
+            else:
+                self._obs[i], self._rewards[i], self._terminated[i], self._truncated[i], info = (
+                    env._end_step(st))
+            infos.append(info)
+        return infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode != "rgb_array":
