@@ -47,8 +47,8 @@ def route_fix_risk(field: CollisionField, motion: MotionModel, waypoints: np.nda
     disp, probs = route_outcomes(motion, np.diff(waypoints, axis=0))  # (m-1, M, 2), (M,)
     gx, gy, r2 = ((float(goal.position[0]), float(goal.position[1]), float(goal.radius) ** 2)
                   if goal is not None else (0.0, 0.0, -1.0))  # r2 < 0: no goal region
-    return _fix_risk(*field._grid, field.radius, 2 * field.resolution,  # type: ignore[attr-defined]
-                     waypoints, np.ascontiguousarray(disp, dtype=float),
+    return _fix_risk(*field.kernel_grid, field.radius, 2 * field.resolution, waypoints,
+                     np.ascontiguousarray(disp, dtype=float),
                      np.ascontiguousarray(probs, dtype=float), float(spacing), gx, gy, r2)
 
 

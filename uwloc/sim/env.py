@@ -38,7 +38,6 @@ from uwloc.sim.tasks import draw_task
 from uwloc.sim.world import MoveResult, World
 
 MOVE, LOCALIZE = 0, 1
-FAILURES = ("collision", "out_of_bounds", "missed_goal")
 RENDER_FPS = 10
 # What every step's info carries ("fix" only after a LOCALIZE) ...
 LIGHT_INFO = ("cost", "collided", "success", "failure", "timeout", "localizations", "steps",
