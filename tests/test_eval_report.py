@@ -91,6 +91,10 @@ def test_the_per_c_sweep_is_opt_in_trains_paper_policies_and_is_kept(tmp_path: P
     assert budget.train_args[:2] == ("--preset", "paper")  # the paper's protocol
     with pytest.raises(UwlocError, match="--train-per-c"):
         reproduce.reproduce("quick", opts, only=("risk_sweep_per_c",))
+    (tmp_path / "baselines").mkdir()
+    (tmp_path / "baselines" / "episodes.jsonl").write_text("{}\n")
+    with pytest.raises(UwlocError, match="already holds results of baselines"):
+        reproduce.reproduce("quick", opts, only=("baselines", "episode"))
     with pytest.raises(UwlocError, match="--train-minutes"):
         reproduce.reproduce("quick", opts, train_per_c=True, train_minutes=0.0)
 

@@ -264,6 +264,12 @@ def reproduce(budget_name: str, opts: ex.RunOptions, specs: Specs | None = None,
         hint = " (risk_sweep_per_c runs with --train-per-c)" if not train_per_c else ""
         raise UwlocError(f"unknown experiment(s) {', '.join(unknown)}; choose from "
                          f"{', '.join(name for name, _ in steps)}{hint}")
+    held = [name for name, _ in steps if (not only or name in only)
+            and (opts.out / name / "episodes.jsonl").exists()]
+    if held and not (opts.resume or opts.overwrite):  # refused before anything runs
+        raise UwlocError(f"{opts.out} already holds results of {', '.join(held)}: pass "
+                         "--resume to complete them, --overwrite to start again, or choose "
+                         "another --out")
     summary: dict[str, Any] = {
         "budget": budget_name, "budget_values": asdict(budget), "specs": asdict(specs),
         "particles": particles, "workers": opts.workers, "cores": os.cpu_count(),
