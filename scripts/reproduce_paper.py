@@ -50,20 +50,12 @@ def main(args: argparse.Namespace) -> int:
             tuple(s for s in args.only.split(",") if s), command, args.train_minutes)
         draft = draft or args.budget != "full"
         kept = json.loads(summary_copy.read_text()) if summary_copy.is_file() else None
-        if kept is not None and kept["budget"] != args.budget:
-            kept = None
-        if args.only:  # refresh those sections of the kept summary, if it is of this budget
-            if kept is None:
-                print(f"--only: {summary_copy} holds no {args.budget} run to update; the "
-                      "report is left as it is")
-                return 0
-            kept["sections"].update(summary["sections"])
-            summary = kept
-        elif kept is not None and "risk_sweep_per_c" not in summary["sections"]:
-            # the per-c_hat training is opt-in and slow: a plain run keeps its last result
-            per_c = kept["sections"].get("risk_sweep_per_c")
-            if per_c is not None:
-                summary["sections"]["risk_sweep_per_c"] = per_c
+        merged = reproduce.merge_kept(summary, kept, partial=bool(args.only))
+        if merged is None:
+            print(f"--only: {summary_copy} holds no {args.budget} run to update; the "
+                  "report is left as it is")
+            return 0
+        summary = merged
         atomic_write_text(summary_copy, json.dumps(summary, indent=1, default=str) + "\n")
     print(f"report: {write_report(summary, report, draft)}")
     return 0

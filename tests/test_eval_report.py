@@ -99,6 +99,22 @@ def test_the_per_c_sweep_is_opt_in_trains_paper_policies_and_is_kept(tmp_path: P
         reproduce.reproduce("quick", opts, train_per_c=True, train_minutes=0.0)
 
 
+def test_a_whole_run_keeps_the_opt_in_sweep_and_a_partial_run_refreshes() -> None:
+    per_c = {"aggregates": [], "per_c_training": True}
+    kept = {"budget": "full", "sections": {"baselines": {"old": 1}, "risk_sweep_per_c": per_c}}
+    whole = {"budget": "full", "sections": {"baselines": {"new": 1}}}
+    merged = reproduce.merge_kept(whole, kept, partial=False)
+    assert merged is not None and merged["sections"] == {"baselines": {"new": 1},
+                                                         "risk_sweep_per_c": per_c}
+    other_budget = {"budget": "quick", "sections": {}}
+    assert reproduce.merge_kept(other_budget, kept, partial=False) == other_budget
+    assert reproduce.merge_kept(other_budget, kept, partial=True) is None
+    part = {"budget": "full", "sections": {"episode": {"e": 1}}}
+    refreshed = reproduce.merge_kept(part, kept, partial=True)
+    assert refreshed is not None and set(refreshed["sections"]) == {
+        "baselines", "risk_sweep_per_c", "episode"}
+
+
 def test_every_claim_has_a_rule_and_a_section_on_the_page(tmp_path: Path) -> None:
     assert {c.key for c in CLAIMS} == set(rp.RULES)
     page = rp.render(summary(baselines=harbours(0.6, 0.3)), tmp_path, draft=True)

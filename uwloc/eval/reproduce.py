@@ -303,5 +303,23 @@ def reproduce(budget_name: str, opts: ex.RunOptions, specs: Specs | None = None,
     return summary
 
 
+def merge_kept(summary: dict[str, Any], kept: dict[str, Any] | None,
+               partial: bool) -> dict[str, Any] | None:
+    """The summary to keep after a run: a ``partial`` run (``--only``) refreshes its sections
+    of the kept summary of the same budget (None: there is none to refresh); a whole run
+    replaces it, but keeps its opt-in per-c_hat sweep unless it ran one itself."""
+    if kept is not None and kept["budget"] != summary["budget"]:
+        kept = None
+    if partial:
+        if kept is None:
+            return None
+        kept["sections"].update(summary["sections"])
+        return kept
+    per_c = kept["sections"].get("risk_sweep_per_c") if kept is not None else None
+    if per_c is not None and "risk_sweep_per_c" not in summary["sections"]:
+        summary["sections"]["risk_sweep_per_c"] = per_c
+    return summary
+
+
 def default_out(budget_name: str) -> Path:
     return Path("results") / f"paper-{budget_name}"
