@@ -237,3 +237,38 @@ def test_the_run_budget_reaches_budget_aware_planners(tmp_path: Path) -> None:
     report = evaluate(plan, tmp_path, progress=False, plots=False)
     names = {a["spec"]: a["planner"] for a in report.aggregates}
     assert names == {"bp:2": "bp:2,c=0.2", "bp:2,c=0.3": "bp:2,c=0.3"}
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads /proc (Linux)")
+def test_a_pool_worker_busy_in_c_code_dies_with_its_parent() -> None:
+    """A worker inside a long C call holds the GIL, so its polling thread cannot run; the
+    kernel's parent-death signal kills it anyway."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    child = ("from uwloc.eval.worker import init_pool_worker; init_pool_worker(); "
+             "print(flush=True); sum(range(10**13))")  # one C loop: the GIL is never released
+    parent = ("import subprocess, sys, time; "
+              f"p = subprocess.Popen([sys.executable, '-c', {child!r}], stdout=sys.stdout); "
+              "print(p.pid, flush=True); time.sleep(120)")
+    proc = subprocess.Popen([sys.executable, "-c", parent], stdout=subprocess.PIPE, text=True)
+    pid = 0
+    try:
+        assert proc.stdout is not None
+        pid = int(proc.stdout.readline())
+        assert proc.stdout.readline() == "\n"  # the worker is initialised and now spinning
+        time.sleep(0.5)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 5
+        while _alive(pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _alive(pid), "a worker holding the GIL outlived its parent"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        if pid and _alive(pid):
+            os.kill(pid, signal.SIGKILL)

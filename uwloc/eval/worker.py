@@ -8,7 +8,9 @@ milliseconds. Reuse is safe because ``env.reset(seed)`` reseeds every noise stre
 
 from __future__ import annotations
 
+import ctypes
 import os
+import signal
 import sys
 import threading
 import time
@@ -60,8 +62,22 @@ def init_pool_worker() -> None:
     holds itself, so after a kill -9 of ``uwloc eval`` it would otherwise wait forever."""
     global _in_pool
     _in_pool = True
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True,
+    parent = os.getppid()
+    _killed_with_parent()
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True,
                      name="uwloc-exit-with-parent").start()
+
+
+def _killed_with_parent() -> None:
+    """Linux: ask the kernel to SIGKILL this process when its parent dies (PR_SET_PDEATHSIG).
+    The polling thread below cannot run while a long C call (a numba compile, MuJoCo) holds
+    the GIL; the kernel needs no GIL. Elsewhere the polling thread is all there is."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 def _exit_with_parent(parent: int) -> None:
