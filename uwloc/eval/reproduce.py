@@ -26,6 +26,7 @@ from uwloc.errors import UwlocError
 from uwloc.eval import experiments as ex
 from uwloc.eval.evaluate import EvalReport
 from uwloc.eval.recording import slug
+from uwloc.eval.store import ResultStore
 from uwloc.seeds import TEST_MAP_SEEDS
 
 # the threshold the heuristics reference uses (train: 7.6 localizations, failure 0.205)
@@ -265,7 +266,7 @@ def reproduce(budget_name: str, opts: ex.RunOptions, specs: Specs | None = None,
         raise UwlocError(f"unknown experiment(s) {', '.join(unknown)}; choose from "
                          f"{', '.join(name for name, _ in steps)}{hint}")
     held = [name for name, _ in steps if (not only or name in only)
-            and (opts.out / name / "episodes.jsonl").exists()]
+            and ResultStore(opts.out / name).holds_rows]
     if held and not (opts.resume or opts.overwrite):  # refused before anything runs
         raise UwlocError(f"{opts.out} already holds results of {', '.join(held)}: pass "
                          "--resume to complete them, --overwrite to start again, or choose "

@@ -44,13 +44,18 @@ class ResultStore:
         self.episodes_path = self.out / EPISODES
         self._fh: io.TextIOWrapper | None = None
 
+    @property
+    def holds_rows(self) -> bool:
+        """Whether an earlier run left episode rows here (``open`` refuses them unless told)."""
+        return self.episodes_path.exists() and self.episodes_path.stat().st_size > 0
+
     def open(self, plan: EvalPlan, resume: bool, overwrite: bool = False
              ) -> list[dict[str, Any]]:
         """Prepare the folder and return the rows already finished (only with ``resume``)."""
         if self.out.exists() and not self.out.is_dir():
             raise UwlocError(f"--out {self.out} exists and is not a folder")
         description = plan.describe()
-        have_rows = self.episodes_path.exists() and self.episodes_path.stat().st_size > 0
+        have_rows = self.holds_rows
         done: list[dict[str, Any]] = []
         if resume and have_rows:
             plan_path = self.out / PLAN
