@@ -8,6 +8,7 @@ import pytest
 
 import uwloc
 from uwloc.errors import UwlocError
+from uwloc.sim.env import LocalizeEnv
 from uwloc.sim.vector_env import LocalizeVectorEnv, batch_infos
 
 
@@ -139,3 +140,70 @@ def test_bad_arguments_are_clear():
         vec.step(np.zeros(3, dtype=np.int64))
     with pytest.raises(TypeError, match="unknown field"):
         LocalizeVectorEnv(num_envs=2, map="train", bogus=1)
+
+
+def _same_info(a: dict, b: dict) -> None:
+    assert list(a) == list(b)
+    for key in a:
+        assert np.array_equal(np.asarray(a[key]), np.asarray(b[key])), key
+
+
+@pytest.mark.parametrize("batched", [True, False])
+def test_explicit_interface_gives_single_env_episodes(batched):
+    """``reset_envs``/``step_envs``: chosen envs reset with chosen seeds, only the active envs
+    stepped, each env on its own map (``of``; a family's members among them): every
+    episode is the single env's for its seed, and an ended env waits for its reset."""
+    maps = ["train", "gen:0-3", "chesapeake", "gen:0-3"]
+    kwargs = dict(n_particles=40, max_steps=30)
+    vec = LocalizeVectorEnv.of([LocalizeEnv(map=m, **kwargs) for m in maps])
+    vec.batched = batched
+    singles = [LocalizeEnv(map=m, **kwargs) for m in maps]
+    seeds = iter(range(100, 200))
+    first = [next(seeds) for _ in maps]
+    obs, infos = vec.reset_envs(range(4), first)
+    for i, (single, s) in enumerate(zip(singles, first, strict=True)):
+        o, info = single.reset(seed=s)
+        assert np.array_equal(obs[i], o)
+        _same_info(infos[i], info)
+    active, last = [0, 1, 2, 3], np.zeros(4, dtype=np.int64)
+    rng = np.random.default_rng(1)
+    ended = 0
+    for t in range(150):
+        step_now = [i for i in active if rng.random() < 0.8 or t == 0]  # some envs wait
+        if not step_now:
+            continue
+        actions = ((rng.random(len(step_now)) < 0.1) & (last[step_now] != 1)).astype(np.int64)
+        out = vec.step_envs(step_now, actions)
+        for k, (i, a) in enumerate(zip(step_now, actions.tolist(), strict=True)):
+            o, r, term, trunc, info = singles[i].step(a)
+            assert np.array_equal(out[0][k], o) and out[1][k] == r
+            assert out[2][k] == term and out[3][k] == trunc
+            _same_info(out[4][k], info)
+            last[i] = a
+            if term or trunc:
+                ended += 1
+                with pytest.raises(UwlocError, match="finished episode"):
+                    vec.step_envs([i], [0])
+                s = next(seeds)
+                o_new, info_new = vec.reset_envs([i], [s])
+                o, info = singles[i].reset(seed=s)
+                assert np.array_equal(o_new[0], o)
+                _same_info(info_new[0], info)
+                last[i] = 0
+    assert ended >= 8
+    assert len(vec.envs[1]._bindings) > 1  # the family's env changed member maps
+
+
+def test_explicit_interface_errors_are_clear():
+    vec = LocalizeVectorEnv(num_envs=2, map="train", n_particles=40)
+    with pytest.raises(UwlocError, match="2 seeds for 1 envs"):
+        vec.reset_envs([0], [1, 2])
+    with pytest.raises(UwlocError, match="distinct"):
+        vec.reset_envs([1, 1], [1, 2])
+    with pytest.raises(UwlocError, match=r"in \[0, 2\)"):
+        vec.reset_envs([2], [1])
+    vec.reset_envs([0, 1], [1, 2], options=[None, None])
+    with pytest.raises(UwlocError, match="expected 1 actions"):
+        vec.step_envs([0], [0, 1])
+    with pytest.raises(UwlocError, match="non-empty list"):
+        LocalizeVectorEnv.of([])

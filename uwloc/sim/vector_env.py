@@ -17,6 +17,7 @@ seeded ``seed + i``, bit for bit, exactly as ``SyncVectorEnv`` gives them (teste
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -120,7 +121,22 @@ BATCH_PARTICLES = 4000
 
 
 class LocalizeVectorEnv(VectorEnv):
-    """``num_envs`` :class:`LocalizeEnv` episodes stepped in one process."""
+    """``num_envs`` :class:`LocalizeEnv` episodes stepped in one process.
+
+    Two interfaces over the same envs:
+
+    - gymnasium's :meth:`reset` and :meth:`step`: every env at once, ``NEXT_STEP`` autoreset,
+      the batched ``info`` dict (what ``gym.make_vec`` clients expect);
+    - the explicit one, for callers that schedule episodes themselves (training's collection,
+      evaluation's chunks): :meth:`reset_envs` resets chosen envs with chosen seeds (and
+      options), :meth:`step_envs` steps only chosen envs; both return arrays for those envs
+      and their light per-env ``info`` dicts, and never reset an env on their own (an ended
+      env waits for :meth:`reset_envs`; stepping it raises).
+
+    Either way an env's episode is the single env's for the same seed, bit for bit (tested).
+    :meth:`of` wraps envs built elsewhere, on different maps too: the filter's batched calls
+    group the envs by the map each has bound (a family's members included).
+    """
 
     metadata = {**LocalizeEnv.metadata,  # noqa: RUF012 - gymnasium's convention
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -128,8 +144,22 @@ class LocalizeVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise UwlocError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self._adopt([LocalizeEnv(**kwargs) for _ in range(num_envs)])
+
+    @classmethod
+    def of(cls, envs: Sequence[LocalizeEnv]) -> LocalizeVectorEnv:
+        """A vector env over existing ``envs`` (any maps; spaces are the first env's)."""
+        envs = list(envs)
+        if not envs or not all(isinstance(e, LocalizeEnv) for e in envs):
+            raise UwlocError("LocalizeVectorEnv.of needs a non-empty list of LocalizeEnv")
+        venv = cls.__new__(cls)
+        venv._adopt(envs)
+        return venv
+
+    def _adopt(self, envs: list[LocalizeEnv]) -> None:
+        num_envs = len(envs)
         self.num_envs = num_envs
-        self.envs = [LocalizeEnv(**kwargs) for _ in range(num_envs)]
+        self.envs = envs
         first = self.envs[0]
         self.render_mode = first.render_mode
         self.single_observation_space = first.observation_space
@@ -143,8 +173,9 @@ class LocalizeVectorEnv(VectorEnv):
         self._autoreset = np.zeros(num_envs, dtype=bool)
         # one batched call per phase pays with few particles; with many, the compiled work
         # dominates and runs faster on one belief's arrays at a time, hot in cache
-        self.batched = first.config.n_particles <= BATCH_PARTICLES
+        self.batched = max(e.config.n_particles for e in envs) <= BATCH_PARTICLES
 
+    # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every env; an int seed gives env ``i`` the seed ``seed + i``."""
@@ -154,15 +185,8 @@ class LocalizeVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise UwlocError(f"reset: {len(seeds)} seeds for {self.num_envs} envs")
-        for env, s in zip(self.envs, seeds, strict=True):
-            env._begin_reset(s, options)
-        observe_next(self.envs)
-        infos = []
-        for i, env in enumerate(self.envs):
-            self._obs[i], info = env._end_reset()
-            infos.append(info)
-        self._autoreset[:] = False
-        return self._obs.copy(), batch_infos(infos)
+        obs, infos = self.reset_envs(range(self.num_envs), seeds, options)
+        return obs, batch_infos(infos)
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
@@ -173,20 +197,79 @@ class LocalizeVectorEnv(VectorEnv):
         if actions.shape != (self.num_envs,):
             raise UwlocError(f"step: expected {self.num_envs} actions, got shape "
                              f"{actions.shape}")
-        if self.batched:
-            infos = self._step_batched(actions.tolist())
-        else:
-            infos = self._step_each(actions.tolist())
-        self._autoreset = self._terminated | self._truncated
+        infos = self._advance(list(range(self.num_envs)), actions.tolist(),
+                              self._autoreset.tolist())
         return (self._obs.copy(), self._rewards.copy(), self._terminated.copy(),
                 self._truncated.copy(), batch_infos(infos))
 
-    def _step_each(self, actions: list[int]) -> list[dict[str, Any]]:
+    # ------------------------------------------------------------------ explicit API
+    def reset_envs(self, indices: Iterable[int], seeds: Sequence[int | None],
+                   options: dict[str, Any] | Sequence[dict[str, Any] | None] | None = None,
+                   ) -> tuple[np.ndarray, list[dict[str, Any]]]:
+        """Start a new episode in envs ``indices`` with ``seeds`` (one each) and ``options``
+        (one dict for all, or one per env): their first observations (k, 2) and infos."""
+        index = self._indices(indices, "reset_envs")
+        seeds = list(seeds)
+        if len(seeds) != len(index):
+            raise UwlocError(f"reset_envs: {len(seeds)} seeds for {len(index)} envs")
+        if options is None or isinstance(options, dict):
+            per_env = [options] * len(index)
+        else:
+            per_env = list(options)
+            if len(per_env) != len(index):
+                raise UwlocError(f"reset_envs: {len(per_env)} options for {len(index)} envs")
+        envs = [self.envs[i] for i in index]
+        for env, s, opt in zip(envs, seeds, per_env, strict=True):
+            env._begin_reset(s, opt)
+        observe_next(envs)
+        infos = []
+        for i, env in zip(index, envs, strict=True):
+            self._obs[i], info = env._end_reset()
+            infos.append(info)
+        self._autoreset[index] = False
+        return self._obs[index], infos
+
+    def step_envs(self, indices: Iterable[int], actions: Any,
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                             list[dict[str, Any]]]:
+        """One step of envs ``indices`` with ``actions`` (one each), the others untouched:
+        observations (k, 2), rewards, terminated, truncated (k,) and the k infos."""
+        index = self._indices(indices, "step_envs")
+        actions = np.asarray(actions)
+        if actions.shape != (len(index),):
+            raise UwlocError(f"step_envs: expected {len(index)} actions, got shape "
+                             f"{actions.shape}")
+        infos = self._advance(index, actions.tolist(), [False] * len(index))
+        return (self._obs[index], self._rewards[index], self._terminated[index],
+                self._truncated[index], infos)
+
+    def _indices(self, indices: Iterable[int], where: str) -> list[int]:
+        index = [int(i) for i in indices]
+        if len(set(index)) != len(index) or any(not 0 <= i < self.num_envs for i in index):
+            raise UwlocError(f"{where}: env indices must be distinct, in [0, {self.num_envs}), "
+                             f"got {index}")
+        return index
+
+    # ------------------------------------------------------------------ stepping
+    def _advance(self, index: list[int], actions: list[int],
+                 resets: list[bool]) -> list[dict[str, Any]]:
+        """Step envs ``index`` (or reset those flagged in ``resets``), writing their outputs
+        into the arrays; the ended ones are flagged for gymnasium's autoreset."""
+        if self.batched:
+            infos = self._step_batched(index, actions, resets)
+        else:
+            infos = self._step_each(index, actions, resets)
+        self._autoreset[index] = self._terminated[index] | self._truncated[index]
+        return infos
+
+    def _step_each(self, index: list[int], actions: list[int],
+                   resets: list[bool]) -> list[dict[str, Any]]:
         """The envs one after another, each whole step at once (many particles: each belief's
         arrays stay in cache through its step)."""
         infos = []
-        for i, (env, action) in enumerate(zip(self.envs, actions, strict=True)):
-            if self._autoreset[i]:
+        for i, action, reset in zip(index, actions, resets, strict=True):
+            env = self.envs[i]
+            if reset:
                 self._obs[i], info = env.reset()
                 self._rewards[i] = 0.0
                 self._terminated[i] = self._truncated[i] = False
@@ -196,10 +279,11 @@ class LocalizeVectorEnv(VectorEnv):
             infos.append(info)
         return infos
 
-    def _step_batched(self, actions: list[int]) -> list[dict[str, Any]]:
-        envs = self.envs
+    def _step_batched(self, index: list[int], actions: list[int],
+                      resets: list[bool]) -> list[dict[str, Any]]:
+        envs = [self.envs[i] for i in index]
         steps: list[PendingStep | None] = []
-        for env, action, reset in zip(envs, actions, self._autoreset.tolist(), strict=True):
+        for env, action, reset in zip(envs, actions, resets, strict=True):
             if reset:
                 env._begin_reset(None, None)
                 steps.append(None)
@@ -207,13 +291,12 @@ class LocalizeVectorEnv(VectorEnv):
                 steps.append(env._begin_step(int(action)))
         stepped = [(env, st) for env, st in zip(envs, steps, strict=True) if st is not None]
         advance_beliefs([env for env, _ in stepped], [st for _, st in stepped])
-        for env, st in zip(envs, steps, strict=True):
-            if st is not None:
-                env._settle(st)
+        for env, st in stepped:
+            env._settle(st)
         observe_next([env for env, st in zip(envs, steps, strict=True)
                       if st is None or st.observe])
         infos = []
-        for i, (env, st) in enumerate(zip(envs, steps, strict=True)):
+        for i, env, st in zip(index, envs, steps, strict=True):
             if st is None:
                 self._obs[i], info = env._end_reset()
                 self._rewards[i] = 0.0
