@@ -156,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
     from uwloc.rl.population import export_policy
     from uwloc.rl.trainer import Trainer
     from uwloc.sim.env import LocalizeEnv
+    from uwloc.sim.vector_env import LocalizeVectorEnv
 
     config = build_config(args)
     env_config = dict(config.env)
@@ -171,7 +172,8 @@ def run(args: argparse.Namespace) -> int:
 
         sinks.append(TrainingRecorder(args.rerun))
     trainer = Trainer(config, factory, Path(args.out), sinks=sinks, resume=args.resume,
-                      overwrite=args.overwrite, progress=not args.quiet)
+                      overwrite=args.overwrite, progress=not args.quiet,
+                      batch=LocalizeVectorEnv.of)
     result = trainer.train()
     b, c = result.best, result.counters
     print(f"{config.algo}: {c.episodes} episodes, {c.env_steps} env steps, {c.updates} updates "

@@ -8,7 +8,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from uwloc.rl.collect import EnvLike, collect
+from uwloc.rl.collect import BatchEnv, EnvLike, collect
 from uwloc.rl.policy import RecurrentPolicy
 from uwloc.rl.replay import Episode
 from uwloc.stats import wilson_interval
@@ -83,7 +83,7 @@ def budgets_for(budgets: Sequence[float], n: int) -> np.ndarray | None:
     return np.asarray(budgets, dtype=float)[np.arange(n) * len(budgets) // n]
 
 
-def evaluate(envs: Sequence[EnvLike], policy: RecurrentPolicy, seeds: Sequence[int],
+def evaluate(envs: BatchEnv | Sequence[EnvLike], policy: RecurrentPolicy, seeds: Sequence[int],
              max_steps: int | None = None,
              budgets: Sequence[float] | np.ndarray | None = None) -> Score:
     """The deterministic (greedy) policy on every seed, episode i at c_hat ``budgets[i]``."""

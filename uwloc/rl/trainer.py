@@ -34,7 +34,7 @@ from uwloc.atomic import atomic_write_text
 from uwloc.config import to_dict
 from uwloc.errors import UwlocError
 from uwloc.rl import checkpoint
-from uwloc.rl.collect import EnvLike, collect
+from uwloc.rl.collect import BatchEnv, EnvLike, EnvList, collect
 from uwloc.rl.config import RESUMABLE, RunConfig
 from uwloc.rl.evaluate import Score, budgets_for, evaluate
 from uwloc.rl.lagrange import DualVariable
@@ -84,11 +84,15 @@ class Trainer:
     A fresh run refuses a non-empty ``run_dir`` unless ``overwrite`` (which removes the files
     of the run that was there); ``resume`` continues the run in it. ``env_factory()`` makes
     one env; with ``train.maps`` or ``selection.maps`` it is called with a map name.
+    ``batch(envs)`` makes the training envs, and the selection's, one :class:`BatchEnv`
+    (the simulator's vector env batches their filters; default :class:`EnvList`, one by
+    one); the episodes are the same either way.
     """
 
     def __init__(self, config: RunConfig, env_factory: Callable[..., EnvLike], run_dir: Path,
                  sinks: Sequence[MetricsSink] = (), resume: bool = False,
-                 overwrite: bool = False, progress: bool = True) -> None:
+                 overwrite: bool = False, progress: bool = True,
+                 batch: Callable[[list[EnvLike]], BatchEnv] = EnvList) -> None:
         self.config, self.run_dir, self.progress = config, Path(run_dir), progress
         tc = config.train
         torch.manual_seed(tc.seed)
@@ -103,8 +107,8 @@ class Trainer:
         # recent episodes' (success, failure, localizations): the smoothed rates in
         # episodes.csv, over the same window as the constraint's estimate
         self.window: deque[tuple[float, float, float]] = deque(maxlen=config.constraint.window)
-        self.envs = make_envs(env_factory, tc.maps, tc.n_envs)
-        self.select_envs = (make_envs(env_factory, config.selection.maps, tc.n_envs)
+        self.envs = batch(make_envs(env_factory, tc.maps, tc.n_envs))
+        self.select_envs = (batch(make_envs(env_factory, config.selection.maps, tc.n_envs))
                             if config.selection.maps else self.envs)
         self.eval_seeds = list(range(tc.eval_seed, tc.eval_seed + tc.eval_episodes))
         self.selection = Selection(config.selection, config.constraint,
