@@ -97,11 +97,11 @@ def test_resume_completes_an_interrupted_run_without_redoing_episodes(
     calls = {"n": 0}
     real = worker.run_chunk
 
-    def dies_after_two(tasks: list) -> list:
+    def dies_after_two(tasks: list, batched: bool = True) -> list:
         calls["n"] += 1
         if calls["n"] > 2:
             raise KeyboardInterrupt
-        return real(tasks)
+        return real(tasks, batched)
 
     monkeypatch.setattr("uwloc.eval.backends.run_chunk", dies_after_two)
     out = tmp_path / "run"
@@ -272,3 +272,37 @@ def test_a_pool_worker_busy_in_c_code_dies_with_its_parent() -> None:
             proc.kill()
         if pid and _alive(pid):
             os.kill(pid, signal.SIGKILL)
+
+
+def _untimed(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if not k.startswith("decision_ms")} for r in rows]
+
+
+@pytest.mark.parametrize("setting", [TRAIN, Setting("fam", {"map": "gen:0-3", "n_particles": 50,
+                                                            "max_steps": 60})])
+def test_batched_chunks_give_the_per_episode_rows(setting: Setting) -> None:
+    """A chunk run on the vector env (heuristics as replicas, the RL adapter with one LSTM
+    pass, shields) gives the rows of its episodes run one by one, timing aside; episodes
+    ending at different steps included (the chunk's envs take no further seeds)."""
+    plan = grid_plan(["tp:0.02", "m2xl", "bp:2", "riskrl", "baserl:shield=1,c=0.3",
+                      "riskrl:shield=floor,c=0.2"], [setting], 7, seed=40, c_hat=0.3)
+    for cell in plan.cells:
+        tasks = [t for t in plan.tasks() if t.cell == cell]
+        batched = worker.run_chunk(tasks)
+        alone = worker.run_chunk(tasks, batched=False)
+        assert _untimed(batched) == _untimed(alone), cell.planner
+        assert all(r["decision_ms_shared"] > 1 for r in batched)
+        assert all(r["decision_ms_shared"] == 1 for r in alone)
+        assert len({r["steps"] for r in batched}) > 1
+
+
+def test_planners_that_read_the_env_keep_the_per_episode_path() -> None:
+    from uwloc.planners.base import Replicas, make_batch
+    from uwloc.sim.env import LocalizeEnv
+
+    env = LocalizeEnv(**TRAIN.env)
+    assert make_batch("ccpomcp:sims=10", 3, env_config=env.config, env=env) is None
+    assert isinstance(make_batch("m3xl", 3), Replicas)
+    plan = grid_plan(["ccpomcp:sims=10"], [TRAIN], 2, seed=5)
+    rows = worker.run_chunk(plan.tasks())
+    assert [r["decision_ms_shared"] for r in rows] == [1.0, 1.0]

@@ -207,3 +207,32 @@ def test_explicit_interface_errors_are_clear():
         vec.step_envs([0], [0, 1])
     with pytest.raises(UwlocError, match="non-empty list"):
         LocalizeVectorEnv.of([])
+
+
+@pytest.mark.parametrize("max_steps", [None, 12])
+def test_collection_on_the_vector_env_matches_envs_one_by_one(max_steps):
+    """``uwloc.rl.collect.collect`` through the vector env (envs on different maps) gives
+    the episodes of the same envs stepped one by one: same seeds to the same slots, same
+    draws from the policy's generator, episodes cut at ``max_steps`` included."""
+    from uwloc.planners.rl_policy import shipped_policy_path
+    from uwloc.rl.checkpoint import load_policy
+    from uwloc.rl.collect import EnvList, collect
+
+    policy, _, _ = load_policy(shipped_policy_path("riskrl"))
+    maps = ["train", "gen:0-3", "gen:0-3"]
+
+    def run(batch):
+        envs = [LocalizeEnv(map=m, n_particles=40, max_steps=40) for m in maps]
+        return collect(batch(envs), list(range(50, 57)), policy,
+                       np.arange(7) % 3 == 0, np.random.default_rng(3), max_steps=max_steps,
+                       budgets=np.linspace(0.1, 0.4, 7))
+
+    a, b = run(EnvList), run(LocalizeVectorEnv.of)
+    assert len(a) == 7
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x.actions, y.actions) and np.array_equal(x.features, y.features)
+        assert np.array_equal(x.rewards, y.rewards) and np.array_equal(x.costs, y.costs)
+        assert (x.terminated, x.success, x.floor0, x.ledger, x.budget) == (
+            y.terminated, y.success, y.floor0, y.ledger, y.budget)
+    if max_steps is not None:
+        assert max(e.length for e in a) == max_steps

@@ -44,6 +44,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="skip each map's floor: static:1 (localize before every move) on the "
                    "same seeds, against which a c_hat below it is marked infeasible")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG charts")
+    p.add_argument("--per-episode", action="store_true",
+                   help="run every episode on its own env, each decision timed alone (by "
+                   "default a chunk of episodes of a planner that acts on observations alone "
+                   "runs on the vector env: the same rows, decision ms then a share of each "
+                   "batched call)")
     p.set_defaults(func=run)
 
 
@@ -91,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     report = evaluate(plan, out, workers=args.workers, backend=args.backend,
                       address=args.address, resume=args.resume, overwrite=args.overwrite,
                       progress=not args.quiet, plots=not args.no_plots,
-                      floor=not args.no_floor)
+                      floor=not args.no_floor, batched=not args.per_episode)
     print(report.table)
     print(TABLE_NOTE)
     cells = [c for c in plan.cells if c.planner in rec_planners and c.setting.name in rec_settings]

@@ -20,17 +20,18 @@ OnRows = Callable[[list[dict[str, Any]]], None]
 BACKENDS = ("local", "ray")
 
 
-def run_inline(chunks: list[list[Task]], on_rows: OnRows) -> None:
+def run_inline(chunks: list[list[Task]], on_rows: OnRows, batched: bool = True) -> None:
     for chunk in chunks:
-        on_rows(run_chunk(chunk))
+        on_rows(run_chunk(chunk, batched))
 
 
-def run_pool(chunks: list[list[Task]], workers: int, on_rows: OnRows) -> None:
+def run_pool(chunks: list[list[Task]], workers: int, on_rows: OnRows,
+             batched: bool = True) -> None:
     """A pool of ``workers`` fresh processes (spawned: no inherited MuJoCo or torch state)."""
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_pool_worker)
     try:
-        pending = {pool.submit(run_chunk, chunk) for chunk in chunks}
+        pending = {pool.submit(run_chunk, chunk, batched) for chunk in chunks}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
@@ -49,7 +50,7 @@ def import_ray() -> Any:
 
 
 def run_ray(chunks: list[list[Task]], on_rows: OnRows, address: str | None = None,
-            num_cpus: int | None = None) -> None:
+            num_cpus: int | None = None, batched: bool = True) -> None:
     """Chunks as Ray tasks (one CPU each). Joins ``address`` (a running cluster, ``auto``), or
     starts a local instance when none is given and none is running; a Ray session that was
     already initialised is used as it is and left running."""
@@ -67,7 +68,7 @@ def run_ray(chunks: list[list[Task]], on_rows: OnRows, address: str | None = Non
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=2)(run_chunk)
-        pending = [remote.remote(chunk) for chunk in chunks]
+        pending = [remote.remote(chunk, batched) for chunk in chunks]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
@@ -85,14 +86,16 @@ def run_ray(chunks: list[list[Task]], on_rows: OnRows, address: str | None = Non
 
 
 def run_chunks(chunks: list[list[Task]], on_rows: OnRows, workers: int = 1,
-               backend: str = "local", address: str | None = None) -> None:
+               backend: str = "local", address: str | None = None,
+               batched: bool = True) -> None:
+    """``batched``: chunks may run on the vector env (:func:`uwloc.eval.worker.run_chunk`)."""
     if backend not in BACKENDS:
         raise UwlocError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
     if workers < 1:
         raise UwlocError(f"--workers must be at least 1, got {workers}")
     if backend == "ray":
-        run_ray(chunks, on_rows, address, num_cpus=workers)
+        run_ray(chunks, on_rows, address, num_cpus=workers, batched=batched)
     elif workers == 1 or len(chunks) <= 1:
-        run_inline(chunks, on_rows)
+        run_inline(chunks, on_rows, batched)
     else:
-        run_pool(chunks, min(workers, len(chunks)), on_rows)
+        run_pool(chunks, min(workers, len(chunks)), on_rows, batched)

@@ -81,9 +81,14 @@ def with_floor_cells(plan: EvalPlan) -> EvalPlan:
 def evaluate(plan: EvalPlan, out: str | Path, workers: int = 1, backend: str = "local",
              address: str | None = None, resume: bool = False, overwrite: bool = False,
              progress: bool = True, plots: bool = True, check: bool = True,
-             floor: bool = False) -> EvalReport:
+             floor: bool = False, batched: bool = True) -> EvalReport:
     """Run what is missing from ``out``, then write results.json, episodes.csv,
     aggregates.csv, results.md and the plots.
+
+    ``batched``: a chunk of episodes whose planner acts on observations alone runs on the
+    vector env (the same rows; ``decision_ms`` then holds each env's share of a batched
+    call, see :mod:`uwloc.planners.episode`); False: every episode on its own, each decision
+    timed alone.
 
     ``floor``: also run ``static:1`` on every setting (see :func:`with_floor_cells`) and mark
     budgets below it infeasible."""
@@ -109,7 +114,7 @@ def evaluate(plan: EvalPlan, out: str | Path, workers: int = 1, backend: str = "
         bar.set_postfix_str(f"{new[-1]['setting']} {new[-1]['spec']}", refresh=False)
 
     try:
-        run_chunks(chunked(todo, workers), on_rows, workers, backend, address)
+        run_chunks(chunked(todo, workers), on_rows, workers, backend, address, batched)
     except KeyboardInterrupt:
         bar.close()
         print(f"interrupted: {len(rows)} of {len(wanted)} episodes kept in {store.episodes_path}; "

@@ -17,7 +17,10 @@ TABLE_NOTE = (
     "it disagrees with the measured failure beyond their paired 95% interval. 'infeasible (floor "
     "x)': c_hat lies below the 95% interval of the failure of static:1 (localize before every "
     "move) on the same seeds, so no planner can keep it there. timeout '!': more than "
-    f"{100 * STALL_TIMEOUT_RATE:g}% of episodes ran out of steps: the planner stalls."
+    f"{100 * STALL_TIMEOUT_RATE:g}% of episodes ran out of steps: the planner stalls. "
+    "decision ms: the planner's time per decision; where episodes ran together on the vector "
+    "env (planners acting on observations alone, unless --per-episode) it is each env's share "
+    "of one batched call, not one robot's latency."
 )
 
 

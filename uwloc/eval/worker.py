@@ -4,6 +4,11 @@ A worker keeps one env per configuration and one planner per (spec, env) for its
 building an env on a harbour takes up to half a second, an episode a few tens of
 milliseconds. Reuse is safe because ``env.reset(seed)`` reseeds every noise stream and
 ``planner.reset(seed)`` forgets the previous episode, so a row depends only on its task.
+
+A chunk of several episodes whose planner acts on observations alone (heuristics, the RL
+adapter, shields; :func:`uwloc.planners.base.make_batch`) runs all at once on a vector env
+(:func:`uwloc.planners.episode.run_batched`), which gives the same rows, timing aside; the
+others (CC-POMCP, which reads the env) and chunks that count cells run episode by episode.
 """
 
 from __future__ import annotations
@@ -21,9 +26,10 @@ import numpy as np
 
 from uwloc.cache import Memo
 from uwloc.eval.plan import Setting, Task
-from uwloc.planners.base import LOCALIZE, Planner, make_planner
-from uwloc.planners.episode import run_episode
+from uwloc.planners.base import LOCALIZE, Planner, PlannerBatch, make_batch, make_planner
+from uwloc.planners.episode import EpisodeResult, run_batched, run_episode
 from uwloc.sim.env import LocalizeEnv
+from uwloc.sim.vector_env import LocalizeVectorEnv
 
 LATENCY_DECIMALS = 5  # 10 ns: keeps rows small without hiding sub-microsecond planners
 _in_pool = False  # set in pool processes, which must not each start a thread per core
@@ -32,10 +38,14 @@ PARENT_POLL_S = 0.5  # how often a pool process checks that the process that sta
 
 @dataclass
 class _Setting:
-    """One env configuration and the planners built on it (evicted together)."""
+    """One env configuration and the planners built on it (evicted together): ``env`` for
+    single episodes, and ``env`` with ``more`` envs for batched chunks."""
 
     env: LocalizeEnv
+    kwargs: dict[str, Any]  # the env's, for more of them
     planners: dict[tuple[str, float], Planner] = field(default_factory=dict)
+    batches: dict[tuple[str, float, int], PlannerBatch | None] = field(default_factory=dict)
+    more: list[LocalizeEnv] = field(default_factory=list)
 
     def planner(self, spec: str, c_hat: float) -> Planner:
         """The planner of ``spec``; a budget-aware one without c in its spec gets ``c_hat``."""
@@ -47,13 +57,30 @@ class _Setting:
                 sys.modules["torch"].set_num_threads(1)  # one core per worker process
         return self.planners[key]
 
+    def batch(self, spec: str, c_hat: float, n: int) -> PlannerBatch | None:
+        """``spec`` acting for ``n`` envs, or None where it must run episode by episode."""
+        key = (spec, c_hat, n)
+        if key not in self.batches:
+            self.batches[key] = make_batch(spec, n, env_config=self.env.config, env=self.env,
+                                           c_hat=c_hat)
+            if "torch" in sys.modules and _in_pool:
+                sys.modules["torch"].set_num_threads(1)
+        return self.batches[key]
+
+    def vector(self, n: int) -> LocalizeVectorEnv:
+        """A vector env of ``n`` envs of this setting (``env`` and the ones built so far)."""
+        while len(self.more) < n - 1:
+            self.more.append(LocalizeEnv(**self.kwargs))
+        return LocalizeVectorEnv.of([self.env, *self.more[: n - 1]])
+
 
 # a sweep has a handful of settings; more than this are evicted least recently used first
 _SETTINGS: Memo[str, _Setting] = Memo(8)
 
 
 def _setting(setting: Setting) -> _Setting:
-    return _SETTINGS.get(setting.env_key, lambda: _Setting(LocalizeEnv(**setting.env)))
+    return _SETTINGS.get(setting.env_key, lambda: _Setting(LocalizeEnv(**setting.env),
+                                                                setting.env))
 
 
 def init_pool_worker() -> None:
@@ -120,14 +147,30 @@ def run_task(task: Task) -> dict[str, Any]:
     result = run_episode(env, planner, task.seed,
                          on_step=counter.on_step if counter else None,
                          on_reset=counter.on_reset if counter else None)
-    row: dict[str, Any] = {"setting": cell.setting.name, "spec": cell.planner,
-                           "episode": task.episode, **asdict(result)}
-    row["decision_ms"] = [round(v, LATENCY_DECIMALS) for v in result.decision_ms]
+    row = _row(task, result)
     if counter is not None:
         row["cells"] = counter.rows()
     return row
 
 
-def run_chunk(tasks: list[Task]) -> list[dict[str, Any]]:
-    """A few consecutive episodes of one cell (the unit every back-end schedules)."""
-    return [run_task(t) for t in tasks]
+def _row(task: Task, result: EpisodeResult) -> dict[str, Any]:
+    row: dict[str, Any] = {"setting": task.cell.setting.name, "spec": task.cell.planner,
+                           "episode": task.episode, **asdict(result)}
+    row["decision_ms"] = [round(v, LATENCY_DECIMALS) for v in result.decision_ms]
+    return row
+
+
+def run_chunk(tasks: list[Task], batched: bool = True) -> list[dict[str, Any]]:
+    """A few consecutive episodes of one cell (the unit every back-end schedules): with
+    ``batched``, all at once on a vector env where the planner acts on observations alone;
+    else one by one."""
+    cell = tasks[0].cell if tasks else None
+    if cell is None or len(tasks) == 1 or cell.collect_cells or not batched:
+        return [run_task(t) for t in tasks]
+    setting = _setting(cell.setting)
+    planners = setting.batch(cell.planner, cell.c_hat, len(tasks))
+    if planners is None:
+        return [run_task(t) for t in tasks]
+    results = run_batched(setting.vector(len(tasks)), planners, [t.seed for t in tasks])
+    return [_row(t, r) for t, r in zip(tasks, results, strict=True)]
+

@@ -9,7 +9,7 @@ benchmarks treat all planners alike; a new planner is one file that calls :func:
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -30,6 +30,53 @@ class Planner(Protocol):
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
         """MOVE (0) or LOCALIZE (1) for the current step."""
+
+
+class PlannerBatch(Protocol):
+    """One planner spec acting for ``n`` envs at once; env ``k``'s episode is the one the
+    planner alone would play in it. ``slots`` name the envs of a call (distinct, < ``n``)."""
+
+    name: str
+    n: int
+
+    def reset(self, slots: Sequence[int], seeds: Sequence[int | None]) -> None:
+        """New episodes in ``slots``, as :meth:`Planner.reset` with each seed."""
+
+    def act(self, slots: Sequence[int], obs: np.ndarray,
+            infos: Sequence[dict[str, Any]]) -> np.ndarray:
+        """Actions (k,) for the observations (k, 2) and infos of envs ``slots``."""
+
+
+class Replicas:
+    """The generic :class:`PlannerBatch`: one planner per env, each acting on its own."""
+
+    def __init__(self, planners: Sequence[Planner]) -> None:
+        if not planners:
+            raise UwlocError("a planner batch needs at least one planner")
+        self.planners = list(planners)
+        self.name = self.planners[0].name
+        self.n = len(self.planners)
+
+    def reset(self, slots: Sequence[int], seeds: Sequence[int | None]) -> None:
+        for k, seed in zip(slots, seeds, strict=True):
+            self.planners[k].reset(seed)
+
+    def act(self, slots: Sequence[int], obs: np.ndarray,
+            infos: Sequence[dict[str, Any]]) -> np.ndarray:
+        return np.array([int(self.planners[k].act(o, info))
+                         for k, o, info in zip(slots, obs, infos, strict=True)], dtype=np.int64)
+
+
+def make_batch(spec: str, n: int, **context: Any) -> PlannerBatch | None:
+    """A :class:`PlannerBatch` of ``spec`` for ``n`` envs, or None where the planner does not
+    act on ``(obs, info)`` alone (it reads the env: run it episode by episode)."""
+    planner = make_planner(spec, **context)
+    if not getattr(planner, "acts_on_observations", False):
+        return None
+    batch = getattr(planner, "batch", None)
+    if batch is not None:
+        return batch(n)  # type: ignore[no-any-return]
+    return Replicas([planner, *(make_planner(spec, **context) for _ in range(n - 1))])
 
 
 Factory = Callable[[str | None, dict[str, Any]], Planner]

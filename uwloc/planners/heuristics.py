@@ -16,7 +16,7 @@ one threshold everywhere. ``K`` > 1 spends early (the last steps are rarely the 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -26,6 +26,8 @@ from uwloc.planners.base import LOCALIZE, MOVE, parse_args, register
 
 class Constant:
     """``never`` (MOVE at every step) and ``always`` (LOCALIZE at every step): the references."""
+
+    acts_on_observations: ClassVar[bool] = True  # batches as Replicas
 
     def __init__(self, action: int, name: str) -> None:
         self.action, self.name = action, name
@@ -39,6 +41,8 @@ class Constant:
 
 class Static:
     """(Mk x, L): ``moves`` moves, then one localization, repeated."""
+
+    acts_on_observations: ClassVar[bool] = True  # batches as Replicas
 
     def __init__(self, moves: int) -> None:
         if moves < 1:
@@ -61,6 +65,8 @@ class Static:
 class Threshold:
     """TP: localize when ``p_hat`` > ``threshold`` (not twice in a row)."""
 
+    acts_on_observations: ClassVar[bool] = True  # batches as Replicas
+
     def __init__(self, threshold: float) -> None:
         if not 0.0 <= threshold <= 1.0:
             raise UwlocError(f"threshold planner needs a threshold in [0, 1], got {threshold}")
@@ -80,6 +86,8 @@ class Threshold:
 class BudgetPacing:
     """BP: localize when ``p_hat`` > ``share * (c_hat - risk_spent) / d_hat`` (not twice in a
     row); ``risk_spent`` sums the ``p_hat`` seen before each move, from the observations alone."""
+
+    acts_on_observations: ClassVar[bool] = True  # batches as Replicas
 
     def __init__(self, share: float, c_hat: float = 0.4) -> None:
         if not share > 0:

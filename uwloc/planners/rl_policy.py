@@ -11,12 +11,19 @@ Keyword specs: ``riskrl:c=0.2`` runs a budget-aware policy at c_hat 0.2 (plain `
 ``shield=1`` applies :func:`~uwloc.planners.shield.shielded` before the action is committed to
 the policy's memory; ``name=paper`` picks ``riskrl_paper``. A budget-blind policy takes ``c``
 only with the shield (which is what uses it).
+
+:meth:`RLPlanner.batch` acts for many envs with one LSTM pass (:class:`RLBatch`, evaluation's
+batched path). Its probabilities may differ from the one-env pass in the last float32 bit
+(the matrix kernels block a batch differently), so an action could in principle differ where
+P(localize) lies within about 1e-7 of the decision threshold; the evaluation tests and the
+capture compare rows of both paths and find them equal.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -41,6 +48,8 @@ class RLPlanner:
     and for checkpoints that did not record it), so recordings can plot it. ``c_hat``: the
     budget a budget-aware policy is given and the shield keeps (None: neither applies).
     """
+
+    acts_on_observations: ClassVar[bool] = True  # batches as RLBatch
 
     def __init__(self, policy: RecurrentPolicy, name: str,
                  lagrange_multiplier: float | None = None, c_hat: float | None = None,
@@ -67,14 +76,64 @@ class RLPlanner:
         p, state = self.policy.probabilities(x, self._state)
         action = int(choose(p, np.ones(1, dtype=bool), None, self.policy.threshold)[0])
         if self.shield:
-            assert self.c_hat is not None
-            spent = float(info.get("risk_spent", state.tracker.spent[0]))
-            floor = float(info["floor_ahead"]) if self.shield == "floor" else 0.0
-            action = shielded(action, float(x[0, 0]), spent, self.c_hat, self._last, floor)
+            action = self._shielded(action, float(x[0, 0]), info, float(state.tracker.spent[0]),
+                                    self._last)
         # the action really taken is what the policy's memory records
         self._state = RecurrentPolicy.commit(x, np.array([action]), state)
         self._last = action
         return action
+
+    def _shielded(self, action: int, p_hat: float, info: dict[str, Any], tracked: float,
+                  last: int) -> int:
+        """The shield's verdict on ``action`` (the ledger from ``info``, else the tracker's)."""
+        assert self.c_hat is not None
+        spent = float(info.get("risk_spent", tracked))
+        floor = float(info["floor_ahead"]) if self.shield == "floor" else 0.0
+        return shielded(action, p_hat, spent, self.c_hat, last, floor)
+
+    def batch(self, n: int) -> RLBatch:
+        """This policy acting for ``n`` envs at once (its own state is left alone)."""
+        return RLBatch(self, n)
+
+
+class RLBatch:
+    """An :class:`RLPlanner` for ``n`` envs: one LSTM pass over all ``n`` rows per call (idle
+    rows blank, as in training's collection), the shield applied env by env."""
+
+    def __init__(self, planner: RLPlanner, n: int) -> None:
+        if n < 1:
+            raise UwlocError(f"{planner.name}: a batch needs at least one env, got {n}")
+        self.planner, self.name, self.n = planner, planner.name, n
+        self._state = planner.policy.initial_state(n, planner.c_hat)
+        self._last = np.full(n, MOVE, dtype=np.int64)
+        self._blank = np.zeros((n, planner.policy.features.obs_dim), dtype=np.float32)
+
+    def reset(self, slots: Sequence[int], seeds: Sequence[int | None]) -> None:
+        starts = np.zeros(self.n, dtype=bool)
+        starts[list(slots)] = True
+        self._state = RecurrentPolicy.reset_state(self._state, starts)
+        self._last[starts] = MOVE
+
+    def act(self, slots: Sequence[int], obs: np.ndarray,
+            infos: Sequence[dict[str, Any]]) -> np.ndarray:
+        planner, features = self.planner, self.planner.policy.features
+        slots = list(slots)
+        x = self._blank.copy()
+        for k, o, info in zip(slots, obs, infos, strict=True):
+            x[k] = observation(o, info, features)
+        p, state = planner.policy.probabilities(x, self._state)
+        actions = choose(p, np.ones(self.n, dtype=bool), None, planner.policy.threshold)
+        if planner.shield:
+            spent = state.tracker.spent
+            for k, info in zip(slots, infos, strict=True):
+                actions[k] = planner._shielded(int(actions[k]), float(x[k, 0]), info,
+                                               float(spent[k]), int(self._last[k]))
+        idle = np.ones(self.n, dtype=bool)
+        idle[slots] = False
+        actions[idle] = MOVE  # an idle row's memory is reset before its next episode
+        self._state = RecurrentPolicy.commit(x, actions, state)
+        self._last[slots] = actions[slots]
+        return actions[slots]
 
 
 def shipped_policy_path(algo: str, name: str | None = None) -> Path:
