@@ -1,4 +1,5 @@
-"""Collection on the vector env against the same envs stepped one by one (issue 13).
+"""Training's collection and evaluation's chunks on the vector env, against the same work done
+env by env (issue 13).
 
 Runs ``uwloc.rl.collect.collect`` with the shipped RiskRL policy on the training slots of the
 ``budget`` preset (``train`` plus seven ``gen:0-63`` envs: each binds the member map its
@@ -8,8 +9,13 @@ and stepped on its own) and once through ``LocalizeVectorEnv.of`` over the same 
 and prints env steps per second of each, and how many envs and map groups (distinct
 bound maps) a step had on average. The episodes are checked to be the same.
 
-    python scripts/bench_batch.py                  # 64 episodes per setting, 3 repeats
-    python scripts/bench_batch.py --episodes 128 --repeats 5
+Evaluation: each planner's episodes on ``train`` and ``chesapeake`` (100 particles) in chunks
+of 16, as ``uwloc eval`` schedules them, through ``uwloc.eval.worker.run_chunk`` batched (the
+vector env) and per episode; prints episodes/s of both and checks the rows agree (timing
+aside).
+
+    python scripts/bench_batch.py                  # both parts, 64 episodes, 3 repeats
+    python scripts/bench_batch.py --part eval --episodes 128 --repeats 5
 """
 
 from __future__ import annotations
@@ -86,11 +92,49 @@ def same(a: list[Episode], b: list[Episode]) -> bool:
                and np.array_equal(x.rewards, y.rewards) for x, y in zip(a, b, strict=True))
 
 
+EVAL_PLANNERS = ("riskrl", "baserl:shield=1,c=0.3", "tp:0.02", "m3xl", "static:1")
+
+
+def eval_rates(planner: str, map_name: str, episodes: int, repeats: int
+               ) -> tuple[float, float, bool]:
+    """Best episodes/s of the planner's chunks batched and per episode; rows alike."""
+    from uwloc.eval import worker
+    from uwloc.eval.plan import Setting, chunked, grid_plan
+
+    plan = grid_plan([planner], [Setting(map_name, {"map": map_name, "n_particles": 100})],
+                     episodes, seed=0)
+    chunks = chunked(plan.tasks(), workers=1)
+    worker.run_chunk(chunks[0])  # warm: envs, planners, compiled kernels
+    worker.run_chunk(chunks[0], batched=False)
+    best = {True: 0.0, False: 0.0}
+    rows: dict[bool, list] = {}
+    for _ in range(repeats):
+        for batched in (True, False):
+            tic = time.perf_counter()
+            rows[batched] = [r for c in chunks for r in worker.run_chunk(c, batched)]
+            best[batched] = max(best[batched], episodes / (time.perf_counter() - tic))
+
+    def untimed(rs: list) -> list:
+        return [{k: v for k, v in r.items() if not k.startswith("decision_ms")} for r in rs]
+
+    return best[True], best[False], untimed(rows[True]) == untimed(rows[False])
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--episodes", type=int, default=64)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--part", choices=("all", "collect", "eval"), default="all")
     args = p.parse_args()
+    if args.part in ("all", "eval"):
+        for map_name in ("train", "chesapeake"):
+            for planner in EVAL_PLANNERS:
+                vec, one, same_rows = eval_rates(planner, map_name, args.episodes,
+                                                 args.repeats)
+                print(f"eval {planner} on {map_name}: per episode {one:.1f} episodes/s, "
+                      f"batched {vec:.1f} ({vec / one:.2f}x), same rows: {same_rows}")
+    if args.part == "eval":
+        return
     for name, (maps, greedy_envs) in SETTINGS.items():
         one, a = run(EnvList, maps, greedy_envs, args.episodes, args.repeats)
         vec, b = run(LocalizeVectorEnv.of, maps, greedy_envs, args.episodes, args.repeats)

@@ -18,7 +18,20 @@ def test_rollout_json_has_the_keys_scripts_depend_on(capsys):
     out = json.loads(capsys.readouterr().out)
     assert KEYS <= set(out) and out["episodes"] == 3
     assert abs(out["success_rate"] + out["failure_rate"] + out["timeout_rate"] - 1) < 1e-9
-    assert set(out["timing"]) == {"decision_ms_median", "decision_ms_p99"}
+    assert set(out["timing"]) == {"decision_ms_median", "decision_ms_p99", "decision_ms_shared"}
+    assert 1 < out["timing"]["decision_ms_shared"] <= 3  # three episodes played together
+
+
+def test_rollout_batched_and_per_episode_play_the_same_episodes(capsys):
+    argv = ["rollout", "--planner", "riskrl", "--map", "train", "--episodes", "5", "--seed",
+            "2", "--json"]
+    runs = []
+    for extra in ([], ["--per-episode"]):
+        assert main(argv + extra) == 0
+        runs.append(json.loads(capsys.readouterr().out))
+    shared = [r.pop("timing")["decision_ms_shared"] for r in runs]
+    assert runs[0] == runs[1]
+    assert shared[0] > 1 and shared[1] == 1
 
 
 def test_rollout_json_differs_between_runs_only_in_timing(capsys):

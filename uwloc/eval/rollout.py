@@ -1,7 +1,10 @@
 """Many episodes of one planner, and the summary metrics scripts rely on.
 
-Single episodes run through :func:`uwloc.planners.episode.run_episode`. ``evaluate_spec`` and
-``threshold_range`` are what the RiskRL benchmark and the research scripts measure with.
+Single episodes run through :func:`uwloc.planners.episode.run_episode`; given a
+:class:`~uwloc.planners.base.PlannerBatch`, :func:`run_episodes` plays them
+:data:`BATCH_ENVS` at a time on the vector env instead (the same episodes; ``decision_ms`` a
+share of each batched call). ``evaluate_spec`` and ``threshold_range`` are what the RiskRL
+benchmark and the research scripts measure with.
 """
 
 from __future__ import annotations
@@ -12,23 +15,37 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from uwloc.planners.base import Planner
-from uwloc.planners.episode import EpisodeResult, run_episode
+from uwloc.planners.base import Planner, PlannerBatch
+from uwloc.planners.episode import EpisodeResult, run_batched, run_episode
 from uwloc.sim.env import LocalizeEnv
+from uwloc.sim.vector_env import LocalizeVectorEnv
+
+BATCH_ENVS = 16  # episodes played together on the batched path (an eval chunk's most)
 
 
 def run_episodes(env: LocalizeEnv, planner: Planner, seeds: Iterable[int],
-                 progress: bool = True, desc: str | None = None) -> list[EpisodeResult]:
-    """Episodes for every seed, with a progress bar showing the running success rate."""
+                 progress: bool = True, desc: str | None = None,
+                 batch: PlannerBatch | None = None) -> list[EpisodeResult]:
+    """Episodes for every seed, with a progress bar showing the running success rate; with
+    ``batch`` (the same planner for many envs), up to its ``n`` at a time on a vector env of
+    ``env`` and copies of it."""
     seeds = list(seeds)
     results: list[EpisodeResult] = []
+    venv = None
+    if batch is not None and len(seeds) > 1:
+        venv = LocalizeVectorEnv.of([env, *(LocalizeEnv(env.config)
+                                            for _ in range(min(batch.n, len(seeds)) - 1))])
+    step = venv.num_envs if venv is not None else 1
     with tqdm(total=len(seeds), desc=desc or planner.name, disable=not progress, leave=False,
               unit="ep", mininterval=0.5) as bar:
-        for seed in seeds:
-            results.append(run_episode(env, planner, seed))
+        for i in range(0, len(seeds), step):
+            if venv is not None and batch is not None:
+                results += run_batched(venv, batch, seeds[i: i + step])
+            else:
+                results.append(run_episode(env, planner, seeds[i]))
             ok = sum(r.success for r in results) / len(results)
             # counted when it finishes (iterating the bar counted one behind its rates)
-            bar.update(1)
+            bar.update(min(step, len(seeds) - i))
             bar.set_postfix(success=f"{ok:.2f}",
                             loc=f"{np.mean([r.localizations for r in results]):.1f}")
     return results
@@ -53,6 +70,8 @@ def summarize(results: list[EpisodeResult]) -> dict[str, Any]:
         "mean_steps": float(np.mean([r.steps for r in results])),
         "decision_ms_median": float(np.median(times)),
         "decision_ms_p99": float(np.percentile(times, 99)),
+        # envs per timed decision call: 1 alone, more where they ran batched
+        "decision_ms_shared": float(np.mean([r.decision_ms_shared for r in results])),
     }
 
 
