@@ -46,6 +46,7 @@ class _Setting:
     planners: dict[tuple[str, float], Planner] = field(default_factory=dict)
     batches: dict[tuple[str, float, int], PlannerBatch | None] = field(default_factory=dict)
     more: list[LocalizeEnv] = field(default_factory=list)
+    vectors: dict[int, LocalizeVectorEnv] = field(default_factory=dict)
 
     def planner(self, spec: str, c_hat: float) -> Planner:
         """The planner of ``spec``; a budget-aware one without c in its spec gets ``c_hat``."""
@@ -68,10 +69,12 @@ class _Setting:
         return self.batches[key]
 
     def vector(self, n: int) -> LocalizeVectorEnv:
-        """A vector env of ``n`` envs of this setting (``env`` and the ones built so far)."""
-        while len(self.more) < n - 1:
-            self.more.append(LocalizeEnv(**self.kwargs))
-        return LocalizeVectorEnv.of([self.env, *self.more[: n - 1]])
+        """A vector env of ``n`` envs of this setting: ``env`` and ``n - 1`` of ``more``."""
+        if n not in self.vectors:
+            while len(self.more) < n - 1:
+                self.more.append(LocalizeEnv(**self.kwargs))
+            self.vectors[n] = LocalizeVectorEnv.of([self.env, *self.more[: n - 1]])
+        return self.vectors[n]
 
 
 # a sweep has a handful of settings; more than this are evicted least recently used first

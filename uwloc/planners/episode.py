@@ -137,18 +137,17 @@ def run_batched(venv: LocalizeVectorEnv, planners: PlannerBatch, seeds: Sequence
 
     start(list(range(n)))
     while True:
-        slots = [k for k, r in enumerate(running) if r is not None]
-        if not slots:
+        now = [(k, r) for k, r in enumerate(running) if r is not None]
+        if not now:
             break
-        now = [running[k] for k in slots]
+        slots = [k for k, _ in now]
         tic = time.perf_counter()
-        actions = planners.act(slots, np.stack([r.obs for r in now]),  # type: ignore[union-attr]
-                               [r.info for r in now])  # type: ignore[union-attr]
+        actions = planners.act(slots, np.stack([r.obs for _, r in now]),
+                               [r.info for _, r in now])
         share = (time.perf_counter() - tic) * 1e3 / len(slots)
         obs, rewards, terminated, truncated, infos = venv.step_envs(slots, actions)
         ended = []
-        for j, (k, r) in enumerate(zip(slots, now, strict=True)):
-            assert r is not None
+        for j, (k, r) in enumerate(now):
             r.times.append(share)
             r.shared += len(slots)
             r.total += float(rewards[j])
