@@ -13,6 +13,11 @@ then ``p_hat`` of every next command: ``uwloc.estimation.particle_filter.advance
 The single env runs the same calls with one env, so the episodes are those of N single envs
 seeded ``seed + i``, bit for bit, exactly as ``SyncVectorEnv`` gives them (tested). Speed in
 ``BENCHMARKS.md`` (issue 13).
+
+Callers that schedule episodes themselves (training's collection, evaluation's chunks) use the
+explicit interface instead of the autoreset: :meth:`LocalizeVectorEnv.reset_envs` and
+:meth:`LocalizeVectorEnv.step_envs` (chosen envs, chosen seeds, per-env infos), over envs on
+any maps (:meth:`LocalizeVectorEnv.of`).
 """
 
 from __future__ import annotations
