@@ -236,3 +236,41 @@ def test_collection_on_the_vector_env_matches_envs_one_by_one(max_steps):
             y.terminated, y.success, y.floor0, y.ledger, y.budget)
     if max_steps is not None:
         assert max(e.length for e in a) == max_steps
+
+
+def test_a_training_run_on_the_vector_env_is_the_run_on_envs_one_by_one(tmp_path):
+    """``Trainer(batch=LocalizeVectorEnv.of)`` (what ``uwloc train`` passes): the slots on
+    ``train`` and a family, screenings and the final selection on validation maps; every
+    metrics file and the trained actor equal those of the same run on ``EnvList``."""
+    import csv
+
+    import torch
+    from toy import toy_config  # tests/toy.py
+
+    from uwloc.rl.collect import EnvList
+    from uwloc.rl.trainer import Trainer
+
+    config = toy_config(**{"env": {"n_particles": 40, "max_steps": 60},
+                           "train.maps": ["train", "gen:0-3"], "selection.maps": ["gen:1000-1001"],
+                           "train.steps": 400, "train.warmup_episodes": 4,
+                           "train.eval_every_steps": 100, "train.eval_episodes": 4,
+                           "selection.final_episodes": 4, "selection.confirm_episodes": 4,
+                           "selection.pool": 2, "selection.budgets": [0.2, 0.4]})
+
+    def factory(map_name=None):
+        return LocalizeEnv(**{**config.env, **({"map": map_name} if map_name else {})})
+
+    def run(name, batch):
+        trainer = Trainer(config, factory, tmp_path / name, progress=False, batch=batch)
+        trainer.train()
+        files = {}
+        for f in ("episodes.csv", "updates.csv", "evals.csv", "selection.csv"):
+            rows = list(csv.DictReader(open(tmp_path / name / f)))
+            files[f] = [{k: v for k, v in r.items() if k not in ("wall_time", "update_ms")}
+                        for r in rows]
+        return files, trainer.agent.actor.state_dict()
+
+    (a, actor_a), (b, actor_b) = run("list", EnvList), run("vector", LocalizeVectorEnv.of)
+    assert a == b
+    assert len(a["evals.csv"]) >= 2 and a["selection.csv"]
+    assert all(torch.equal(actor_a[k], actor_b[k]) for k in actor_a)
