@@ -8,6 +8,7 @@ import pytest
 
 import uwloc
 from uwloc.errors import UwlocError
+from uwloc.sim.env import LocalizeEnv
 from uwloc.sim.vector_env import LocalizeVectorEnv, batch_infos
 
 
@@ -139,3 +140,137 @@ def test_bad_arguments_are_clear():
         vec.step(np.zeros(3, dtype=np.int64))
     with pytest.raises(TypeError, match="unknown field"):
         LocalizeVectorEnv(num_envs=2, map="train", bogus=1)
+
+
+def _same_info(a: dict, b: dict) -> None:
+    assert list(a) == list(b)
+    for key in a:
+        assert np.array_equal(np.asarray(a[key]), np.asarray(b[key])), key
+
+
+@pytest.mark.parametrize("batched", [True, False])
+def test_explicit_interface_gives_single_env_episodes(batched):
+    """``reset_envs``/``step_envs``: chosen envs reset with chosen seeds, only the active envs
+    stepped, each env on its own map (``of``; a family's members among them): every
+    episode is the single env's for its seed, and an ended env waits for its reset."""
+    maps = ["train", "gen:0-3", "chesapeake", "gen:0-3"]
+    kwargs = dict(n_particles=40, max_steps=30)
+    vec = LocalizeVectorEnv.of([LocalizeEnv(map=m, **kwargs) for m in maps])
+    vec.batched = batched
+    singles = [LocalizeEnv(map=m, **kwargs) for m in maps]
+    seeds = iter(range(100, 200))
+    first = [next(seeds) for _ in maps]
+    obs, infos = vec.reset_envs(range(4), first)
+    for i, (single, s) in enumerate(zip(singles, first, strict=True)):
+        o, info = single.reset(seed=s)
+        assert np.array_equal(obs[i], o)
+        _same_info(infos[i], info)
+    active, last = [0, 1, 2, 3], np.zeros(4, dtype=np.int64)
+    rng = np.random.default_rng(1)
+    ended = 0
+    for t in range(150):
+        step_now = [i for i in active if rng.random() < 0.8 or t == 0]  # some envs wait
+        if not step_now:
+            continue
+        actions = ((rng.random(len(step_now)) < 0.1) & (last[step_now] != 1)).astype(np.int64)
+        out = vec.step_envs(step_now, actions)
+        for k, (i, a) in enumerate(zip(step_now, actions.tolist(), strict=True)):
+            o, r, term, trunc, info = singles[i].step(a)
+            assert np.array_equal(out[0][k], o) and out[1][k] == r
+            assert out[2][k] == term and out[3][k] == trunc
+            _same_info(out[4][k], info)
+            last[i] = a
+            if term or trunc:
+                ended += 1
+                with pytest.raises(UwlocError, match="finished episode"):
+                    vec.step_envs([i], [0])
+                s = next(seeds)
+                o_new, info_new = vec.reset_envs([i], [s])
+                o, info = singles[i].reset(seed=s)
+                assert np.array_equal(o_new[0], o)
+                _same_info(info_new[0], info)
+                last[i] = 0
+    assert ended >= 8
+    assert len(vec.envs[1]._bindings) > 1  # the family's env changed member maps
+
+
+def test_explicit_interface_errors_are_clear():
+    vec = LocalizeVectorEnv(num_envs=2, map="train", n_particles=40)
+    with pytest.raises(UwlocError, match="2 seeds for 1 envs"):
+        vec.reset_envs([0], [1, 2])
+    with pytest.raises(UwlocError, match="distinct"):
+        vec.reset_envs([1, 1], [1, 2])
+    with pytest.raises(UwlocError, match=r"in \[0, 2\)"):
+        vec.reset_envs([2], [1])
+    vec.reset_envs([0, 1], [1, 2], options=[None, None])
+    with pytest.raises(UwlocError, match="expected 1 actions"):
+        vec.step_envs([0], [0, 1])
+    with pytest.raises(UwlocError, match="non-empty list"):
+        LocalizeVectorEnv.of([])
+
+
+@pytest.mark.parametrize("max_steps", [None, 12])
+def test_collection_on_the_vector_env_matches_envs_one_by_one(max_steps):
+    """``uwloc.rl.collect.collect`` through the vector env (envs on different maps) gives
+    the episodes of the same envs stepped one by one: same seeds to the same slots, same
+    draws from the policy's generator, episodes cut at ``max_steps`` included."""
+    from uwloc.planners.rl_policy import shipped_policy_path
+    from uwloc.rl.checkpoint import load_policy
+    from uwloc.rl.collect import EnvList, collect
+
+    policy, _, _ = load_policy(shipped_policy_path("riskrl"))
+    maps = ["train", "gen:0-3", "gen:0-3"]
+
+    def run(batch):
+        envs = [LocalizeEnv(map=m, n_particles=40, max_steps=40) for m in maps]
+        return collect(batch(envs), list(range(50, 57)), policy,
+                       np.arange(7) % 3 == 0, np.random.default_rng(3), max_steps=max_steps,
+                       budgets=np.linspace(0.1, 0.4, 7))
+
+    a, b = run(EnvList), run(LocalizeVectorEnv.of)
+    assert len(a) == 7
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x.actions, y.actions) and np.array_equal(x.features, y.features)
+        assert np.array_equal(x.rewards, y.rewards) and np.array_equal(x.costs, y.costs)
+        assert (x.terminated, x.success, x.floor0, x.ledger, x.budget) == (
+            y.terminated, y.success, y.floor0, y.ledger, y.budget)
+    if max_steps is not None:
+        assert max(e.length for e in a) == max_steps
+
+
+def test_a_training_run_on_the_vector_env_is_the_run_on_envs_one_by_one(tmp_path):
+    """``Trainer(batch=LocalizeVectorEnv.of)`` (what ``uwloc train`` passes): the slots on
+    ``train`` and a family, screenings and the final selection on validation maps; every
+    metrics file and the trained actor equal those of the same run on ``EnvList``."""
+    import csv
+
+    import torch
+    from toy import toy_config  # tests/toy.py
+
+    from uwloc.rl.collect import EnvList
+    from uwloc.rl.trainer import Trainer
+
+    config = toy_config(**{"env": {"n_particles": 40, "max_steps": 60},
+                           "train.maps": ["train", "gen:0-3"], "selection.maps": ["gen:1000-1001"],
+                           "train.steps": 400, "train.warmup_episodes": 4,
+                           "train.eval_every_steps": 100, "train.eval_episodes": 4,
+                           "selection.final_episodes": 4, "selection.confirm_episodes": 4,
+                           "selection.pool": 2, "selection.budgets": [0.2, 0.4]})
+
+    def factory(map_name=None):
+        return LocalizeEnv(**{**config.env, **({"map": map_name} if map_name else {})})
+
+    def run(name, batch):
+        trainer = Trainer(config, factory, tmp_path / name, progress=False, batch=batch)
+        trainer.train()
+        files = {}
+        for f in ("episodes.csv", "updates.csv", "evals.csv", "selection.csv"):
+            rows = list(csv.DictReader(open(tmp_path / name / f)))
+            files[f] = [{k: v for k, v in r.items() if k not in ("wall_time", "update_ms")}
+                        for r in rows]
+        return files, trainer.agent.actor.state_dict()
+
+    (a, actor_a), (b, actor_b) = run("list", EnvList), run("vector", LocalizeVectorEnv.of)
+    assert a == b
+    assert len(a["evals.csv"]) >= 2 and a["selection.csv"]
+    assert all(torch.equal(actor_a[k], actor_b[k]) for k in actor_a)
