@@ -15,6 +15,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from uwloc.sim.kinematics import MovingKinematics
 from uwloc.sim.scene import SWEEP_PROBES, Scene
 
 
@@ -75,6 +76,9 @@ class World:
         self._size = scene.map.size_m
         self.data = mujoco.MjData(scene.model)  # per world: scenes are shared between envs
         self._qpos = self.data.qpos  # a view, fetched once: each attribute access builds one
+        # the vehicle's and the sweep's poses alone (the rocks never move): mj_kinematics'
+        # state for them, bit for bit, at a fraction of its cost on a large map
+        self._kinematics = MovingKinematics(scene.model, self.data)
         self._sweep_q = scene.sweep_qpos
         self._vehicle_q = scene.vehicle_qpos
         self.position = np.zeros(2)
@@ -186,7 +190,7 @@ class World:
         self._park_sweep()
         self._place_vehicle(np.asarray(position, dtype=float), 0.0)
         m, d = self.scene.model, self.data
-        mujoco.mj_kinematics(m, d)
+        self._kinematics.update()
         mujoco.mj_collision(m, d)
         hit = bool((self.scene.geom_probe[d.contact.geom[: d.ncon]] == SWEEP_PROBES).any())
         self._place_vehicle(self.position, self.heading)
@@ -196,7 +200,8 @@ class World:
     def _collide(self, ox: float, oy: float, qw: float, qz: float, count: int,
                  end: tuple[float, float] | None) -> tuple[int, bool] | None:
         """One collision query: the sweep body's probes from (ox, oy) along the yaw of the
-        quaternion (qw, 0, 0, qz), and the hull at ``end`` (parked far above when None)."""
+        quaternion (qw, 0, 0, qz), and the hull at ``end`` (parked far above when None).
+        The sweep keeps the query's pose afterwards (every query sets both bodies)."""
         m, d, sc, qpos = self.scene.model, self.data, self.scene, self._qpos
         q, v, z = self._sweep_q, self._vehicle_q, self.depth
         qpos[q : q + 7] = (ox, oy, z, qw, 0.0, 0.0, qz)
@@ -204,9 +209,8 @@ class World:
             qpos[v : v + 7] = (end[0], end[1], z, qw, 0.0, 0.0, qz)
         else:
             qpos[v : v + 7] = (ox, oy, 1000.0 + 10.0, qw, 0.0, 0.0, qz)
-        mujoco.mj_kinematics(m, d)
+        self._kinematics.update()
         mujoco.mj_collision(m, d)
-        qpos[q : q + 3] = (0.0, 0.0, 1000.0)  # park the sweep
         ncon = d.ncon
         if ncon == 0:
             return None
