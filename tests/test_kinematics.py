@@ -17,7 +17,7 @@ STATE = ("xpos", "xquat", "xmat", "xipos", "ximat", "geom_xpos", "geom_xmat")
 
 
 def _queries(assets, n: int, rng: np.random.Generator) -> np.ndarray:
-    """(n, 14) qpos of the vehicle and the sweep as the world sets them (a yaw quaternion at
+    """(n, nq) qpos of the vehicle and the sweeps as the world sets them (a yaw quaternion at
     cruise depth; a third of the hulls parked above), every fifth with arbitrary quaternions."""
     scene = assets.scene
     w, h = assets.map.size_m
@@ -26,13 +26,15 @@ def _queries(assets, n: int, rng: np.random.Generator) -> np.ndarray:
     for i in range(n):
         yaw = rng.uniform(-math.pi, math.pi)
         quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-        sweep = (rng.uniform(0, w), rng.uniform(0, h), z, *quat)
         hull = (rng.uniform(0, w), rng.uniform(0, h), z if i % 3 else 1010.0, *quat)
         if i % 5 == 0:
-            sweep = (*sweep[:3], *rng.normal(size=4))
             hull = (*hull[:3], *rng.normal(size=4))
-        q[i, scene.sweep_qpos : scene.sweep_qpos + 7] = sweep
         q[i, scene.vehicle_qpos : scene.vehicle_qpos + 7] = hull
+        for _, adr in scene.sweeps:
+            sweep = (rng.uniform(0, w), rng.uniform(0, h), z, *quat)
+            if i % 5 == 0:
+                sweep = (*sweep[:3], *rng.normal(size=4))
+            q[i, adr : adr + 7] = sweep
     return q
 
 

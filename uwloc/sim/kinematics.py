@@ -1,6 +1,6 @@
 """MuJoCo's forward kinematics for the scene's moving bodies only.
 
-A collision query moves two free-joint bodies (the vehicle and the sweep), yet
+A collision query moves free-joint bodies only (the vehicle and a sweep), yet
 ``mj_kinematics`` recomputes the pose of every geom, hundreds of static rocks included (about
 9 us per query on ``chesapeake``'s 941 geoms, as much as ``mj_collision`` itself).
 :class:`MovingKinematics` writes what ``mj_kinematics`` writes for the moving bodies and their
@@ -30,7 +30,7 @@ class MovingKinematics:
     """Poses the free-joint bodies of ``model`` in ``data`` as ``mj_kinematics`` would.
 
     The bodies must hang from the world body, each by one free joint, as the scene's vehicle
-    and sweep do; every other body and geom must not move (world-body geoms).
+    and sweeps do; every other geom must not move (world-body geoms).
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:

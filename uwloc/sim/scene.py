@@ -2,13 +2,17 @@
 
 Built with the MjSpec API and cached on disk as a compiled binary model together with the rock
 meshes, keyed by everything it derives from, so a harbour scene loads in a fraction of a second
-after the first build. Besides the vehicle there is a "sweep" body: a row of probe spheres of the
-vehicle's radius, placed along a move so that one collision call checks the whole move.
+after the first build. Besides the vehicle there are "sweep" bodies: rows of probe spheres of the
+vehicle's radius, placed along a move so that one collision call checks the whole move. They
+come in a few lengths (:func:`sweep_lengths`: a one-cell move, a diagonal one, and the longest,
+``SWEEP_PROBES``) because MuJoCo's cost grows with the probes that sit near rock: a query uses
+the shortest row that covers its move and leaves the others parked far above the scene.
 """
 
 from __future__ import annotations
 
 import io
+import math
 from dataclasses import asdict, dataclass
 from functools import cached_property
 
@@ -59,13 +63,15 @@ class Scene:
         self.rocks = rocks
         self.vehicle = vehicle
         m = model
-        self.vehicle_qpos = int(m.jnt_qposadr[m.body_jntadr[m.body("vehicle").id]])
-        self.sweep_qpos = int(m.jnt_qposadr[m.body_jntadr[m.body("sweep").id]])
+        self.vehicle_qpos = _qpos_address(m, "vehicle")
         self.hull_geom = m.geom("hull").id
-        self.probe_geoms = np.array([m.geom(f"probe{k}").id for k in range(SWEEP_PROBES)])
-        # probe index of every geom: k for probe k, SWEEP_PROBES for the hull, -1 otherwise
+        # the sweeps, shortest first: (probes, qpos address)
+        self.sweeps = [(n, _qpos_address(m, f"sweep{n}")) for n in sweep_lengths(gmap, vehicle)]
+        # probe index of every geom: k for probe k of any sweep, SWEEP_PROBES for the hull,
+        # -1 otherwise
         self.geom_probe = np.full(m.ngeom, -1, dtype=np.int64)
-        self.geom_probe[self.probe_geoms] = np.arange(SWEEP_PROBES)
+        for n, _ in self.sweeps:
+            self.geom_probe[[m.geom(f"probe{n}_{k}").id for k in range(n)]] = np.arange(n)
         self.geom_probe[self.hull_geom] = SWEEP_PROBES
         self.rock_geoms = np.array([m.geom(f"rock{i}").id for i in range(len(rocks))], dtype=int)
 
@@ -123,8 +129,24 @@ def scene_key(gmap: GridMap, vehicle: VehicleConfig, style: RockStyle) -> str:
         radius=vehicle.radius,
         length=vehicle.length,
         probes=SWEEP_PROBES,
+        sweeps=sweep_lengths(gmap, vehicle),
         mujoco=mujoco.__version__,
     )
+
+
+def sweep_lengths(gmap: GridMap, vehicle: VehicleConfig) -> tuple[int, ...]:
+    """Probes of the scene's sweeps: the inner probes of a one-cell move and of a diagonal one
+    (the paper model's moves, drift included), and ``SWEEP_PROBES`` for the rest."""
+    def inner(length: float) -> int:  # as World.move counts them
+        return max(math.ceil(length / vehicle.radius) - 1, 1)
+
+    cell = gmap.cell_size
+    return tuple(sorted({min(inner(cell), SWEEP_PROBES), min(inner(math.sqrt(2) * cell),
+                                                             SWEEP_PROBES), SWEEP_PROBES}))
+
+
+def _qpos_address(model: mujoco.MjModel, body: str) -> int:
+    return int(model.jnt_qposadr[model.body_jntadr[model.body(body).id]])
 
 
 def build_spec(gmap: GridMap, rocks: list[Rock], vehicle: VehicleConfig) -> mujoco.MjSpec:
@@ -169,20 +191,24 @@ def build_spec(gmap: GridMap, rocks: list[Rock], vehicle: VehicleConfig) -> mujo
     look.conaffinity = 0
     look.rgba = HULL_RGBA
 
-    sweep = world.add_body()
-    sweep.name = "sweep"
-    sweep.pos = [0.0, 0.0, 1000.0]  # parked far above the scene when unused
-    sweep.add_freejoint()
-    for k in range(SWEEP_PROBES):
-        probe = sweep.add_geom()
-        probe.name = f"probe{k}"
-        probe.type = mujoco.mjtGeom.mjGEOM_SPHERE
-        probe.size = [vehicle.radius, 0, 0]
-        probe.pos = [(k + 1) * vehicle.radius, 0.0, 0.0]
-        probe.rgba = (0.2, 0.6, 1.0, 0.0)
-    exclude = spec.add_exclude()
-    exclude.bodyname1 = "vehicle"
-    exclude.bodyname2 = "sweep"
+    moving = ["vehicle"]
+    for n in sweep_lengths(gmap, vehicle):
+        sweep = world.add_body()
+        sweep.name = f"sweep{n}"
+        sweep.pos = [0.0, 0.0, 1000.0]  # parked far above the scene when unused
+        sweep.add_freejoint()
+        for k in range(n):
+            probe = sweep.add_geom()
+            probe.name = f"probe{n}_{k}"
+            probe.type = mujoco.mjtGeom.mjGEOM_SPHERE
+            probe.size = [vehicle.radius, 0, 0]
+            probe.pos = [(k + 1) * vehicle.radius, 0.0, 0.0]
+            probe.rgba = (0.2, 0.6, 1.0, 0.0)
+        moving.append(sweep.name)
+    for i, a in enumerate(moving):  # the moving bodies touch rocks only, never each other
+        for b in moving[i + 1 :]:
+            exclude = spec.add_exclude()
+            exclude.bodyname1, exclude.bodyname2 = a, b
     return spec
 
 

@@ -76,10 +76,13 @@ class World:
         self._size = scene.map.size_m
         self.data = mujoco.MjData(scene.model)  # per world: scenes are shared between envs
         self._qpos = self.data.qpos  # a view, fetched once: each attribute access builds one
-        # the vehicle's and the sweep's poses alone (the rocks never move): mj_kinematics'
+        # the vehicle's and the sweeps' poses alone (the rocks never move): mj_kinematics'
         # state for them, bit for bit, at a fraction of its cost on a large map
         self._kinematics = MovingKinematics(scene.model, self.data)
-        self._sweep_q = scene.sweep_qpos
+        # the qpos address of the shortest sweep with at least k probes, for k = 1..SWEEP_PROBES
+        self._sweep_for = [next(adr for n, adr in scene.sweeps if n >= k)
+                           for k in range(1, SWEEP_PROBES + 1)]
+        self._sweep_out: int | None = None  # the sweep out of its park
         self._vehicle_q = scene.vehicle_qpos
         self.position = np.zeros(2)
         self.heading = 0.0
@@ -159,7 +162,7 @@ class World:
     def first_contact(self, start: np.ndarray, disp: np.ndarray, steps: np.ndarray) -> int:
         """Index of the first probe (at ``steps`` metres along ``disp``) touching rock, MuJoCo.
 
-        Inner probes ride on the sweep body, the end point on the vehicle's hull, so a move of
+        Inner probes ride on a sweep body, the end point on the vehicle's hull, so a move of
         up to ``SWEEP_PROBES`` inner probes costs one collision call.
         """
         return self._first_contact(start, disp, float(steps[-1]), len(steps) - 1)
@@ -199,12 +202,18 @@ class World:
     # ------------------------------------------------------------------ internals
     def _collide(self, ox: float, oy: float, qw: float, qz: float, count: int,
                  end: tuple[float, float] | None) -> tuple[int, bool] | None:
-        """One collision query: the sweep body's probes from (ox, oy) along the yaw of the
-        quaternion (qw, 0, 0, qz), and the hull at ``end`` (parked far above when None).
-        The sweep keeps the query's pose afterwards (every query sets both bodies)."""
+        """One collision query: ``count`` probes from (ox, oy) along the yaw of the quaternion
+        (qw, 0, 0, qz), on the shortest sweep that has them (the others parked), and the hull
+        at ``end`` (parked far above when None). The sweep stays out until a query takes
+        another one (every query sets the vehicle and the sweep it uses)."""
         m, d, sc, qpos = self.scene.model, self.data, self.scene, self._qpos
-        q, v, z = self._sweep_q, self._vehicle_q, self.depth
-        qpos[q : q + 7] = (ox, oy, z, qw, 0.0, 0.0, qz)
+        v, z = self._vehicle_q, self.depth
+        q = self._sweep_for[count - 1] if count > 0 else None
+        if self._sweep_out is not None and self._sweep_out != q:
+            self._park_sweep()
+        if q is not None:
+            qpos[q : q + 7] = (ox, oy, z, qw, 0.0, 0.0, qz)
+            self._sweep_out = q
         if end is not None:
             qpos[v : v + 7] = (end[0], end[1], z, qw, 0.0, 0.0, qz)
         else:
@@ -227,5 +236,7 @@ class World:
         self._qpos[v : v + 7] = (xy[0], xy[1], z, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
     def _park_sweep(self) -> None:
-        q = self._sweep_q
-        self._qpos[q : q + 3] = (0.0, 0.0, 1000.0)
+        q = self._sweep_out
+        if q is not None:
+            self._qpos[q : q + 3] = (0.0, 0.0, 1000.0)
+            self._sweep_out = None

@@ -1,0 +1,49 @@
+"""The world's collision queries: the short sweeps find what the longest one finds, in any
+order of queries."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uwloc.estimation.noise import FixModel, FixNoise, MotionModel, MotionNoise
+from uwloc.sim.assembly import load_assets
+from uwloc.sim.scene import SWEEP_PROBES
+from uwloc.sim.world import World
+
+
+def _world(name: str) -> tuple[World, object]:
+    assets = load_assets(name)
+    cs = assets.map.cell_size
+    world = World(assets.scene, MotionModel(MotionNoise(), cs, cs), FixModel(FixNoise(), cs))
+    return world, assets
+
+
+@pytest.mark.parametrize("name", ["train", "chesapeake", "gen:1000"])
+def test_short_sweeps_find_the_contacts_of_the_longest(name):
+    world, assets = _world(name)
+    lengths = [n for n, _ in assets.scene.sweeps]
+    assert lengths[-1] == SWEEP_PROBES and len(lengths) > 1
+    rng = np.random.default_rng(0)
+    water = np.argwhere(assets.map.water)
+    starts = assets.map.cell_centers(water[rng.integers(len(water), size=1500)])
+    starts += rng.uniform(-3.0, 3.0, starts.shape)
+    # one-cell moves, diagonal ones and longer ones, in every direction
+    scale = assets.map.cell_size * rng.choice([0.3, 1.0, np.sqrt(2), 2.5, 5.0], size=len(starts))
+    angle = rng.uniform(-np.pi, np.pi, len(starts))
+    disps = np.stack([np.cos(angle), np.sin(angle)], axis=1) * scale[:, None]
+    steps = [world.spacing * np.arange(1, max(int(np.ceil(np.hypot(*d) / world.spacing)), 1) + 1)
+             for d in disps]
+    for s, d in zip(steps, disps, strict=True):
+        s[-1] = np.hypot(*d)
+    short = [world.first_contact(a, d, s) for a, d, s in zip(starts, disps, steps, strict=True)]
+    # in another order: a sweep left out by one query must not touch the next one's probes
+    order = rng.permutation(len(starts))
+    shuffled = {int(i): world.first_contact(starts[i], disps[i], steps[i]) for i in order}
+    assert [shuffled[i] for i in range(len(starts))] == short
+    longest = assets.scene.sweeps[-1][1]
+    world._sweep_for = [longest] * SWEEP_PROBES  # every query on the longest sweep
+    long = [world.first_contact(a, d, s) for a, d, s in zip(starts, disps, steps, strict=True)]
+    assert short == long
+    hits = np.array(short) < np.array([len(s) for s in steps])
+    assert 0.1 < hits.mean() < 0.9  # both outcomes well sampled
