@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from uwloc.sim.assembly import load_assets
 from uwloc.sim.navigation import Navigator
@@ -86,3 +87,36 @@ def test_directed_search_breaks_ties_as_scipys_undirected_one():
         got = dijkstra(planner._graph, directed=True, indices=int(goal),
                        return_predecessors=True)
         assert np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1]), goal
+
+
+def _lengths_by_numpy(next_hop: np.ndarray, cols: int, goal: int) -> np.ndarray:
+    """The pointer doubling in numpy, as the routes were measured before it was compiled."""
+    n = len(next_hop)
+    reach = next_hop >= 0
+    ptr = np.where(reach, next_hop, np.arange(n))
+    acc = np.zeros(n)
+    nodes = np.flatnonzero(reach & (ptr != np.arange(n)))
+    row, col = np.divmod(nodes, cols)
+    next_row, next_col = np.divmod(ptr[nodes], cols)
+    acc[nodes] = np.hypot(row - next_row, col - next_col)
+    while True:
+        nxt = ptr[ptr]
+        if np.array_equal(nxt, ptr):
+            break
+        acc = acc + acc[ptr]
+        ptr = nxt
+    acc[ptr != goal] = np.inf
+    acc[goal] = 0.0
+    return acc
+
+
+@pytest.mark.parametrize("name", ["train", "chesapeake", "gen:1000"])
+def test_route_lengths_match_the_numpy_pointer_doubling(name):
+    planner = load_assets(name).planner
+    goals = np.flatnonzero(planner.traversable.ravel())
+    for goal in goals[:: max(1, len(goals) // 150)]:
+        route = planner._search(divmod(int(goal), planner._cols))
+        hops = np.array(route.next_hop)
+        want = _lengths_by_numpy(hops, planner._cols, int(goal))
+        assert route.steps.ravel().tobytes() == want.tobytes(), goal
+        assert np.isinf(want).any() and (want > 50).any()  # unreachable cells and long routes

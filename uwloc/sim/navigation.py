@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -167,25 +168,8 @@ class RoutePlanner:
         return coo_matrix((np.concatenate(cost), (src_a, dst_a)), shape=(n, n)).tocsr()
 
     def _path_lengths(self, next_hop: np.ndarray, goal: int) -> np.ndarray:
-        """Geometric length (cells) along the next-hop tree, by pointer doubling."""
-        n = len(next_hop)
-        reach = next_hop >= 0
-        ptr = np.where(reach, next_hop, np.arange(n))
-        acc = np.zeros(n)
-        nodes = np.flatnonzero(reach & (ptr != np.arange(n)))
-        # each hop's length from the cells' offsets (1 or sqrt 2, as in the graph)
-        row, col = np.divmod(nodes, self._cols)
-        next_row, next_col = np.divmod(ptr[nodes], self._cols)
-        acc[nodes] = np.hypot(row - next_row, col - next_col)
-        while True:
-            nxt = ptr[ptr]
-            if np.array_equal(nxt, ptr):
-                break
-            acc = acc + acc[ptr]
-            ptr = nxt
-        acc[ptr != goal] = np.inf
-        acc[goal] = 0.0
-        return acc
+        """Geometric length (cells) along the next-hop tree (inf where no route)."""
+        return _doubled_lengths(next_hop, self._cols, goal)
 
 
 class Navigator:
@@ -284,3 +268,39 @@ def _resample(polyline: np.ndarray, step: float) -> np.ndarray:
     n = int(np.ceil(total / step - 1e-9))
     at = np.minimum(np.arange(n + 1) * step, total)
     return np.stack([np.interp(at, s, polyline[:, 0]), np.interp(at, s, polyline[:, 1])], axis=1)
+
+
+@njit(cache=True)
+def _doubled_lengths(next_hop: np.ndarray, cols: int, goal: int) -> np.ndarray:
+    """Each cell's geometric length (cells) to ``goal`` along ``next_hop`` (-1: no route), by
+    pointer doubling: round after round a cell adds the length its pointer has gathered and
+    jumps to that pointer's pointer, so the sums associate as in the numpy version this
+    replaced (the same lengths to the bit, tested). A cell whose pointer has stopped (the
+    goal, or a cell without a route, both of length 0) is done: adding 0 changes nothing."""
+    n = len(next_hop)
+    ptr = np.empty(n, dtype=np.int64)
+    acc = np.zeros(n)
+    for v in range(n):
+        h = next_hop[v]
+        ptr[v] = h if h >= 0 else v
+        if h >= 0 and h != v:  # one hop: 1 or sqrt 2, as in the graph
+            acc[v] = np.hypot(v // cols - h // cols, v % cols - h % cols)
+    active = np.flatnonzero(ptr != np.arange(n))
+    nxt_ptr = ptr.copy()
+    nxt_acc = acc.copy()
+    while len(active):
+        keep = 0
+        for v in active:  # from the last round's values: ptr, acc
+            p = ptr[v]
+            nxt_acc[v] = acc[v] + acc[p]
+            nxt_ptr[v] = ptr[p]
+        for v in active:
+            acc[v] = nxt_acc[v]
+            ptr[v] = nxt_ptr[v]
+            if ptr[ptr[v]] != ptr[v]:
+                active[keep] = v
+                keep += 1
+        active = active[:keep]
+    out = np.where(ptr == goal, acc, np.inf)
+    out[goal] = 0.0
+    return out
