@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from uwloc.sim import navigation
 from uwloc.sim.assembly import load_assets
 from uwloc.sim.navigation import Navigator
 
@@ -120,3 +121,45 @@ def test_route_lengths_match_the_numpy_pointer_doubling(name):
         want = _lengths_by_numpy(hops, planner._cols, int(goal))
         assert route.steps.ravel().tobytes() == want.tobytes(), goal
         assert np.isinf(want).any() and (want > 50).any()  # unreachable cells and long routes
+
+
+def _resample_by_numpy(polyline: np.ndarray, step: float) -> np.ndarray:
+    """Waypoints as numpy placed them before the compiled version."""
+    delta = np.diff(polyline, axis=0)
+    seg = np.hypot(delta[:, 0], delta[:, 1])
+    keep = seg > 1e-9
+    if not keep.any():
+        return polyline[:1].copy()
+    polyline = np.concatenate([polyline[:1], polyline[1:][keep]])
+    s = np.concatenate([[0.0], np.cumsum(seg[keep])])
+    total = s[-1]
+    n = int(np.ceil(total / step - 1e-9))
+    at = np.minimum(np.arange(n + 1) * step, total)
+    return np.stack([np.interp(at, s, polyline[:, 0]), np.interp(at, s, polyline[:, 1])], axis=1)
+
+
+def test_waypoints_match_numpys_interpolation():
+    rng = np.random.default_rng(0)
+    assets = load_assets("chesapeake")
+    planner = assets.planner
+    cases = []
+    cells = np.argwhere(planner.traversable)
+    for _ in range(200):  # real routes from off-centre starts
+        goal = tuple(int(v) for v in cells[rng.integers(len(cells))])
+        route = planner.route_to(goal)
+        start = cells[rng.integers(len(cells))]
+        if not np.isfinite(route.steps[tuple(start)]):
+            continue
+        xy = assets.map.cell_center(tuple(start)) + rng.uniform(-4.0, 4.0, 2)
+        centers = planner._chain(route, planner.node(xy))
+        cases.append((np.vstack([xy[None, :], centers]), planner.step))
+    for _ in range(300):  # awkward polylines: repeated and nearly repeated points, any step
+        pts = rng.normal(0.0, 20.0, (int(rng.integers(1, 12)), 2))
+        pts[rng.random(len(pts)) < 0.3] = pts[0]
+        pts[1:][rng.random(len(pts) - 1) < 0.2] += 1e-10
+        cases.append((pts, float(rng.uniform(0.5, 15.0))))
+    assert len(cases) > 400
+    for polyline, step in cases:
+        want = _resample_by_numpy(polyline, step)
+        got = navigation._resample(polyline, step)
+        assert got.shape == want.shape and got.tobytes() == want.tobytes()

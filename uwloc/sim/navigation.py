@@ -254,20 +254,45 @@ def _both_directions(graph: csr_matrix) -> csr_matrix:
     return csr_matrix((data, indices, indptr), shape=graph.shape)
 
 
-def _resample(polyline: np.ndarray, step: float) -> np.ndarray:
+@njit(cache=True)
+def _resample(polyline: np.ndarray, step: float) -> np.ndarray:  # pragma: no cover - compiled
     """Points every ``step`` metres along a polyline, starting at its first point and ending at
-    its last (the final gap may be shorter)."""
-    delta = np.diff(polyline, axis=0)
-    seg = np.hypot(delta[:, 0], delta[:, 1])
-    keep = seg > 1e-9
-    if not keep.any():
+    its last (the final gap may be shorter); segments under 1e-9 m are dropped. Compiled (a
+    replan after every fix made this a dozen numpy calls), with the numpy version's arithmetic:
+    segment lengths by ``hypot``, their running sum in order, ``np.interp``'s rule per point
+    (the same waypoints to the bit, tested)."""
+    k = polyline.shape[0]
+    kept = np.empty((k, 2))
+    s = np.empty(k)
+    kept[0, 0], kept[0, 1], s[0] = polyline[0, 0], polyline[0, 1], 0.0
+    m, total = 1, 0.0
+    for i in range(1, k):
+        seg = np.hypot(polyline[i, 0] - polyline[i - 1, 0], polyline[i, 1] - polyline[i - 1, 1])
+        if seg > 1e-9:
+            total += seg
+            s[m], kept[m, 0], kept[m, 1] = total, polyline[i, 0], polyline[i, 1]
+            m += 1
+    if m == 1:
         return polyline[:1].copy()
-    polyline = np.concatenate([polyline[:1], polyline[1:][keep]])
-    s = np.concatenate([[0.0], np.cumsum(seg[keep])])
-    total = s[-1]
     n = int(np.ceil(total / step - 1e-9))
-    at = np.minimum(np.arange(n + 1) * step, total)
-    return np.stack([np.interp(at, s, polyline[:, 0]), np.interp(at, s, polyline[:, 1])], axis=1)
+    out = np.empty((n + 1, 2))
+    j = 0
+    for i in range(n + 1):
+        at = min(i * step, total)
+        while j < m - 1 and s[j + 1] <= at:  # s[j] <= at < s[j + 1], or j the last point
+            j += 1
+        for c in range(2):
+            if j == m - 1 or s[j] == at:
+                out[i, c] = kept[j, c]
+            else:  # np.interp's slope form, and its fall-back when that is not finite
+                slope = (kept[j + 1, c] - kept[j, c]) / (s[j + 1] - s[j])
+                v = slope * (at - s[j]) + kept[j, c]
+                if np.isnan(v):
+                    v = slope * (at - s[j + 1]) + kept[j + 1, c]
+                    if np.isnan(v) and kept[j, c] == kept[j + 1, c]:
+                        v = kept[j, c]
+                out[i, c] = v
+    return out
 
 
 @njit(cache=True)
