@@ -74,6 +74,7 @@ class World:
         self.fix = fix
         self.spacing = scene.vehicle.radius
         self._size = scene.map.size_m
+        self._speed = scene.vehicle.speed
         self.data = mujoco.MjData(scene.model)  # per world: scenes are shared between envs
         self._qpos = self.data.qpos  # a view, fetched once: each attribute access builds one
         # the vehicle's and the sweeps' poses alone (the rocks never move): mj_kinematics'
@@ -117,10 +118,10 @@ class World:
         if length > 0:
             self.heading = math.atan2(dy, dx)
         k = max(math.ceil(length / self.spacing) - 1, 0) + 1  # probes: inner ones, the end
-        first = self._first_contact(start, disp, length, k - 1)
+        sx, sy = start.tolist()
+        first = self._first_contact(sx, sy, dx, dy, length, k - 1)
         # the map is a rectangle, so a straight move leaves it only if its end point does
         first_out = k
-        sx, sy = start.tolist()
         w, h = self._size
         if not (0.0 <= sx + dx <= w and 0.0 <= sy + dy <= h):  # GridMap.in_bounds
             first_out = int(np.argmin(self.scene.map.in_bounds(
@@ -132,13 +133,12 @@ class World:
         else:
             f = 1.0 if first_hit == k else self.spacing * first_hit / length
             ex, ey = sx + f * dx, sy + f * dy
-        self.position = np.array([ex, ey])
-        self._place_vehicle(self.position, self.heading)
-        duration = math.hypot(ex - sx, ey - sy) / self.scene.vehicle.speed
+        self.position = np.array([ex, ey])  # (MuJoCo's qpos keeps the last query's poses)
+        duration = math.hypot(ex - sx, ey - sy) / self._speed
         self.time += duration
         return MoveResult(
             start=start,
-            end=self.position.copy(),
+            end=np.array([ex, ey]),
             displacement=disp,
             first_hit=first_hit,
             collided=first < k and first <= first_out,
@@ -165,15 +165,14 @@ class World:
         Inner probes ride on a sweep body, the end point on the vehicle's hull, so a move of
         up to ``SWEEP_PROBES`` inner probes costs one collision call.
         """
-        return self._first_contact(start, disp, float(steps[-1]), len(steps) - 1)
+        (sx, sy), (dx, dy) = start.tolist(), disp.tolist()
+        return self._first_contact(sx, sy, dx, dy, float(steps[-1]), len(steps) - 1)
 
-    def _first_contact(self, start: np.ndarray, disp: np.ndarray, length: float,
+    def _first_contact(self, sx: float, sy: float, dx: float, dy: float, length: float,
                        n_inner: int) -> int:
-        """:meth:`first_contact` of a move with ``n_inner`` probes before its end. Poses are
-        set in plain Python floats (a handful of numpy scalar calls per query would cost more
-        than MuJoCo's collision pass on a small map)."""
-        sx, sy = start.tolist()
-        dx, dy = disp.tolist()
+        """:meth:`first_contact` of the move (dx, dy) from (sx, sy) with ``n_inner`` probes
+        before its end. Poses are set in plain Python floats (a handful of numpy scalar calls
+        per query would cost more than MuJoCo's collision pass on a small map)."""
         ux, uy = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
         half = math.atan2(uy, ux) / 2
         qw, qz = math.cos(half), math.sin(half)  # the yaw as a quaternion about z
