@@ -218,8 +218,10 @@ class FilterConfig:
 
 
 def _stack(arrays: list[np.ndarray]) -> np.ndarray:
-    """The arrays as rows of one (one array: a view, no copy)."""
-    return arrays[0][None] if len(arrays) == 1 else np.stack(arrays)
+    """The arrays (of one shape) as rows of one (one array: a view, no copy). ``np.array``
+    of the list, not ``np.stack``: the same copy in one C call instead of a Python loop of
+    ``expand_dims`` (4 against 11 us for 16 beliefs' positions); unequal shapes still raise."""
+    return arrays[0][None] if len(arrays) == 1 else np.array(arrays)
 
 
 def _groups(beliefs: Sequence[ParticleBelief]) -> list[list[int]]:
@@ -254,7 +256,7 @@ def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
             disp = _stack([d for d, _ in outcomes])
             # a copy even for one belief: the shared outcome probabilities are read-only, and
             # a read-only argument would compile the kernel a second time
-            probs = np.stack([p for _, p in outcomes])
+            probs = np.array([p for _, p in outcomes])
         else:  # a zero-length command has one outcome: pad the others
             disp = np.zeros((len(bs), max(lengths), 2))
             probs = np.zeros(disp.shape[:2])
