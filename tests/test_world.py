@@ -1,5 +1,5 @@
 """The world's collision queries: the short sweeps find what the longest one finds, in any
-order of queries."""
+order of queries, and the queries skipped as out of reach would have found nothing."""
 
 from __future__ import annotations
 
@@ -10,6 +10,23 @@ from uwloc.estimation.noise import FixModel, FixNoise, MotionModel, MotionNoise
 from uwloc.sim.assembly import load_assets
 from uwloc.sim.scene import SWEEP_PROBES
 from uwloc.sim.world import World
+
+
+def _moves(assets, world: World, n: int, rng: np.random.Generator):
+    """Starts, displacements and probe distances of ``n`` moves from jittered water cells:
+    one-cell moves, diagonal ones and longer ones, in every direction."""
+    water = np.argwhere(assets.map.water)
+    starts = assets.map.cell_centers(water[rng.integers(len(water), size=n)])
+    starts += rng.uniform(-3.0, 3.0, starts.shape)
+    scale = assets.map.cell_size * rng.choice([0.3, 1.0, np.sqrt(2), 2.5, 5.0], size=n)
+    angle = rng.uniform(-np.pi, np.pi, n)
+    disps = np.stack([np.cos(angle), np.sin(angle)], axis=1) * scale[:, None]
+    steps = []
+    for d in disps:
+        s = world.spacing * np.arange(1, max(int(np.ceil(np.hypot(*d) / world.spacing)), 1) + 1)
+        s[-1] = np.hypot(*d)
+        steps.append(s)
+    return starts, disps, steps
 
 
 def _world(name: str) -> tuple[World, object]:
@@ -25,17 +42,7 @@ def test_short_sweeps_find_the_contacts_of_the_longest(name):
     lengths = [n for n, _ in assets.scene.sweeps]
     assert lengths[-1] == SWEEP_PROBES and len(lengths) > 1
     rng = np.random.default_rng(0)
-    water = np.argwhere(assets.map.water)
-    starts = assets.map.cell_centers(water[rng.integers(len(water), size=1500)])
-    starts += rng.uniform(-3.0, 3.0, starts.shape)
-    # one-cell moves, diagonal ones and longer ones, in every direction
-    scale = assets.map.cell_size * rng.choice([0.3, 1.0, np.sqrt(2), 2.5, 5.0], size=len(starts))
-    angle = rng.uniform(-np.pi, np.pi, len(starts))
-    disps = np.stack([np.cos(angle), np.sin(angle)], axis=1) * scale[:, None]
-    steps = [world.spacing * np.arange(1, max(int(np.ceil(np.hypot(*d) / world.spacing)), 1) + 1)
-             for d in disps]
-    for s, d in zip(steps, disps, strict=True):
-        s[-1] = np.hypot(*d)
+    starts, disps, steps = _moves(assets, world, 1500, rng)
     short = [world.first_contact(a, d, s) for a, d, s in zip(starts, disps, steps, strict=True)]
     # in another order: a sweep left out by one query must not touch the next one's probes
     order = rng.permutation(len(starts))
@@ -47,3 +54,26 @@ def test_short_sweeps_find_the_contacts_of_the_longest(name):
     assert short == long
     hits = np.array(short) < np.array([len(s) for s in steps])
     assert 0.1 < hits.mean() < 0.9  # both outcomes well sampled
+
+
+@pytest.mark.parametrize("name", ["train", "chesapeake", "gen:1000"])
+def test_queries_out_of_reach_of_rocks_find_nothing(name):
+    world, assets = _world(name)
+    rng = np.random.default_rng(2)
+    starts, disps, steps = _moves(assets, world, 3000, rng)
+    reach = world.reach
+    assert reach is not None and not reach.seabed_reachable
+    skipped = []
+    clear = reach.clear
+
+    def counting(*box):
+        skipped.append(clear(*box))
+        return skipped[-1]
+
+    reach.clear = counting  # type: ignore[method-assign]
+    fast = [world.first_contact(a, d, s) for a, d, s in zip(starts, disps, steps, strict=True)]
+    del reach.clear
+    world.reach = None  # every query through MuJoCo
+    full = [world.first_contact(a, d, s) for a, d, s in zip(starts, disps, steps, strict=True)]
+    assert fast == full
+    assert 0.2 < np.mean(skipped) < 0.95  # many queries skipped, many not

@@ -81,9 +81,67 @@ class Scene:
         return scene_key(self.map, self.vehicle, self.style)
 
     @cached_property
+    def reach(self) -> RockReach:
+        """Where the vehicle's spheres may touch a rock or the seabed (shared by every world on
+        this scene)."""
+        return RockReach(self)
+
+    @cached_property
     def sections(self) -> list[np.ndarray]:
         """Cross-sections of every rock at cruise depth: what the collision field is built from."""
         return [convex_section(r.mesh, self.map.cruise_depth) for r in self.rocks]
+
+
+class RockReach:
+    """A conservative map of where a sphere of the vehicle's radius may touch the scene.
+
+    MuJoCo collides a mesh through its convex hull, which lies inside the mesh's bounding box,
+    so a sphere whose centre is farther than its radius from every rock's box touches no rock.
+    The plane is cut into squares of a quarter cell; a square is marked when it meets a rock's
+    box grown by the radius (and 1 mm for the solver's tolerance). A collision query whose
+    sphere centres all lie in unmarked squares cannot produce a contact and is skipped
+    (``tests/test_world.py`` runs MuJoCo on every skipped query: none touches). Nothing is
+    skipped where the seabed could be touched at cruise depth.
+    """
+
+    def __init__(self, scene: Scene) -> None:
+        gmap, r = scene.map, scene.vehicle.radius + 1e-3
+        self.res = gmap.cell_size / 4
+        lo = np.array([r.mesh.bounds[0, :2] for r in scene.rocks]).reshape(-1, 2) - r
+        hi = np.array([r.mesh.bounds[1, :2] for r in scene.rocks]).reshape(-1, 2) + r
+        width, height = gmap.size_m
+        self.origin = np.minimum(lo.min(axis=0, initial=0.0), [0.0, 0.0]) - self.res
+        top = np.maximum(hi.max(axis=0, initial=0.0), [width, height]) + self.res
+        nx, ny = np.ceil((top - self.origin) / self.res).astype(int)
+        marked = np.zeros((ny, nx), dtype=np.int64)
+        # the squares each grown box meets, floor to floor (a box edge on a square's edge
+        # marks both squares)
+        i0, j0 = np.floor((lo - self.origin) / self.res).astype(int).T[::-1]
+        i1, j1 = np.floor((hi - self.origin) / self.res).astype(int).T[::-1]
+        for a, b, c, d in zip(i0.tolist(), i1.tolist(), j0.tolist(), j1.tolist(), strict=True):
+            marked[a : b + 1, c : d + 1] = 1
+        self.shape = (ny, nx)
+        self.seabed_reachable = gmap.cruise_depth - r <= gmap.seabed_depth
+        # summed-area table, flat with a zero row and column in front: one lookup per corner
+        table = np.zeros((ny + 1, nx + 1), dtype=np.int64)
+        table[1:, 1:] = marked.cumsum(axis=0).cumsum(axis=1)
+        self._table = table.ravel().tolist()
+        self._ox, self._oy = self.origin.tolist()
+        self._inv = 1.0 / self.res
+
+    def clear(self, xmin: float, ymin: float, xmax: float, ymax: float) -> bool:
+        """Is no sphere centred in the box [xmin, xmax] x [ymin, ymax] able to touch?"""
+        if self.seabed_reachable:
+            return False
+        ny, nx = self.shape
+        inv = self._inv
+        j0 = min(max(math.floor((xmin - self._ox) * inv), 0), nx - 1)
+        j1 = min(max(math.floor((xmax - self._ox) * inv), 0), nx - 1)
+        i0 = min(max(math.floor((ymin - self._oy) * inv), 0), ny - 1)
+        i1 = min(max(math.floor((ymax - self._oy) * inv), 0), ny - 1)
+        t, w = self._table, nx + 1
+        return (t[(i1 + 1) * w + j1 + 1] - t[i0 * w + j1 + 1] - t[(i1 + 1) * w + j0]
+                + t[i0 * w + j0]) == 0
 
 
 def load_scene(gmap: GridMap, vehicle: VehicleConfig | None = None,

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from uwloc.sim.kinematics import MovingKinematics
-from uwloc.sim.scene import SWEEP_PROBES, Scene
+from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene
 
 
 class MotionSampler(Protocol):
@@ -75,6 +75,8 @@ class World:
         self.spacing = scene.vehicle.radius
         self._size = scene.map.size_m
         self._speed = scene.vehicle.speed
+        # where a collision query can find nothing and is skipped (None: query every move)
+        self.reach: RockReach | None = scene.reach
         self.data = mujoco.MjData(scene.model)  # per world: scenes are shared between envs
         self._qpos = self.data.qpos  # a view, fetched once: each attribute access builds one
         # the vehicle's and the sweeps' poses alone (the rocks never move): mj_kinematics'
@@ -171,17 +173,30 @@ class World:
     def _first_contact(self, sx: float, sy: float, dx: float, dy: float, length: float,
                        n_inner: int) -> int:
         """:meth:`first_contact` of the move (dx, dy) from (sx, sy) with ``n_inner`` probes
-        before its end. Poses are set in plain Python floats (a handful of numpy scalar calls
-        per query would cost more than MuJoCo's collision pass on a small map)."""
+        before its end. A query whose spheres are all out of reach of every rock
+        (:class:`~uwloc.sim.scene.RockReach`) is not run: MuJoCo would find no contact. Poses
+        are set in plain Python floats (a handful of numpy scalar calls per query would cost
+        more than MuJoCo's collision pass on a small map)."""
         ux, uy = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
         half = math.atan2(uy, ux) / 2
         qw, qz = math.cos(half), math.sin(half)  # the yaw as a quaternion about z
+        r, reach = self.spacing, self.reach
         for chunk in range(0, max(n_inner, 1), SWEEP_PROBES):
             count = min(SWEEP_PROBES, n_inner - chunk)
-            at = chunk * self.spacing
-            last_chunk = chunk + SWEEP_PROBES >= n_inner
-            hits = self._collide(sx + ux * at, sy + uy * at, qw, qz, count,
-                                 (sx + dx, sy + dy) if last_chunk else None)
+            at = chunk * r
+            ox, oy = sx + ux * at, sy + uy * at
+            end = (sx + dx, sy + dy) if chunk + SWEEP_PROBES >= n_inner else None
+            if reach is not None:  # no rock within reach of any sphere: no query
+                xs, ys = [], []
+                if count > 0:  # the first and the last probe's centres
+                    xs += [ox + ux * r, ox + ux * (count * r)]
+                    ys += [oy + uy * r, oy + uy * (count * r)]
+                if end is not None:
+                    xs.append(end[0])
+                    ys.append(end[1])
+                if reach.clear(min(xs), min(ys), max(xs), max(ys)):
+                    continue
+            hits = self._collide(ox, oy, qw, qz, count, end)
             if hits is not None:
                 k, is_end = hits
                 return n_inner if is_end else chunk + k
