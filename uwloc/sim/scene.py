@@ -134,11 +134,12 @@ class RockReach:
         if self.seabed_reachable:
             return False
         ny, nx = self.shape
-        inv = self._inv
-        j0 = min(max(math.floor((xmin - self._ox) * inv), 0), nx - 1)
-        j1 = min(max(math.floor((xmax - self._ox) * inv), 0), nx - 1)
-        i0 = min(max(math.floor((ymin - self._oy) * inv), 0), ny - 1)
-        i1 = min(max(math.floor((ymax - self._oy) * inv), 0), ny - 1)
+        inv, ox, oy = self._inv, self._ox, self._oy
+        # int() truncates where floor rounds down, which differs below 0 only: clamped to 0
+        j0 = min(max(int((xmin - ox) * inv), 0), nx - 1)
+        j1 = min(max(int((xmax - ox) * inv), 0), nx - 1)
+        i0 = min(max(int((ymin - oy) * inv), 0), ny - 1)
+        i1 = min(max(int((ymax - oy) * inv), 0), ny - 1)
         t, w = self._table, nx + 1
         return (t[(i1 + 1) * w + j1 + 1] - t[i0 * w + j1 + 1] - t[(i1 + 1) * w + j0]
                 + t[i0 * w + j0]) == 0

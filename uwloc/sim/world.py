@@ -187,14 +187,18 @@ class World:
             ox, oy = sx + ux * at, sy + uy * at
             end = (sx + dx, sy + dy) if chunk + SWEEP_PROBES >= n_inner else None
             if reach is not None:  # no rock within reach of any sphere: no query
-                xs, ys = [], []
-                if count > 0:  # the first and the last probe's centres
-                    xs += [ox + ux * r, ox + ux * (count * r)]
-                    ys += [oy + uy * r, oy + uy * (count * r)]
-                if end is not None:
-                    xs.append(end[0])
-                    ys.append(end[1])
-                if reach.clear(min(xs), min(ys), max(xs), max(ys)):
+                if count > 0:  # the box of the first and the last probe's centres ...
+                    ax, bx = ox + ux * r, ox + ux * (count * r)
+                    ay, by = oy + uy * r, oy + uy * (count * r)
+                    x0, x1 = (ax, bx) if ax <= bx else (bx, ax)
+                    y0, y1 = (ay, by) if ay <= by else (by, ay)
+                    if end is not None:  # ... and the hull's
+                        x0, x1 = min(x0, end[0]), max(x1, end[0])
+                        y0, y1 = min(y0, end[1]), max(y1, end[1])
+                else:
+                    x0 = x1 = sx + dx
+                    y0 = y1 = sy + dy
+                if reach.clear(x0, y0, x1, y1):
                     continue
             hits = self._collide(ox, oy, qw, qz, count, end)
             if hits is not None:
