@@ -100,7 +100,8 @@ class World:
     @property
     def pose(self) -> np.ndarray:
         """True pose (x, y, z, yaw)."""
-        return np.array([self.position[0], self.position[1], self.depth, self.heading])
+        x, y = self.position.tolist()
+        return np.array([x, y, self.scene.map.cruise_depth, self.heading])
 
     def reset(self, position: np.ndarray, heading: float, rng_motion: np.random.Generator,
               rng_fix: np.random.Generator) -> None:
