@@ -1,6 +1,7 @@
 """Env steps per second on one core under realistic action mixes, resets included.
 
     python scripts/bench_env.py [--steps 20000] [--profile] [--vector-envs 16] [--vector-only]
+                                [--world-cuts]
 
 Through ``gym.make`` (the wrappers users get), for train and chesapeake with 100 and 10,000
 particles, under three action mixes: random play with P(localize) = 0.1 (a trained planner
@@ -10,7 +11,10 @@ written on is shared, so wall time counts other users' work). Then the native ve
 envs in one process at P(localize) = 0.1 and under the ``tp:0.02`` rule (``--vector-only``:
 that table alone). ``--profile`` prints cProfile's Python calls per step and top functions for
 the P(localize) = 0.1 mix on chesapeake, 100 particles, for the single env and then for the
-vector env.
+vector env. ``--world-cuts``: what the world's collision shortcuts save, in one process (the
+vector env at P(localize) = 0.1, 100 particles, blocks of steps alternating between the world
+as it is, without the out-of-reach skip, and without any shortcut: ``mj_kinematics`` over
+every geom and the 24-probe sweep for every move), as CPU microseconds per ``World.move``.
 Targets (issue 13): >= 6,000 steps/s (100 particles), >= 1,500 (10,000), >= 25,000 (16 envs).
 """
 
@@ -98,6 +102,56 @@ def vector_steps_per_second(name: str, n_particles: int, num_envs: int, steps: i
     return rate
 
 
+def world_cuts(name: str, num_envs: int, steps: int) -> dict[str, tuple[float, float]]:
+    """Per setting: CPU us per ``World.move`` and the vector env's steps per CPU second,
+    the settings interleaved in blocks of 50 steps (the machine's load hits all alike)."""
+    import uwloc.sim.world as world_module
+
+    vec = gym.make_vec(uwloc.ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                       map=name, n_particles=100)
+    worlds = [env.world for env in vec.unwrapped.envs]
+    shortcuts = [(w.reach, list(w._sweep_for)) for w in worlds]
+    longest = worlds[0].scene.sweeps[-1][1]
+
+    def setting(label: str) -> None:
+        for w, (reach, sweep_for) in zip(worlds, shortcuts, strict=True):
+            w.reach = None if label != "as is" else reach
+            w._kinematics.exact = label != "no shortcut"  # False: mj_kinematics
+            w._sweep_for = sweep_for if label != "no shortcut" else [longest] * len(sweep_for)
+
+    labels = ("as is", "no reach skip", "no shortcut")
+    move_time = dict.fromkeys(labels, 0.0)
+    moves = dict.fromkeys(labels, 0)
+    step_time = dict.fromkeys(labels, 0.0)
+    current = [labels[0]]
+    move = world_module.World.move
+
+    def timed(self, u):  # type: ignore[no-untyped-def]
+        tic = time.process_time()
+        out = move(self, u)
+        move_time[current[0]] += time.process_time() - tic
+        moves[current[0]] += 1
+        return out
+
+    world_module.World.move = timed  # type: ignore[method-assign]
+    try:
+        rng = np.random.default_rng(0)
+        vec.reset(seed=0)
+        per_setting = max(1, steps // (3 * 50 * num_envs))  # blocks of each setting
+        for block in range(3 * per_setting):
+            current[0] = labels[block % 3]
+            setting(current[0])
+            tic = time.process_time()
+            for _ in range(50):
+                vec.step((rng.random(num_envs) < 0.1).astype(np.int64))
+            step_time[current[0]] += time.process_time() - tic
+    finally:
+        world_module.World.move = move  # type: ignore[method-assign]
+        vec.close()
+    return {k: (1e6 * move_time[k] / max(moves[k], 1), per_setting * 50 * num_envs / step_time[k])
+            for k in labels}
+
+
 def profile(steps: int, num_envs: int) -> None:
     env = gym.make(uwloc.ENV_ID, map="chesapeake", n_particles=100)
     choose = MIXES["P(loc)=0.1"](env)
@@ -126,6 +180,8 @@ def main() -> None:
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--vector-only", action="store_true",
                         help="only the vector env's table")
+    parser.add_argument("--world-cuts", action="store_true",
+                        help="only the world's collision shortcuts, on and off (us per move)")
     parser.add_argument("--without-floor", action="store_true",
                         help="measure the env with the route's floor (floor_ahead) zeroed: "
                         "what computing it costs")
@@ -138,6 +194,14 @@ def main() -> None:
         env_module.route_fix_risk = (  # type: ignore[assignment]
             lambda field, motion, waypoints, spacing, goal=None:
             np.zeros(max(len(waypoints) - 1, 0)))
+    if args.world_cuts:
+        print("World.move, CPU us per call / vector env steps per CPU second "
+              f"({args.vector_envs} envs, 100 particles, P(loc)=0.1)")
+        for name in ("train", "chesapeake"):
+            cuts = world_cuts(name, args.vector_envs, args.steps)
+            print(f"{name:<12}" + "".join(f"{label:>16}: {us:5.1f} us / {rate:7,.0f}"
+                                          for label, (us, rate) in cuts.items()), flush=True)
+        return
     if not args.vector_only:
         print(f"{'map':<12}{'particles':>10}" + "".join(f"{m:>14}" for m in MIXES)
               + "   (steps per CPU second, gym.make, one core)")
