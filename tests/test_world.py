@@ -41,6 +41,7 @@ def test_short_sweeps_find_the_contacts_of_the_longest(name):
     world, assets = _world(name)
     lengths = [n for n, _ in assets.scene.sweeps]
     assert lengths[-1] == SWEEP_PROBES and len(lengths) > 1
+    world.reach = None  # every query through MuJoCo
     rng = np.random.default_rng(0)
     starts, disps, steps = _moves(assets, world, 1500, rng)
     short = [world.first_contact(a, d, s) for a, d, s in zip(starts, disps, steps, strict=True)]
