@@ -179,8 +179,7 @@ class World:
         are set in plain Python floats (a handful of numpy scalar calls per query would cost
         more than MuJoCo's collision pass on a small map)."""
         ux, uy = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
-        half = math.atan2(uy, ux) / 2
-        qw, qz = math.cos(half), math.sin(half)  # the yaw as a quaternion about z
+        quat: tuple[float, float] | None = None  # the yaw about z, once a query runs
         r, reach = self.spacing, self.reach
         for chunk in range(0, max(n_inner, 1), SWEEP_PROBES):
             count = min(SWEEP_PROBES, n_inner - chunk)
@@ -201,7 +200,10 @@ class World:
                     y0 = y1 = sy + dy
                 if reach.clear(x0, y0, x1, y1):
                     continue
-            hits = self._collide(ox, oy, qw, qz, count, end)
+            if quat is None:
+                half = math.atan2(uy, ux) / 2
+                quat = (math.cos(half), math.sin(half))
+            hits = self._collide(ox, oy, *quat, count, end)
             if hits is not None:
                 k, is_end = hits
                 return n_inner if is_end else chunk + k
