@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -107,11 +105,14 @@ def test_rocks_are_deterministic_for_a_seed():
     assert all(np.array_equal(x.mesh.vertices, y.mesh.vertices) for x, y in zip(a, b, strict=True))
 
 
-def test_harbour_scene_loads_from_cache_quickly():
+def test_harbour_scene_loads_from_cache_without_rebuilding(monkeypatch):
     gmap = load_assets("st_thomas").map  # built (or loaded) once
-    tic = time.perf_counter()
+
+    def rebuilt(*args, **kwargs):
+        raise AssertionError("the cached scene was rebuilt")
+
+    monkeypatch.setattr("uwloc.sim.scene.build_rocks", rebuilt)
     scene = load_scene(gmap)
-    assert time.perf_counter() - tic < 1.0
     assert scene.model.ngeom > 500
     assert len(scene.rocks) == len(scene.sections)
 

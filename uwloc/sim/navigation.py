@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -167,25 +168,8 @@ class RoutePlanner:
         return coo_matrix((np.concatenate(cost), (src_a, dst_a)), shape=(n, n)).tocsr()
 
     def _path_lengths(self, next_hop: np.ndarray, goal: int) -> np.ndarray:
-        """Geometric length (cells) along the next-hop tree, by pointer doubling."""
-        n = len(next_hop)
-        reach = next_hop >= 0
-        ptr = np.where(reach, next_hop, np.arange(n))
-        acc = np.zeros(n)
-        nodes = np.flatnonzero(reach & (ptr != np.arange(n)))
-        # each hop's length from the cells' offsets (1 or sqrt 2, as in the graph)
-        row, col = np.divmod(nodes, self._cols)
-        next_row, next_col = np.divmod(ptr[nodes], self._cols)
-        acc[nodes] = np.hypot(row - next_row, col - next_col)
-        while True:
-            nxt = ptr[ptr]
-            if np.array_equal(nxt, ptr):
-                break
-            acc = acc + acc[ptr]
-            ptr = nxt
-        acc[ptr != goal] = np.inf
-        acc[goal] = 0.0
-        return acc
+        """Geometric length (cells) along the next-hop tree (inf where no route)."""
+        return _doubled_lengths(next_hop, self._cols, goal)
 
 
 class Navigator:
@@ -270,17 +254,78 @@ def _both_directions(graph: csr_matrix) -> csr_matrix:
     return csr_matrix((data, indices, indptr), shape=graph.shape)
 
 
-def _resample(polyline: np.ndarray, step: float) -> np.ndarray:
+@njit(cache=True)
+def _resample(polyline: np.ndarray, step: float) -> np.ndarray:  # pragma: no cover - compiled
     """Points every ``step`` metres along a polyline, starting at its first point and ending at
-    its last (the final gap may be shorter)."""
-    delta = np.diff(polyline, axis=0)
-    seg = np.hypot(delta[:, 0], delta[:, 1])
-    keep = seg > 1e-9
-    if not keep.any():
+    its last (the final gap may be shorter); segments under 1e-9 m are dropped. Compiled (a
+    replan after every fix made this a dozen numpy calls), with the numpy version's arithmetic:
+    segment lengths by ``hypot``, their running sum in order, ``np.interp``'s rule per point
+    (the same waypoints to the bit, tested)."""
+    k = polyline.shape[0]
+    kept = np.empty((k, 2))
+    s = np.empty(k)
+    kept[0, 0], kept[0, 1], s[0] = polyline[0, 0], polyline[0, 1], 0.0
+    m, total = 1, 0.0
+    for i in range(1, k):
+        seg = np.hypot(polyline[i, 0] - polyline[i - 1, 0], polyline[i, 1] - polyline[i - 1, 1])
+        if seg > 1e-9:
+            total += seg
+            s[m], kept[m, 0], kept[m, 1] = total, polyline[i, 0], polyline[i, 1]
+            m += 1
+    if m == 1:
         return polyline[:1].copy()
-    polyline = np.concatenate([polyline[:1], polyline[1:][keep]])
-    s = np.concatenate([[0.0], np.cumsum(seg[keep])])
-    total = s[-1]
     n = int(np.ceil(total / step - 1e-9))
-    at = np.minimum(np.arange(n + 1) * step, total)
-    return np.stack([np.interp(at, s, polyline[:, 0]), np.interp(at, s, polyline[:, 1])], axis=1)
+    out = np.empty((n + 1, 2))
+    j = 0
+    for i in range(n + 1):
+        at = min(i * step, total)
+        while j < m - 1 and s[j + 1] <= at:  # s[j] <= at < s[j + 1], or j the last point
+            j += 1
+        for c in range(2):
+            if j == m - 1 or s[j] == at:
+                out[i, c] = kept[j, c]
+            else:  # np.interp's slope form, and its fall-back when that is not finite
+                slope = (kept[j + 1, c] - kept[j, c]) / (s[j + 1] - s[j])
+                v = slope * (at - s[j]) + kept[j, c]
+                if np.isnan(v):
+                    v = slope * (at - s[j + 1]) + kept[j + 1, c]
+                    if np.isnan(v) and kept[j, c] == kept[j + 1, c]:
+                        v = kept[j, c]
+                out[i, c] = v
+    return out
+
+
+@njit(cache=True)
+def _doubled_lengths(next_hop: np.ndarray, cols: int, goal: int) -> np.ndarray:
+    """Each cell's geometric length (cells) to ``goal`` along ``next_hop`` (-1: no route), by
+    pointer doubling: round after round a cell adds the length its pointer has gathered and
+    jumps to that pointer's pointer, so the sums associate as in the numpy version this
+    replaced (the same lengths to the bit, tested). A cell whose pointer has stopped (the
+    goal, or a cell without a route, both of length 0) is done: adding 0 changes nothing."""
+    n = len(next_hop)
+    ptr = np.empty(n, dtype=np.int64)
+    acc = np.zeros(n)
+    for v in range(n):
+        h = next_hop[v]
+        ptr[v] = h if h >= 0 else v
+        if h >= 0 and h != v:  # one hop: 1 or sqrt 2, as in the graph
+            acc[v] = np.hypot(v // cols - h // cols, v % cols - h % cols)
+    active = np.flatnonzero(ptr != np.arange(n))
+    nxt_ptr = ptr.copy()
+    nxt_acc = acc.copy()
+    while len(active):
+        keep = 0
+        for v in active:  # from the last round's values: ptr, acc
+            p = ptr[v]
+            nxt_acc[v] = acc[v] + acc[p]
+            nxt_ptr[v] = ptr[p]
+        for v in active:
+            acc[v] = nxt_acc[v]
+            ptr[v] = nxt_ptr[v]
+            if ptr[ptr[v]] != ptr[v]:
+                active[keep] = v
+                keep += 1
+        active = active[:keep]
+    out = np.where(ptr == goal, acc, np.inf)
+    out[goal] = 0.0
+    return out

@@ -2,13 +2,17 @@
 
 Built with the MjSpec API and cached on disk as a compiled binary model together with the rock
 meshes, keyed by everything it derives from, so a harbour scene loads in a fraction of a second
-after the first build. Besides the vehicle there is a "sweep" body: a row of probe spheres of the
-vehicle's radius, placed along a move so that one collision call checks the whole move.
+after the first build. Besides the vehicle there are "sweep" bodies: rows of probe spheres of the
+vehicle's radius, placed along a move so that one collision call checks the whole move. They
+come in a few lengths (:func:`sweep_lengths`: a one-cell move, a diagonal one, and the longest,
+``SWEEP_PROBES``) because MuJoCo's cost grows with the probes that sit near rock: a query uses
+the shortest row that covers its move and leaves the others parked far above the scene.
 """
 
 from __future__ import annotations
 
 import io
+import math
 from dataclasses import asdict, dataclass
 from functools import cached_property
 
@@ -59,13 +63,15 @@ class Scene:
         self.rocks = rocks
         self.vehicle = vehicle
         m = model
-        self.vehicle_qpos = int(m.jnt_qposadr[m.body_jntadr[m.body("vehicle").id]])
-        self.sweep_qpos = int(m.jnt_qposadr[m.body_jntadr[m.body("sweep").id]])
+        self.vehicle_qpos = _qpos_address(m, "vehicle")
         self.hull_geom = m.geom("hull").id
-        self.probe_geoms = np.array([m.geom(f"probe{k}").id for k in range(SWEEP_PROBES)])
-        # probe index of every geom: k for probe k, SWEEP_PROBES for the hull, -1 otherwise
+        # the sweeps, shortest first: (probes, qpos address)
+        self.sweeps = [(n, _qpos_address(m, f"sweep{n}")) for n in sweep_lengths(gmap, vehicle)]
+        # probe index of every geom: k for probe k of any sweep, SWEEP_PROBES for the hull,
+        # -1 otherwise
         self.geom_probe = np.full(m.ngeom, -1, dtype=np.int64)
-        self.geom_probe[self.probe_geoms] = np.arange(SWEEP_PROBES)
+        for n, _ in self.sweeps:
+            self.geom_probe[[m.geom(f"probe{n}_{k}").id for k in range(n)]] = np.arange(n)
         self.geom_probe[self.hull_geom] = SWEEP_PROBES
         self.rock_geoms = np.array([m.geom(f"rock{i}").id for i in range(len(rocks))], dtype=int)
 
@@ -75,9 +81,68 @@ class Scene:
         return scene_key(self.map, self.vehicle, self.style)
 
     @cached_property
+    def reach(self) -> RockReach:
+        """Where the vehicle's spheres may touch a rock or the seabed (shared by every world on
+        this scene)."""
+        return RockReach(self)
+
+    @cached_property
     def sections(self) -> list[np.ndarray]:
         """Cross-sections of every rock at cruise depth: what the collision field is built from."""
         return [convex_section(r.mesh, self.map.cruise_depth) for r in self.rocks]
+
+
+class RockReach:
+    """A conservative map of where a sphere of the vehicle's radius may touch the scene.
+
+    MuJoCo collides a mesh through its convex hull, which lies inside the mesh's bounding box,
+    so a sphere whose centre is farther than its radius from every rock's box touches no rock.
+    The plane is cut into squares of a quarter cell; a square is marked when it meets a rock's
+    box grown by the radius (and 1 mm for the solver's tolerance). A collision query whose
+    sphere centres all lie in unmarked squares cannot produce a contact and is skipped
+    (``tests/test_world.py`` runs MuJoCo on every skipped query: none touches). Nothing is
+    skipped where the seabed could be touched at cruise depth.
+    """
+
+    def __init__(self, scene: Scene) -> None:
+        gmap, r = scene.map, scene.vehicle.radius + 1e-3
+        self.res = gmap.cell_size / 4
+        lo = np.array([r.mesh.bounds[0, :2] for r in scene.rocks]).reshape(-1, 2) - r
+        hi = np.array([r.mesh.bounds[1, :2] for r in scene.rocks]).reshape(-1, 2) + r
+        width, height = gmap.size_m
+        self.origin = np.minimum(lo.min(axis=0, initial=0.0), [0.0, 0.0]) - self.res
+        top = np.maximum(hi.max(axis=0, initial=0.0), [width, height]) + self.res
+        nx, ny = np.ceil((top - self.origin) / self.res).astype(int)
+        marked = np.zeros((ny, nx), dtype=np.int64)
+        # the squares each grown box meets, floor to floor (a box edge on a square's edge
+        # marks both squares)
+        i0, j0 = np.floor((lo - self.origin) / self.res).astype(int).T[::-1]
+        i1, j1 = np.floor((hi - self.origin) / self.res).astype(int).T[::-1]
+        for a, b, c, d in zip(i0.tolist(), i1.tolist(), j0.tolist(), j1.tolist(), strict=True):
+            marked[a : b + 1, c : d + 1] = 1
+        self.shape = (ny, nx)
+        self.seabed_reachable = gmap.cruise_depth - r <= gmap.seabed_depth
+        # summed-area table, flat with a zero row and column in front: one lookup per corner
+        table = np.zeros((ny + 1, nx + 1), dtype=np.int64)
+        table[1:, 1:] = marked.cumsum(axis=0).cumsum(axis=1)
+        self._table = table.ravel().tolist()
+        self._ox, self._oy = self.origin.tolist()
+        self._inv = 1.0 / self.res
+
+    def clear(self, xmin: float, ymin: float, xmax: float, ymax: float) -> bool:
+        """Is no sphere centred in the box [xmin, xmax] x [ymin, ymax] able to touch?"""
+        if self.seabed_reachable:
+            return False
+        ny, nx = self.shape
+        inv, ox, oy = self._inv, self._ox, self._oy
+        # int() truncates where floor rounds down, which differs below 0 only: clamped to 0
+        j0 = min(max(int((xmin - ox) * inv), 0), nx - 1)
+        j1 = min(max(int((xmax - ox) * inv), 0), nx - 1)
+        i0 = min(max(int((ymin - oy) * inv), 0), ny - 1)
+        i1 = min(max(int((ymax - oy) * inv), 0), ny - 1)
+        t, w = self._table, nx + 1
+        return (t[(i1 + 1) * w + j1 + 1] - t[i0 * w + j1 + 1] - t[(i1 + 1) * w + j0]
+                + t[i0 * w + j0]) == 0
 
 
 def load_scene(gmap: GridMap, vehicle: VehicleConfig | None = None,
@@ -123,8 +188,24 @@ def scene_key(gmap: GridMap, vehicle: VehicleConfig, style: RockStyle) -> str:
         radius=vehicle.radius,
         length=vehicle.length,
         probes=SWEEP_PROBES,
+        sweeps=sweep_lengths(gmap, vehicle),
         mujoco=mujoco.__version__,
     )
+
+
+def sweep_lengths(gmap: GridMap, vehicle: VehicleConfig) -> tuple[int, ...]:
+    """Probes of the scene's sweeps: the inner probes of a one-cell move and of a diagonal one
+    (the paper model's moves, drift included), and ``SWEEP_PROBES`` for the rest."""
+    def inner(length: float) -> int:  # as World.move counts them
+        return max(math.ceil(length / vehicle.radius) - 1, 1)
+
+    cell = gmap.cell_size
+    return tuple(sorted({min(inner(cell), SWEEP_PROBES), min(inner(math.sqrt(2) * cell),
+                                                             SWEEP_PROBES), SWEEP_PROBES}))
+
+
+def _qpos_address(model: mujoco.MjModel, body: str) -> int:
+    return int(model.jnt_qposadr[model.body_jntadr[model.body(body).id]])
 
 
 def build_spec(gmap: GridMap, rocks: list[Rock], vehicle: VehicleConfig) -> mujoco.MjSpec:
@@ -169,20 +250,24 @@ def build_spec(gmap: GridMap, rocks: list[Rock], vehicle: VehicleConfig) -> mujo
     look.conaffinity = 0
     look.rgba = HULL_RGBA
 
-    sweep = world.add_body()
-    sweep.name = "sweep"
-    sweep.pos = [0.0, 0.0, 1000.0]  # parked far above the scene when unused
-    sweep.add_freejoint()
-    for k in range(SWEEP_PROBES):
-        probe = sweep.add_geom()
-        probe.name = f"probe{k}"
-        probe.type = mujoco.mjtGeom.mjGEOM_SPHERE
-        probe.size = [vehicle.radius, 0, 0]
-        probe.pos = [(k + 1) * vehicle.radius, 0.0, 0.0]
-        probe.rgba = (0.2, 0.6, 1.0, 0.0)
-    exclude = spec.add_exclude()
-    exclude.bodyname1 = "vehicle"
-    exclude.bodyname2 = "sweep"
+    moving = ["vehicle"]
+    for n in sweep_lengths(gmap, vehicle):
+        sweep = world.add_body()
+        sweep.name = f"sweep{n}"
+        sweep.pos = [0.0, 0.0, 1000.0]  # parked far above the scene when unused
+        sweep.add_freejoint()
+        for k in range(n):
+            probe = sweep.add_geom()
+            probe.name = f"probe{n}_{k}"
+            probe.type = mujoco.mjtGeom.mjGEOM_SPHERE
+            probe.size = [vehicle.radius, 0, 0]
+            probe.pos = [(k + 1) * vehicle.radius, 0.0, 0.0]
+            probe.rgba = (0.2, 0.6, 1.0, 0.0)
+        moving.append(sweep.name)
+    for i, a in enumerate(moving):  # the moving bodies touch rocks only, never each other
+        for b in moving[i + 1 :]:
+            exclude = spec.add_exclude()
+            exclude.bodyname1, exclude.bodyname2 = a, b
     return spec
 
 

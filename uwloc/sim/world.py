@@ -15,7 +15,8 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from uwloc.sim.scene import SWEEP_PROBES, Scene
+from uwloc.sim.kinematics import MovingKinematics
+from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene
 
 
 class MotionSampler(Protocol):
@@ -73,9 +74,18 @@ class World:
         self.fix = fix
         self.spacing = scene.vehicle.radius
         self._size = scene.map.size_m
+        self._speed = scene.vehicle.speed
+        # where a collision query can find nothing and is skipped (None: query every move)
+        self.reach: RockReach | None = scene.reach
         self.data = mujoco.MjData(scene.model)  # per world: scenes are shared between envs
         self._qpos = self.data.qpos  # a view, fetched once: each attribute access builds one
-        self._sweep_q = scene.sweep_qpos
+        # the vehicle's and the sweeps' poses alone (the rocks never move): mj_kinematics'
+        # state for them, bit for bit, at a fraction of its cost on a large map
+        self._kinematics = MovingKinematics(scene.model, self.data)
+        # the qpos address of the shortest sweep with at least k probes, for k = 1..SWEEP_PROBES
+        self._sweep_for = [next(adr for n, adr in scene.sweeps if n >= k)
+                           for k in range(1, SWEEP_PROBES + 1)]
+        self._sweep_out: int | None = None  # the sweep out of its park
         self._vehicle_q = scene.vehicle_qpos
         self.position = np.zeros(2)
         self.heading = 0.0
@@ -90,7 +100,8 @@ class World:
     @property
     def pose(self) -> np.ndarray:
         """True pose (x, y, z, yaw)."""
-        return np.array([self.position[0], self.position[1], self.depth, self.heading])
+        x, y = self.position.tolist()
+        return np.array([x, y, self.scene.map.cruise_depth, self.heading])
 
     def reset(self, position: np.ndarray, heading: float, rng_motion: np.random.Generator,
               rng_fix: np.random.Generator) -> None:
@@ -110,10 +121,10 @@ class World:
         if length > 0:
             self.heading = math.atan2(dy, dx)
         k = max(math.ceil(length / self.spacing) - 1, 0) + 1  # probes: inner ones, the end
-        first = self._first_contact(start, disp, length, k - 1)
+        sx, sy = start.tolist()
+        first = self._first_contact(sx, sy, dx, dy, length, k - 1)
         # the map is a rectangle, so a straight move leaves it only if its end point does
         first_out = k
-        sx, sy = start.tolist()
         w, h = self._size
         if not (0.0 <= sx + dx <= w and 0.0 <= sy + dy <= h):  # GridMap.in_bounds
             first_out = int(np.argmin(self.scene.map.in_bounds(
@@ -125,13 +136,12 @@ class World:
         else:
             f = 1.0 if first_hit == k else self.spacing * first_hit / length
             ex, ey = sx + f * dx, sy + f * dy
-        self.position = np.array([ex, ey])
-        self._place_vehicle(self.position, self.heading)
-        duration = math.hypot(ex - sx, ey - sy) / self.scene.vehicle.speed
+        self.position = np.array([ex, ey])  # (MuJoCo's qpos keeps the last query's poses)
+        duration = math.hypot(ex - sx, ey - sy) / self._speed
         self.time += duration
         return MoveResult(
             start=start,
-            end=self.position.copy(),
+            end=np.array([ex, ey]),
             displacement=disp,
             first_hit=first_hit,
             collided=first < k and first <= first_out,
@@ -155,27 +165,45 @@ class World:
     def first_contact(self, start: np.ndarray, disp: np.ndarray, steps: np.ndarray) -> int:
         """Index of the first probe (at ``steps`` metres along ``disp``) touching rock, MuJoCo.
 
-        Inner probes ride on the sweep body, the end point on the vehicle's hull, so a move of
+        Inner probes ride on a sweep body, the end point on the vehicle's hull, so a move of
         up to ``SWEEP_PROBES`` inner probes costs one collision call.
         """
-        return self._first_contact(start, disp, float(steps[-1]), len(steps) - 1)
+        (sx, sy), (dx, dy) = start.tolist(), disp.tolist()
+        return self._first_contact(sx, sy, dx, dy, float(steps[-1]), len(steps) - 1)
 
-    def _first_contact(self, start: np.ndarray, disp: np.ndarray, length: float,
+    def _first_contact(self, sx: float, sy: float, dx: float, dy: float, length: float,
                        n_inner: int) -> int:
-        """:meth:`first_contact` of a move with ``n_inner`` probes before its end. Poses are
-        set in plain Python floats (a handful of numpy scalar calls per query would cost more
-        than MuJoCo's collision pass on a small map)."""
-        sx, sy = start.tolist()
-        dx, dy = disp.tolist()
+        """:meth:`first_contact` of the move (dx, dy) from (sx, sy) with ``n_inner`` probes
+        before its end. A query whose spheres are all out of reach of every rock
+        (:class:`~uwloc.sim.scene.RockReach`) is not run: MuJoCo would find no contact. Poses
+        are set in plain Python floats (a handful of numpy scalar calls per query would cost
+        more than MuJoCo's collision pass on a small map)."""
         ux, uy = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
-        half = math.atan2(uy, ux) / 2
-        qw, qz = math.cos(half), math.sin(half)  # the yaw as a quaternion about z
+        quat: tuple[float, float] | None = None  # the yaw about z, once a query runs
+        r, reach = self.spacing, self.reach
         for chunk in range(0, max(n_inner, 1), SWEEP_PROBES):
             count = min(SWEEP_PROBES, n_inner - chunk)
-            at = chunk * self.spacing
-            last_chunk = chunk + SWEEP_PROBES >= n_inner
-            hits = self._collide(sx + ux * at, sy + uy * at, qw, qz, count,
-                                 (sx + dx, sy + dy) if last_chunk else None)
+            at = chunk * r
+            ox, oy = sx + ux * at, sy + uy * at
+            end = (sx + dx, sy + dy) if chunk + SWEEP_PROBES >= n_inner else None
+            if reach is not None:  # no rock within reach of any sphere: no query
+                if count > 0:  # the box of the first and the last probe's centres ...
+                    ax, bx = ox + ux * r, ox + ux * (count * r)
+                    ay, by = oy + uy * r, oy + uy * (count * r)
+                    x0, x1 = (ax, bx) if ax <= bx else (bx, ax)
+                    y0, y1 = (ay, by) if ay <= by else (by, ay)
+                    if end is not None:  # ... and the hull's
+                        x0, x1 = min(x0, end[0]), max(x1, end[0])
+                        y0, y1 = min(y0, end[1]), max(y1, end[1])
+                else:
+                    x0 = x1 = sx + dx
+                    y0 = y1 = sy + dy
+                if reach.clear(x0, y0, x1, y1):
+                    continue
+            if quat is None:
+                half = math.atan2(uy, ux) / 2
+                quat = (math.cos(half), math.sin(half))
+            hits = self._collide(ox, oy, *quat, count, end)
             if hits is not None:
                 k, is_end = hits
                 return n_inner if is_end else chunk + k
@@ -186,7 +214,7 @@ class World:
         self._park_sweep()
         self._place_vehicle(np.asarray(position, dtype=float), 0.0)
         m, d = self.scene.model, self.data
-        mujoco.mj_kinematics(m, d)
+        self._kinematics.update()
         mujoco.mj_collision(m, d)
         hit = bool((self.scene.geom_probe[d.contact.geom[: d.ncon]] == SWEEP_PROBES).any())
         self._place_vehicle(self.position, self.heading)
@@ -195,18 +223,24 @@ class World:
     # ------------------------------------------------------------------ internals
     def _collide(self, ox: float, oy: float, qw: float, qz: float, count: int,
                  end: tuple[float, float] | None) -> tuple[int, bool] | None:
-        """One collision query: the sweep body's probes from (ox, oy) along the yaw of the
-        quaternion (qw, 0, 0, qz), and the hull at ``end`` (parked far above when None)."""
+        """One collision query: ``count`` probes from (ox, oy) along the yaw of the quaternion
+        (qw, 0, 0, qz), on the shortest sweep that has them (the others parked), and the hull
+        at ``end`` (parked far above when None). The sweep stays out until a query takes
+        another one (every query sets the vehicle and the sweep it uses)."""
         m, d, sc, qpos = self.scene.model, self.data, self.scene, self._qpos
-        q, v, z = self._sweep_q, self._vehicle_q, self.depth
-        qpos[q : q + 7] = (ox, oy, z, qw, 0.0, 0.0, qz)
+        v, z = self._vehicle_q, self.depth
+        q = self._sweep_for[count - 1] if count > 0 else None
+        if self._sweep_out is not None and self._sweep_out != q:
+            self._park_sweep()
+        if q is not None:
+            qpos[q : q + 7] = (ox, oy, z, qw, 0.0, 0.0, qz)
+            self._sweep_out = q
         if end is not None:
             qpos[v : v + 7] = (end[0], end[1], z, qw, 0.0, 0.0, qz)
         else:
             qpos[v : v + 7] = (ox, oy, 1000.0 + 10.0, qw, 0.0, 0.0, qz)
-        mujoco.mj_kinematics(m, d)
+        self._kinematics.update()
         mujoco.mj_collision(m, d)
-        qpos[q : q + 3] = (0.0, 0.0, 1000.0)  # park the sweep
         ncon = d.ncon
         if ncon == 0:
             return None
@@ -223,5 +257,7 @@ class World:
         self._qpos[v : v + 7] = (xy[0], xy[1], z, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
     def _park_sweep(self) -> None:
-        q = self._sweep_q
-        self._qpos[q : q + 3] = (0.0, 0.0, 1000.0)
+        q = self._sweep_out
+        if q is not None:
+            self._qpos[q : q + 3] = (0.0, 0.0, 1000.0)
+            self._sweep_out = None
