@@ -28,7 +28,7 @@ def test_spec_parsing() -> None:
 @pytest.mark.parametrize(("arg", "message"), [
     ("c=0", "c must lie in"), ("c=1.5", "c must lie in"), ("c=-0.1", "c must lie in"),
     ("c=abc", "c must be a number"), ("budget=0.2", "unknown key 'budget'"),
-    ("shield=2", "shield must be 0, 1 or floor"), ("c=0.2,shield", "key=value")])
+    ("shield=2", "shield must be 0, 1, floor or lm"), ("c=0.2,shield", "key=value")])
 def test_spec_errors_are_one_line(arg: str, message: str) -> None:
     with pytest.raises(UwlocError, match=message) as err:
         make_planner(f"riskrl:{arg}")

@@ -31,7 +31,7 @@ from numba import njit
 
 from uwloc.estimation.field import CollisionField
 from uwloc.estimation.goal import Goal, first_goal_probe
-from uwloc.estimation.kernels import bilinear
+from uwloc.estimation.kernels import LIPSCHITZ, bilinear
 from uwloc.estimation.noise import MotionModel
 
 
@@ -111,52 +111,64 @@ def _fix_risk(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gmax_
 
     A move that starts farther from rock than its longest outcome (plus the radius and twice
     the grid resolution, the bound of a 1-Lipschitz field's interpolation error) cannot hit:
-    in open water that skips nearly every move. The others are probed every ``spacing``
-    metres, K probes for all (K from the longest move probed, each clamped to its own end, as
-    ``CollisionField.probes`` lays them out), until the first probe in rock (a failure) or in
-    the goal disc of squared radius ``r2`` (reached; ``r2 < 0``: no goal)."""
+    in open water that skips nearly every move. The others are probed by
+    :func:`move_outcome` until the first probe in rock (a failure) or in the goal disc."""
     n, n_out = disp.shape[0], disp.shape[1]
-    lengths = np.empty((n, n_out))
     near = np.zeros(n, dtype=np.bool_)
-    longest = 0.0
     for i in range(n):
         reach = 0.0
         for o in range(n_out):
             dx, dy = disp[i, o, 0], disp[i, o, 1]
-            lengths[i, o] = math.sqrt(dx * dx + dy * dy)
-            reach = max(reach, lengths[i, o])
+            reach = max(reach, math.sqrt(dx * dx + dy * dy))
         start = bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, waypoints[i, 0], waypoints[i, 1])
-        if start < reach + radius + two_res:
-            near[i] = True
-            longest = max(longest, reach)
-    k = max(1, int(np.ceil(longest / spacing)))
+        near[i] = start < reach + radius + two_res
     risk = np.zeros(n)
     for i in range(n):
         if not near[i]:
             continue
-        sx, sy = waypoints[i, 0], waypoints[i, 1]
         total = 0.0
         for o in range(n_out):
-            length = lengths[i, o]
-            denom = max(length, 1e-12)
-            dx, dy = disp[i, o, 0], disp[i, o, 1]
-            failed = False
-            for j in range(1, k + 1):
-                at = min(spacing * j, length)
-                frac = at / denom
-                px = sx + frac * dx
-                py = sy + frac * dy
-                if bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, px, py) < radius:
-                    failed = True
-                    break
-                if (px - gx) * (px - gx) + (py - gy) * (py - gy) <= r2:
-                    break  # reached the goal first
-                if at >= length:
-                    break  # the remaining probes repeat the move's end
-            if failed:
+            if move_outcome(flat, nx, ox, oy, inv, gmax_x, gmax_y, radius, waypoints[i, 0],
+                            waypoints[i, 1], disp[i, o, 0], disp[i, o, 1], spacing, gx, gy,
+                            r2, False, 0.0) == 1:
                 total += probs[o]
         risk[i] = total
     return risk
+
+
+@njit(cache=True)
+def move_outcome(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gmax_x: float,
+                 gmax_y: float, radius: float, sx: float, sy: float, dx: float, dy: float,
+                 spacing: float, gx: float, gy: float, r2: float, trace: bool,
+                 start_distance: float) -> int:
+    """How the move ``(sx, sy) -> + (dx, dy)`` ends: 1 a probe touched rock first (failed),
+    2 one entered the goal disc of squared radius ``r2`` first (reached; ``r2 < 0``: no goal),
+    0 neither (survived). Probes every ``spacing`` metres and at the end, as
+    ``CollisionField.probes`` lays them out, stopping at the first that decides.
+
+    ``trace``: skip the field lookups of probes that cannot be in rock, from the field's
+    distance at the start and at each probe looked up (sphere tracing with the bound
+    ``kernels.LIPSCHITZ``, as the filter's sweeps do)."""
+    length = math.sqrt(dx * dx + dy * dy)
+    denom = max(length, 1e-12)
+    safe = (start_distance - radius) / LIPSCHITZ if trace else -1.0
+    j = 1
+    while True:
+        at = min(spacing * j, length)
+        frac = at / denom
+        px = sx + frac * dx
+        py = sy + frac * dy
+        if at > safe:
+            d = bilinear(flat, nx, ox, oy, inv, gmax_x, gmax_y, px, py)
+            if d < radius:
+                return 1
+            if trace:
+                safe = at + (d - radius) / LIPSCHITZ
+        if (px - gx) * (px - gx) + (py - gy) * (py - gy) <= r2:
+            return 2
+        if at >= length:
+            return 0
+        j += 1
 
 
 class RouteRisk:

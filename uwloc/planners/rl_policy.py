@@ -23,7 +23,7 @@ import torch
 
 from uwloc.errors import UwlocError
 from uwloc.planners.base import MOVE, parse_kwargs, register
-from uwloc.planners.shield import SHIELDS, check_budget, shielded
+from uwloc.planners.shield import SHIELDS, check_budget, reserve, shielded
 from uwloc.rl.checkpoint import load_policy
 from uwloc.rl.features import observation
 from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
@@ -69,8 +69,8 @@ class RLPlanner:
         if self.shield:
             assert self.c_hat is not None
             spent = float(info.get("risk_spent", state.tracker.spent[0]))
-            floor = float(info["floor_ahead"]) if self.shield == "floor" else 0.0
-            action = shielded(action, float(x[0, 0]), spent, self.c_hat, self._last, floor)
+            action = shielded(action, float(x[0, 0]), spent, self.c_hat, self._last,
+                              reserve(self.shield, info))
         # the action really taken is what the policy's memory records
         self._state = RecurrentPolicy.commit(x, np.array([action]), state)
         self._last = action
@@ -105,9 +105,9 @@ def planner_from_checkpoint(path: str | Path, name: str | None = None,
 
 
 def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, str]:
-    """``(name, c, shield)`` from ``NAME`` or ``name=NAME,c=C,shield=0|1|floor``; the shield
-    as its mode ("" none, "budget", "floor": :mod:`uwloc.planners.shield`); one clear error
-    for an unknown key or a value out of range."""
+    """``(name, c, shield)`` from ``NAME`` or ``name=NAME,c=C,shield=0|1|floor|lm``; the
+    shield as its mode ("" none, "budget", "floor", "lm": :mod:`uwloc.planners.shield`); one
+    clear error for an unknown key or a value out of range."""
     where = f"planner {algo}:{arg}"
     if not arg or "=" not in arg:
         return arg or None, None, ""
@@ -124,7 +124,7 @@ def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, st
         c = check_budget(c, where)
     shield = kwargs.get("shield", "0")
     if shield not in SHIELDS:
-        raise UwlocError(f"{where}: shield must be 0, 1 or floor, got {shield!r}")
+        raise UwlocError(f"{where}: shield must be 0, 1, floor or lm, got {shield!r}")
     return kwargs.get("name") or None, c, SHIELDS[shield]
 
 

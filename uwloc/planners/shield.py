@@ -21,9 +21,15 @@ vehicle beside the route), so after the budget runs out they spend 1.1-1.4 times
 they saw there on most maps; on a few maps ``p_hat`` reads low; and a budget kept per
 episode fails ``E[max(c_hat, floor_i)]`` on average, above ``max(c_hat, mean floor)``
 wherever the routes' floors straddle ``c_hat``.
+
+``shield=lm`` reserves ``info["floor_lm"]`` instead (:mod:`uwloc.estimation.lm_floor`): the
+failure probability of that fallback itself, the navigator's replanning after every drift
+included, so the reserve is what the fallback will really cost under the filter's model.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from uwloc.errors import UwlocError
 from uwloc.planners.base import LOCALIZE, MOVE
@@ -36,7 +42,15 @@ def check_budget(c_hat: float, where: str) -> float:
     return float(c_hat)
 
 
-SHIELDS = {"0": "", "1": "budget", "floor": "floor"}  # spec value -> mode ("": no shield)
+SHIELDS = {"0": "", "1": "budget", "floor": "floor", "lm": "lm"}  # spec value -> mode
+RESERVES = {"floor": "floor_ahead", "lm": "floor_lm"}  # mode -> the info key it reserves
+
+
+def reserve(mode: str, info: dict[str, Any]) -> float:
+    """What shield ``mode`` keeps back for the route ahead: ``info[RESERVES[mode]]``, or 0
+    for the plain budget shield."""
+    key = RESERVES.get(mode)
+    return float(info[key]) if key is not None else 0.0
 
 
 def shielded(action: int, p_hat: float, risk_spent: float, c_hat: float, last: int,

@@ -26,12 +26,13 @@ import numpy as np
 from uwloc.config import from_dict
 from uwloc.errors import UwlocError
 from uwloc.estimation.features import Goal
+from uwloc.estimation.lm_floor import Lattice, LMFloor, RouteTree
 from uwloc.estimation.lookahead import RouteRisk, route_fix_risk
 from uwloc.estimation.noise import FixModel, FixNoise, MotionModel, MotionNoise
 from uwloc.estimation.particle_filter import FilterConfig, ParticleBelief, advance, assess
 from uwloc.sim.assembly import GeometryConfig, MapAssets, load_assets
 from uwloc.sim.maps import Cell, GridMap, family_members, load_map, member_index
-from uwloc.sim.navigation import Navigator
+from uwloc.sim.navigation import Navigator, route_tree_arrays
 from uwloc.sim.render import TopDownRenderer, Window, pixel_centres, pixels_per_metre
 from uwloc.sim.scene import VehicleConfig
 from uwloc.sim.tasks import draw_task
@@ -42,8 +43,8 @@ RENDER_FPS = 10
 # What every step's info carries ("fix" only after a LOCALIZE) ...
 LIGHT_INFO = ("cost", "collided", "success", "failure", "timeout", "localizations", "steps",
               "max_steps", "true_pose", "belief_mean", "belief_recovered", "command",
-              "final_approach", "p_hat", "d_hat", "risk_spent", "floor_ahead", "start", "goal",
-              "sim_time")
+              "final_approach", "p_hat", "d_hat", "risk_spent", "floor_ahead", "floor_lm", "start",
+              "goal", "sim_time")
 # ... and what it adds on demand ("sweep" after a MOVE, "surfacing" after a LOCALIZE).
 HEAVY_INFO = ("particles", "weights", "particles_collided", "path", "sweep", "surfacing")
 
@@ -214,6 +215,9 @@ class LocalizeEnv(gym.Env):
         self.max_steps = 1
         self._route_risk = RouteRisk(np.zeros(0))
         self._risk_route: np.ndarray | None = None  # the waypoints _route_risk belongs to
+        self._lattices: dict[int, Lattice] = {}  # per map (id of its assets)
+        self._lm_floors: dict[tuple[int, Cell], LMFloor] = {}  # per map and goal, recent
+        self._lm_floor: LMFloor | None = None
         self._done = True
         self._start_xy = np.zeros(2)
         self._fixes: list[np.ndarray] = []
@@ -446,6 +450,36 @@ class LocalizeEnv(gym.Env):
             b = self.belief
             self._route_risk = RouteRisk(route_fix_risk(b.field, b.motion, self._risk_route,
                                                         b.spacing, self.goal))
+            self._lm_floor = self._lm_floor_of_goal()
+
+    def _lm_floor_of_goal(self) -> LMFloor:
+        """The L-M floor towards the current goal: one per map and goal (the 16 most recent
+        kept, each solved where it is read), on the map's lattice (built once)."""
+        key = (id(self.assets), self.goal_cell)
+        solved = self._lm_floors.pop(key, None)
+        if solved is None:
+            b, gmap, nav = self.belief, self.map, self.navigator
+            lattice = self._lattices.get(id(self.assets))
+            if lattice is None:
+                lattice = self._lattices[id(self.assets)] = Lattice.of(b.field, gmap.shape,
+                                                                        gmap.cell_size)
+            assert nav.route is not None
+            tree = RouteTree(*route_tree_arrays(nav.planner, nav.route), gmap.shape,
+                             gmap.cell_size)
+            solved = LMFloor(b.field, b.motion, tree, self.goal, b.spacing, lattice)
+            if len(self._lm_floors) >= 16:
+                self._lm_floors.pop(next(iter(self._lm_floors)))
+        self._lm_floors[key] = solved
+        return solved
+
+    @property
+    def floor_lm(self) -> float:
+        """P(localizing before every move from now on fails), under the filter's model with
+        the navigator's replanning after each fix, averaged over the particles
+        (:mod:`uwloc.estimation.lm_floor`), from the belief side only."""
+        if self._lm_floor is None:
+            return 0.0
+        return self._lm_floor.at(self.belief.positions, self.belief.weights)
 
     @property
     def floor_ahead(self) -> float:
@@ -489,6 +523,7 @@ class LocalizeEnv(gym.Env):
             "p_hat": float(self._obs[0]),
             "d_hat": float(self._obs[1]),
             "floor_ahead": self.floor_ahead,
+            "floor_lm": self.floor_lm,
             "start": self._start_xy.copy(),
             "goal": self.goal.position.copy(),
             "sim_time": self.world.time,

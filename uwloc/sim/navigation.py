@@ -284,3 +284,12 @@ def _resample(polyline: np.ndarray, step: float) -> np.ndarray:
     n = int(np.ceil(total / step - 1e-9))
     at = np.minimum(np.arange(n + 1) * step, total)
     return np.stack([np.interp(at, s, polyline[:, 0]), np.interp(at, s, polyline[:, 1])], axis=1)
+
+
+def route_tree_arrays(planner: RoutePlanner, route: Route) -> tuple[np.ndarray, np.ndarray,
+                                                                     np.ndarray]:
+    """Read-only arrays of ``route`` for the estimation side (``uwloc.estimation.lm_floor``):
+    each cell's next hop towards the goal (-1: unreachable), the traversable cell a plan from
+    each cell starts at (``RoutePlanner.node``), and each cell's path length to the goal."""
+    return (np.asarray(route.next_hop, dtype=np.int64),
+            np.asarray(planner._nearest_list, dtype=np.int64), route.steps.ravel())
