@@ -14,8 +14,9 @@ the route, and the route replanned from there keeps off the middle for several m
 moves cost more. On the validation maps L-M play spends 1.0-2.1 times the floor at the start,
 and 0.01-0.12 where it reads 0 (``scripts/diagnose_floor.py``, ``BENCHMARKS.md``); where
 single moves are very risky the plain sum overstates it instead (it is no probability: 0.96
-against 0.58 spent on ``gen:1005``). The expectation needs the navigator's replanning from
-every drifted position, which this room does not have (``BENCHMARKS.md`` sketches a design).
+against 0.58 spent on ``gen:1005``). :mod:`uwloc.estimation.lm_floor` gives that
+expectation (``info["floor_lm"]``), from the navigator's route tree the env hands it; this
+floor stays as it is, an input of the shipped RL policy.
 
 The env replans after every LOCALIZE, so this runs about once every ten steps; the probing is
 one compiled kernel (:func:`_fix_risk`), which walks each move's probes and stops at the first
