@@ -126,10 +126,14 @@ class LMFloor:
         w = (np.full(len(points), 1.0 / max(len(points), 1)) if weights is None
              else np.ascontiguousarray(weights, dtype=float))
         lat = self.lattice
-        live = _snap(points, lat.spacing, lat.shape[1], lat.shape[0], lat.index)
-        if not self.solved[live[live >= 0]].all():
+        value = _weighted_value(self.values, self._state, lat.index, lat.spacing, lat.shape[1],
+                                lat.shape[0], points, w)
+        if value < 0:  # some point not solved yet
+            live = _snap(points, lat.spacing, lat.shape[1], lat.shape[0], lat.index)
             self.solve(live[live >= 0])
-        return float(_weighted_value(self.values, live, w))
+            value = _weighted_value(self.values, self._state, lat.index, lat.spacing,
+                                    lat.shape[1], lat.shape[0], points, w)
+        return float(value)
 
     def solve_all(self) -> np.ndarray:
         """Solve every live lattice point; the values (ny, nx) over the whole lattice (points
@@ -383,9 +387,19 @@ def _snap(points: np.ndarray, h: float, nx: int, ny: int, index: np.ndarray) -> 
 
 
 @njit(cache=True)
-def _weighted_value(values: np.ndarray, live: np.ndarray, weights: np.ndarray) -> float:
-    """sum_i weights[i] values[live[i]], a point left out reading 1."""
+def _weighted_value(values: np.ndarray, state: np.ndarray, index: np.ndarray, h: float,
+                    nx: int, ny: int, points: np.ndarray, weights: np.ndarray) -> float:
+    """sum_i weights[i] V(nearest live point of points[i]), a point left out reading 1; -1
+    where a point's value is not solved yet (the hot path: one call per step)."""
     total = 0.0
-    for p in range(live.shape[0]):
-        total += weights[p] * (values[live[p]] if live[p] >= 0 else 1.0)
+    for p in range(points.shape[0]):
+        ix = min(max(math.floor(points[p, 0] / h), 0), nx - 1)
+        iy = min(max(math.floor(points[p, 1] / h), 0), ny - 1)
+        live = index[iy * nx + ix]
+        if live < 0:
+            total += weights[p]
+        elif state[live] != _SOLVED:
+            return -1.0
+        else:
+            total += weights[p] * values[live]
     return total
