@@ -295,6 +295,8 @@ def _solve_reachable(queries: np.ndarray, values: np.ndarray, state: np.ndarray,
     sphere-traced from the point's clearance. A landing whose nearest point was left out
     (which the lattice's margin rules out) counts as a failure."""
     n_out = probs.shape[0]
+    # rows of the gathered points; np.empty: only the rows used are touched (a read from a
+    # spread belief gathers a handful of points, not the lattice)
     members = np.empty(points.shape[0], dtype=np.int64)
     tail = 0
     for q in queries:
@@ -303,7 +305,7 @@ def _solve_reachable(queries: np.ndarray, values: np.ndarray, state: np.ndarray,
             members[tail] = q
             tail += 1
     targets = np.empty((points.shape[0], n_out), dtype=np.int64)
-    fail = np.zeros(points.shape[0])
+    fail = np.empty(points.shape[0])
     key = np.empty(points.shape[0])
     head = 0
     while head < tail:
@@ -313,6 +315,7 @@ def _solve_reachable(queries: np.ndarray, values: np.ndarray, state: np.ndarray,
         node = nearest[min(max(rows - 1 - math.floor(sy / cs), 0), rows - 1) * cols
                        + min(max(math.floor(sx / cs), 0), cols - 1)]
         key[head] = steps[node]
+        fail[head] = 0.0
         for o in range(n_out):
             targets[head, o] = _REACHED
         if status == 1:
