@@ -97,6 +97,31 @@ def test_the_floor_is_the_failure_of_monte_carlo_lm_play(map_name: str, seed: in
     assert mc - info["floor_ahead"] > 6 * se  # the old floor's shortfall is no noise
 
 
+def test_the_floor_at_reset_predicts_what_the_envs_lm_play_spends() -> None:
+    """The env's own L-M play (``static:1``: MuJoCo world, particle filter, navigator): the
+    ledger of an episode (``p_hat`` summed) has the route's L-M failure probability under the
+    filter's model as its expectation. Paired per episode, ``floor_lm`` at reset matches it
+    within noise; ``floor_ahead`` falls short by far more than the noise."""
+    env = LocalizeEnv(map="train", n_particles=20)
+    lm, ahead, ledger = [], [], []
+    for seed in range(60):
+        _, info = env.reset(seed=seed)
+        lm.append(info["floor_lm"])
+        ahead.append(info["floor_ahead"])
+        action, done = MOVE, False
+        while not done:
+            action = LOCALIZE if action == MOVE else MOVE
+            _, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        ledger.append(info["risk_spent"])
+    lm_gap = np.array(ledger) - np.array(lm)
+    ahead_gap = np.array(ledger) - np.array(ahead)
+    se = lm_gap.std(ddof=1) / np.sqrt(len(lm_gap))
+    assert np.mean(ledger) > 0.01
+    assert abs(lm_gap.mean()) < 3 * se
+    assert ahead_gap.mean() > 3 * ahead_gap.std(ddof=1) / np.sqrt(len(ahead_gap))
+
+
 def test_values_are_probabilities_solved_only_where_read_and_deterministic() -> None:
     env = LocalizeEnv(map="train", n_particles=10)
     env.reset(seed=0)
