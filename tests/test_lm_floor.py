@@ -174,3 +174,24 @@ def test_the_lm_shield_reserves_the_lm_floor() -> None:
     assert shielded(MOVE, 0.05, 0.0, 0.2, MOVE, reserve("floor", info)) == MOVE
     assert shielded(MOVE, 0.05, 0.0, 0.2, MOVE, reserve("lm", info)) == LOCALIZE
     assert shielded(MOVE, 0.05, 0.0, 0.2, LOCALIZE, reserve("lm", info)) == MOVE
+
+
+def test_the_rl_adapter_reserves_floor_lm_with_shield_lm() -> None:
+    """The same policy, observation and ledger: ``shield=floor`` lets the move through (the
+    route's floor reads 0), ``shield=lm`` keeps the L-M floor back and localizes."""
+    from toy import Corridor, toy_config  # tests/toy.py
+
+    from uwloc.planners.rl_policy import RLPlanner
+    from uwloc.rl.sac import DiscreteSAC
+
+    cfg = toy_config(**{"sac.init_localize_prob": 0.01})
+    agent = DiscreteSAC(cfg.features.dim, cfg.net, cfg.sac, cfg.constraint)
+    env = Corridor(width=0, drift=0.0, length=20)
+    obs, info = env.reset(seed=0)
+    info = {**info, "floor_ahead": 0.0, "floor_lm": 0.35}
+    actions = {}
+    for mode in ("floor", "lm"):
+        planner = RLPlanner(agent.policy(cfg.features), "never", c_hat=0.3, shield=mode)
+        planner.reset(0)
+        actions[mode] = planner.act(obs, info)
+    assert actions == {"floor": MOVE, "lm": LOCALIZE}
