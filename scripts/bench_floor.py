@@ -78,7 +78,7 @@ def lm_floor_costs(env: LocalizeEnv, seeds: range, subdivisions: int) -> str:
         for _ in range(200):
             floor.at(particles, b.weights)
         read_us += (time.process_time() - tic) / 200 * 1e6 / len(seeds)
-    return (f"s={subdivisions}: lattice {len(lattice.points)} points ({lattice_ms:.1f} ms once "
+    return (f"s={subdivisions}: lattice {len(lattice.live)} points ({lattice_ms:.1f} ms once "
             f"per map); per goal: solve {np.median(solve):.2f} ms median (max "
             f"{np.max(solve):.2f}), {np.mean(solved):.0f} points solved, floor at start "
             f"{np.mean(values):.3f}; read of 100 particles {read_us:.1f} us")

@@ -70,9 +70,9 @@ class Lattice:
     lattice point lies at most h / sqrt 2 away). Goal-independent: built once per map."""
 
     spacing: float  # h = cell size / s (metres)
-    shape: tuple[int, int]  # (ny, nx) lattice points; row iy holds y in [iy h, (iy + 1) h)
-    points: np.ndarray  # (L, 2) the live points
-    index: np.ndarray  # (ny * nx,) each point's row in ``points``, -1 where left out
+    shape: tuple[int, int]  # (ny, nx) lattice points; point (iy, ix) at ((ix + .5) h, (iy + .5) h)
+    live: np.ndarray  # (L,) int32 flat index iy * nx + ix of each live point
+    index: np.ndarray  # (ny * nx,) int32 each point's row in ``live``, -1 where left out
     clearance: np.ndarray  # (L,) the field's distance at each live point
 
     @classmethod
@@ -86,10 +86,10 @@ class Lattice:
         xs, ys = (np.arange(nx) + 0.5) * h, (np.arange(ny) + 0.5) * h
         every = np.stack(np.broadcast_arrays(xs[None, :], ys[:, None]), axis=-1).reshape(-1, 2)
         distance = field.distance(every)
-        live = distance >= field.radius - h - 2 * field.resolution
-        index = np.full(len(every), -1, dtype=np.int64)
-        index[live] = np.arange(int(live.sum()))
-        return cls(h, (ny, nx), np.ascontiguousarray(every[live]), index,
+        live = np.flatnonzero(distance >= field.radius - h - 2 * field.resolution)
+        index = np.full(len(every), -1, dtype=np.int32)
+        index[live] = np.arange(len(live), dtype=np.int32)
+        return cls(h, (ny, nx), live.astype(np.int32), index,
                    np.ascontiguousarray(distance[live]))
 
 
@@ -112,7 +112,7 @@ class LMFloor:
         self._next_hop = np.ascontiguousarray(tree.next_hop, dtype=np.int64)
         self._nearest = np.ascontiguousarray(tree.nearest, dtype=np.int64)
         self._steps = np.asarray(tree.steps, dtype=float)
-        n = len(self.lattice.points)
+        n = len(self.lattice.live)
         self.values = np.zeros(n)  # per live lattice point, valid where ``solved``
         self._state = np.zeros(n, dtype=np.int8)  # _UNKNOWN, _QUEUED (in a solve), _SOLVED
         self._frame = outcome_frame(motion)
@@ -138,7 +138,7 @@ class LMFloor:
     def solve_all(self) -> np.ndarray:
         """Solve every live lattice point; the values (ny, nx) over the whole lattice (points
         deep in rock read 1)."""
-        self.solve(np.arange(len(self.lattice.points)))
+        self.solve(np.arange(len(self.lattice.live)))
         index = self.lattice.index
         return np.where(index >= 0, self.values[index], 1.0).reshape(self.lattice.shape)
 
@@ -149,7 +149,7 @@ class LMFloor:
         lat, tree, field = self.lattice, self.tree, self.field
         along, lateral, probs = self._frame
         self.sweeps = _solve_reachable(
-            np.ascontiguousarray(live, dtype=np.int64), self.values, self._state, lat.points,
+            np.ascontiguousarray(live, dtype=np.int64), self.values, self._state, lat.live,
             lat.clearance, lat.index, lat.spacing, lat.shape[1], lat.shape[0], self._next_hop,
             self._nearest, self._steps, tree.shape[0], tree.shape[1], float(tree.cell_size),
             self.motion.step, along, lateral, probs, *self.motion.noise.current,
@@ -281,7 +281,7 @@ def outcome_displacement(ux: float, uy: float, step: float, along: float, latera
 
 @njit(cache=True)
 def _solve_reachable(queries: np.ndarray, values: np.ndarray, state: np.ndarray,
-                     points: np.ndarray, clearance: np.ndarray, index: np.ndarray, h: float,
+                     live: np.ndarray, clearance: np.ndarray, index: np.ndarray, h: float,
                      nx: int, ny: int, next_hop: np.ndarray, nearest: np.ndarray,
                      steps: np.ndarray, rows: int, cols: int, cs: float, step: float,
                      along: np.ndarray, lateral: np.ndarray, probs: np.ndarray, cx: float,
@@ -297,20 +297,21 @@ def _solve_reachable(queries: np.ndarray, values: np.ndarray, state: np.ndarray,
     n_out = probs.shape[0]
     # rows of the gathered points; np.empty: only the rows used are touched (a read from a
     # spread belief gathers a handful of points, not the lattice)
-    members = np.empty(points.shape[0], dtype=np.int64)
+    size = live.shape[0]
+    members = np.empty(size, dtype=np.int64)
     tail = 0
     for q in queries:
         if state[q] == _UNKNOWN:
             state[q] = _QUEUED
             members[tail] = q
             tail += 1
-    targets = np.empty((points.shape[0], n_out), dtype=np.int64)
-    fail = np.empty(points.shape[0])
-    key = np.empty(points.shape[0])
+    targets = np.empty((size, n_out), dtype=np.int64)
+    fail = np.empty(size)
+    key = np.empty(size)
     head = 0
     while head < tail:
         m = members[head]
-        sx, sy = points[m, 0], points[m, 1]
+        sx, sy = (live[m] % nx + 0.5) * h, (live[m] // nx + 0.5) * h
         ux, uy, status = _command_at(next_hop, nearest, rows, cols, cs, step, sx, sy)
         node = nearest[min(max(rows - 1 - math.floor(sy / cs), 0), rows - 1) * cols
                        + min(max(math.floor(sx / cs), 0), cols - 1)]

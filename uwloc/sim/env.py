@@ -215,7 +215,7 @@ class LocalizeEnv(gym.Env):
         self.max_steps = 1
         self._route_risk = RouteRisk(np.zeros(0))
         self._risk_route: np.ndarray | None = None  # the waypoints _route_risk belongs to
-        self._lattices: dict[int, Lattice] = {}  # per map (id of its assets)
+        self._lattices: dict[int, Lattice] = {}  # per map (id of its assets), recent
         self._lm_floors: dict[tuple[int, Cell], LMFloor] = {}  # per map and goal, recent
         self._lm_floor: LMFloor | None = None
         self._done = True
@@ -453,23 +453,23 @@ class LocalizeEnv(gym.Env):
             self._lm_floor = self._lm_floor_of_goal()
 
     def _lm_floor_of_goal(self) -> LMFloor:
-        """The L-M floor towards the current goal: one per map and goal (the 16 most recent
-        kept, each solved where it is read), on the map's lattice (built once)."""
+        """The L-M floor towards the current goal: one per map and goal (the 8 most recent
+        kept, each solved where it is read), on the map's lattice (the 4 most recent maps')."""
         key = (id(self.assets), self.goal_cell)
         solved = self._lm_floors.pop(key, None)
         if solved is None:
             b, gmap, nav = self.belief, self.map, self.navigator
-            lattice = self._lattices.get(id(self.assets))
-            if lattice is None:
-                lattice = self._lattices[id(self.assets)] = Lattice.of(b.field, gmap.shape,
-                                                                        gmap.cell_size)
+            lattice = self._lattices.pop(id(self.assets), None) or Lattice.of(
+                b.field, gmap.shape, gmap.cell_size)
+            self._lattices[id(self.assets)] = lattice  # the most recent last
             assert nav.route is not None
             tree = RouteTree(*route_tree_arrays(nav.planner, nav.route), gmap.shape,
                              gmap.cell_size)
             solved = LMFloor(b.field, b.motion, tree, self.goal, b.spacing, lattice)
-            if len(self._lm_floors) >= 16:
-                self._lm_floors.pop(next(iter(self._lm_floors)))
         self._lm_floors[key] = solved
+        for cache, size in ((self._lm_floors, 8), (self._lattices, 4)):  # a few MB each
+            while len(cache) > size:
+                cache.pop(next(iter(cache)))
         return solved
 
     @property
