@@ -8,6 +8,7 @@ import pytest
 
 from uwloc.errors import UwlocError
 from uwloc.estimation.lm_floor import (
+    DEFAULT_SUBDIVISIONS,
     Lattice,
     LMFloor,
     RouteTree,
@@ -31,7 +32,7 @@ def tree_of(env: LocalizeEnv) -> RouteTree:
                      env.map.cell_size)
 
 
-def floor_of(env: LocalizeEnv, subdivisions: int = 7) -> LMFloor:
+def floor_of(env: LocalizeEnv, subdivisions: int = DEFAULT_SUBDIVISIONS) -> LMFloor:
     b = env.belief
     lattice = Lattice.of(b.field, env.map.shape, env.map.cell_size, subdivisions)
     return LMFloor(b.field, b.motion, tree_of(env), env.goal, b.spacing, lattice)
@@ -79,8 +80,9 @@ def test_the_outcome_frame_rebuilds_the_motion_models_outcomes(kind: str) -> Non
 
 @pytest.mark.parametrize(("map_name", "seed"), [("train", 0), ("gen:1006", 2)])
 def test_the_floor_is_the_failure_of_monte_carlo_lm_play(map_name: str, seed: int) -> None:
-    """Against L-M play simulated under the filter's own model (exact positions, no
-    lattice), the floor at the start lies within noise; ``floor_ahead`` (0 on both routes:
+    """Against L-M play simulated under the filter's model (exact positions, no lattice),
+    the floor at the start on the 7 x 7 lattice lies within noise, the env's (the default
+    lattice) within noise and that lattice's error (0.01); ``floor_ahead`` (0 on both routes:
     no move from its waypoint can hit) falls far short of it."""
     env = LocalizeEnv(map=map_name, n_particles=10)
     _, info = env.reset(seed=seed)
@@ -91,9 +93,9 @@ def test_the_floor_is_the_failure_of_monte_carlo_lm_play(map_name: str, seed: in
                      np.random.default_rng(seed))
     mc = failed.mean()
     se = np.sqrt(mc * (1 - mc) / n)
-    floor = floor_of(env).at(start[None])
-    assert floor == pytest.approx(info["floor_lm"])  # what the env reports at reset
-    assert mc > 0.02 and abs(floor - mc) < 3 * se
+    assert floor_of(env).at(start[None]) == pytest.approx(info["floor_lm"])  # the env's
+    assert mc > 0.02 and abs(floor_of(env, 7).at(start[None]) - mc) < 3 * se
+    assert abs(info["floor_lm"] - mc) < 3 * se + 0.01
     assert mc - info["floor_ahead"] > 6 * se  # the old floor's shortfall is no noise
 
 

@@ -40,7 +40,11 @@ from uwloc.estimation.goal import Goal
 from uwloc.estimation.lookahead import move_outcome, route_outcomes
 from uwloc.estimation.noise import MotionModel
 
-DEFAULT_SUBDIVISIONS = 7  # lattice points per cell side (odd: cell centres are on it)
+# Lattice points per cell side (odd: cell centres are on it). 3 agrees with L-M play's ledger
+# to 0.009 on average on the validation maps at about 1.5 ms per goal; 7 to 0.005 (the
+# ledger's noise: a diagonal drift of 0.707 cells snaps to 0.714 there, to 0.667 on 3) at
+# about 5 ms per goal, which every reset with a new goal pays (BENCHMARKS.md).
+DEFAULT_SUBDIVISIONS = 3
 _FAIL, _REACHED = -1, -2  # transition targets that end the mission
 _UNKNOWN, _QUEUED, _SOLVED = 0, 1, 2  # a lattice point's state in LMFloor
 
