@@ -18,12 +18,13 @@ replans from there). ``V(x) = sum_o p_o [fail_o + survive_o V(end_o)]`` is solve
 Gauss-Seidel sweeps from the goal outwards; a value is a probability (in [0, 1]) by
 construction: each update is a convex combination of 1, 0 and other values.
 
-It is solved once per goal (the env caches it per map and goal cell) and read at every step as
-the expectation over the particles (:meth:`LMFloor.at`): what localizing now and before every
-move from then on would cost. From the belief side only: the filter's collision field and
-motion model and the navigator's route tree, handed in as arrays (:class:`RouteTree`); this
-room knows nothing of the simulator. The lattice snapping is the one approximation; the
-episode's step limit is ignored (L-M play rarely reaches it).
+It is solved once per goal and only where it is read: the lattice points L-M play can reach
+from the points read (:class:`LMFloor`; the env keeps it per map and goal cell), and read at
+every step as the expectation over the particles (:meth:`LMFloor.at`): what localizing now
+and before every move from then on would cost. From the belief side only: the filter's
+collision field and motion model and the navigator's route tree, handed in as arrays
+(:class:`RouteTree`); this room knows nothing of the simulator. The lattice snapping is the
+one approximation; the episode's step limit is ignored (L-M play rarely reaches it).
 """
 
 from __future__ import annotations
