@@ -30,7 +30,7 @@ import torch
 
 from uwloc.errors import UwlocError
 from uwloc.planners.base import MOVE, parse_kwargs, register
-from uwloc.planners.shield import SHIELDS, check_budget, shielded
+from uwloc.planners.shield import SHIELDS, check_budget, check_env_gives, reserve, shielded
 from uwloc.rl.checkpoint import load_policy
 from uwloc.rl.features import observation
 from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
@@ -88,8 +88,7 @@ class RLPlanner:
         """The shield's verdict on ``action`` (the ledger from ``info``, else the tracker's)."""
         assert self.c_hat is not None
         spent = float(info.get("risk_spent", tracked))
-        floor = float(info["floor_ahead"]) if self.shield == "floor" else 0.0
-        return shielded(action, p_hat, spent, self.c_hat, last, floor)
+        return shielded(action, p_hat, spent, self.c_hat, last, reserve(self.shield, info))
 
     def batch(self, n: int) -> RLBatch:
         """This policy acting for ``n`` envs at once (its own state is left alone)."""
@@ -164,9 +163,9 @@ def planner_from_checkpoint(path: str | Path, name: str | None = None,
 
 
 def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, str]:
-    """``(name, c, shield)`` from ``NAME`` or ``name=NAME,c=C,shield=0|1|floor``; the shield
-    as its mode ("" none, "budget", "floor": :mod:`uwloc.planners.shield`); one clear error
-    for an unknown key or a value out of range."""
+    """``(name, c, shield)`` from ``NAME`` or ``name=NAME,c=C,shield=0|1|floor|lm``; the
+    shield as its mode ("" none, "budget", "floor", "lm": :mod:`uwloc.planners.shield`); one
+    clear error for an unknown key or a value out of range."""
     where = f"planner {algo}:{arg}"
     if not arg or "=" not in arg:
         return arg or None, None, ""
@@ -183,7 +182,7 @@ def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, st
         c = check_budget(c, where)
     shield = kwargs.get("shield", "0")
     if shield not in SHIELDS:
-        raise UwlocError(f"{where}: shield must be 0, 1 or floor, got {shield!r}")
+        raise UwlocError(f"{where}: shield must be 0, 1, floor or lm, got {shield!r}")
     return kwargs.get("name") or None, c, SHIELDS[shield]
 
 
@@ -194,6 +193,7 @@ def _context_c_hat(ctx: dict[str, Any]) -> float | None:
 
 def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
     name, c, shield = parse_spec(algo, arg)
+    check_env_gives(shield, ctx.get("env_config"), f"planner {algo}:{arg}")
     path = shipped_policy_path(algo, name)
     if not path.is_file():
         have = sorted(p.name for p in POLICIES_DIR.glob(f"{algo}_*") if p.is_dir())

@@ -26,12 +26,13 @@ import numpy as np
 from uwloc.config import from_dict
 from uwloc.errors import UwlocError
 from uwloc.estimation.features import Goal
+from uwloc.estimation.lm_floor import Lattice, LMFloor, RouteTree
 from uwloc.estimation.lookahead import RouteRisk, route_fix_risk
 from uwloc.estimation.noise import FixModel, FixNoise, MotionModel, MotionNoise
 from uwloc.estimation.particle_filter import FilterConfig, ParticleBelief, advance, assess
 from uwloc.sim.assembly import GeometryConfig, MapAssets, load_assets
 from uwloc.sim.maps import Cell, GridMap, family_members, load_map, member_index
-from uwloc.sim.navigation import Navigator
+from uwloc.sim.navigation import Navigator, route_tree_arrays
 from uwloc.sim.render import TopDownRenderer, Window, pixel_centres, pixels_per_metre
 from uwloc.sim.scene import VehicleConfig
 from uwloc.sim.tasks import draw_task
@@ -44,6 +45,8 @@ LIGHT_INFO = ("cost", "collided", "success", "failure", "timeout", "localization
               "max_steps", "true_pose", "belief_mean", "belief_recovered", "command",
               "final_approach", "p_hat", "d_hat", "risk_spent", "floor_ahead", "start", "goal",
               "sim_time")
+# ... with EnvConfig.floor_lm (a value iteration per new goal, about 1.5 ms on a harbour) ...
+OPTIONAL_INFO = ("floor_lm",)
 # ... and what it adds on demand ("sweep" after a MOVE, "surfacing" after a LOCALIZE).
 HEAVY_INFO = ("particles", "weights", "particles_collided", "path", "sweep", "surfacing")
 
@@ -75,6 +78,9 @@ class EnvConfig:
     goal: Cell | None = None
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     geometry: GeometryConfig = field(default_factory=GeometryConfig)
+    # info["floor_lm"], the drift-aware floor (uwloc.estimation.lm_floor; shield=lm reads it):
+    # solved once per new goal, which costs chesapeake's env about 15 % of its steps per second
+    floor_lm: bool = False
 
     def __post_init__(self) -> None:
         if self.max_steps is not None and (not isinstance(self.max_steps, int)
@@ -214,6 +220,9 @@ class LocalizeEnv(gym.Env):
         self.max_steps = 1
         self._route_risk = RouteRisk(np.zeros(0))
         self._risk_route: np.ndarray | None = None  # the waypoints _route_risk belongs to
+        self._lattices: dict[int, Lattice] = {}  # per map (id of its assets), recent
+        self._lm_floors: dict[tuple[int, Cell], LMFloor] = {}  # per map and goal, recent
+        self._lm_floor: LMFloor | None = None
         self._done = True
         self._start_xy = np.zeros(2)
         self._fixes: list[np.ndarray] = []
@@ -446,6 +455,37 @@ class LocalizeEnv(gym.Env):
             b = self.belief
             self._route_risk = RouteRisk(route_fix_risk(b.field, b.motion, self._risk_route,
                                                         b.spacing, self.goal))
+            if self.config.floor_lm:
+                self._lm_floor = self._lm_floor_of_goal()
+
+    def _lm_floor_of_goal(self) -> LMFloor:
+        """The L-M floor towards the current goal: one per map and goal (the 8 most recent
+        kept, each solved where it is read), on the map's lattice (the 4 most recent maps')."""
+        key = (id(self.assets), self.goal_cell)
+        solved = self._lm_floors.pop(key, None)
+        if solved is None:
+            b, gmap, nav = self.belief, self.map, self.navigator
+            lattice = self._lattices.pop(id(self.assets), None) or Lattice.of(
+                b.field, gmap.shape, gmap.cell_size)
+            self._lattices[id(self.assets)] = lattice  # the most recent last
+            assert nav.route is not None
+            tree = RouteTree(*route_tree_arrays(nav.planner, nav.route), gmap.shape,
+                             gmap.cell_size)
+            solved = LMFloor(b.field, b.motion, tree, self.goal, b.spacing, lattice)
+        self._lm_floors[key] = solved
+        for cache, size in ((self._lm_floors, 8), (self._lattices, 4)):  # a few MB each
+            while len(cache) > size:
+                cache.pop(next(iter(cache)))
+        return solved
+
+    @property
+    def floor_lm(self) -> float:
+        """P(localizing before every move from now on fails), under the filter's model with
+        the navigator's replanning after each fix, averaged over the particles
+        (:mod:`uwloc.estimation.lm_floor`), from the belief side only."""
+        if self._lm_floor is None:
+            return 0.0
+        return self._lm_floor.at(self.belief.positions, self.belief.weights)
 
     @property
     def floor_ahead(self) -> float:
@@ -492,4 +532,5 @@ class LocalizeEnv(gym.Env):
             "start": self._start_xy.copy(),
             "goal": self.goal.position.copy(),
             "sim_time": self.world.time,
+            **({"floor_lm": self.floor_lm} if self.config.floor_lm else {}),
         }

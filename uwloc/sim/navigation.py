@@ -329,3 +329,12 @@ def _doubled_lengths(next_hop: np.ndarray, cols: int, goal: int) -> np.ndarray:
     out = np.where(ptr == goal, acc, np.inf)
     out[goal] = 0.0
     return out
+
+
+def route_tree_arrays(planner: RoutePlanner, route: Route) -> tuple[np.ndarray, np.ndarray,
+                                                                     np.ndarray]:
+    """Read-only arrays of ``route`` for the estimation side (``uwloc.estimation.lm_floor``):
+    each cell's next hop towards the goal (-1: unreachable), the traversable cell a plan from
+    each cell starts at (``RoutePlanner.node``), and each cell's path length to the goal."""
+    return (np.asarray(route.next_hop, dtype=np.int64),
+            np.asarray(planner._nearest_list, dtype=np.int64), route.steps.ravel())
