@@ -30,7 +30,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from uwloc.errors import UwlocError
-from uwloc.sim.env import LocalizeEnv, PendingStep, advance_beliefs, observe_next
+from uwloc.sim.env import LIGHT_INFO, LocalizeEnv, PendingStep, advance_beliefs, observe_next
 
 
 def batch_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
@@ -120,6 +120,70 @@ def _stacked(values: list[Any], dtype: np.dtype, shape: tuple[int, ...]) -> np.n
     return array if array.shape == shape else None
 
 
+# The light info's keys in the order of ``LocalizeEnv._info``, by the column each comes in.
+_FLOAT_KEYS = ("cost", "risk_spent", "floor_ahead", "sim_time")
+_VECTOR_KEYS = (("true_pose", 4), ("belief_mean", 2), ("command", 2), ("start", 2), ("goal", 2))
+_BOOL_KEYS = ("collided", "success", "timeout", "belief_recovered", "final_approach")
+_INT_KEYS = ("localizations", "steps", "max_steps")
+_INFO_ORDER = ("cost", "collided", "success", "failure", "timeout", "localizations",
+               "risk_spent", "steps", "max_steps", "true_pose", "belief_mean",
+               "belief_recovered", "command", "final_approach", "p_hat", "d_hat", "floor_ahead",
+               "start", "goal", "sim_time")
+# a light info key this module does not know (added to the env since): the per-env dicts
+DIRECT_INFO = set(_INFO_ORDER) == set(LIGHT_INFO)
+
+
+def light_info_columns(envs: Sequence[LocalizeEnv], steps: Sequence[PendingStep | None],
+                       obs: np.ndarray) -> dict[str, Any]:
+    """:func:`batch_infos` of the envs' light infos after a step (``None``: the env was just
+    reset), read straight from the envs' fields: one ``np.array`` call per dtype instead of a
+    dict of fresh arrays per env and a column per key from those. ``obs`` (n, 2) are the envs'
+    new observations (``p_hat``, ``d_hat``). What ``LocalizeEnv._info`` says, bit for bit,
+    dtypes and key order included (tested against gymnasium's ``SyncVectorEnv``)."""
+    n = len(envs)
+    floats, bools, ints, failures = [], [], [], []
+    for env, st in zip(envs, steps, strict=True):
+        failure, success, timeout = ("", False, False) if st is None else (
+            st.failure, st.success, st.truncated)
+        world, (u, final), mean = env.world, env._command, env.belief.mean
+        (x, y), (sx, sy), (gx, gy) = (world.position.tolist(), env._start_xy.tolist(),
+                                      env.goal.position.tolist())
+        mx, my = mean.tolist()
+        floats.append((1.0 if failure else 0.0, env.risk_spent, env.floor_ahead, world.time,
+                       x, y, world.depth, world.heading, mx, my, float(u[0]), float(u[1]),
+                       sx, sy, gx, gy))
+        bools.append((failure in ("collision", "out_of_bounds"), success, timeout,
+                      env.belief.recovered, final))
+        ints.append((env.localizations, env.steps, env.max_steps))
+        failures.append(failure)
+    table = np.array(floats, dtype=np.float64)
+    columns: dict[str, np.ndarray] = {key: table[:, j].copy() for j, key in enumerate(_FLOAT_KEYS)}
+    at = len(_FLOAT_KEYS)
+    for key, width in _VECTOR_KEYS:
+        columns[key] = table[:, at : at + width].copy()
+        at += width
+    flags = np.array(bools, dtype=np.bool_)
+    columns.update((key, flags[:, j].copy()) for j, key in enumerate(_BOOL_KEYS))
+    counts = np.array(ints, dtype=np.int64)
+    columns.update((key, counts[:, j].copy()) for j, key in enumerate(_INT_KEYS))
+    columns["failure"] = np.empty(n, dtype=object)
+    columns["failure"][:] = failures
+    columns["p_hat"], columns["d_hat"] = (obs[:, 0].astype(np.float64),
+                                          obs[:, 1].astype(np.float64))
+    out: dict[str, Any] = {}
+    for key in _INFO_ORDER:
+        out[key], out[f"_{key}"] = columns[key], np.ones(n, dtype=np.bool_)
+    extra: dict[str, list[int]] = {}  # the step's own fields ("fix"), in order of appearance
+    for i, st in enumerate(steps):
+        for key in () if st is None else st.extra:
+            extra.setdefault(key, []).append(i)
+    for key, present in extra.items():
+        values = [steps[i].extra[key] for i in present]  # type: ignore[union-attr]
+        out[key], out[f"_{key}"] = _column(key, values, None if len(present) == n else present,
+                                           n)
+    return out
+
+
 # At most this many particles per env, the vector env batches its steps' phases across envs
 # (measured in BENCHMARKS.md, issue 13); beyond, it steps each env whole.
 BATCH_PARTICLES = 4000
@@ -203,9 +267,9 @@ class LocalizeVectorEnv(VectorEnv):
             raise UwlocError(f"step: expected {self.num_envs} actions, got shape "
                              f"{actions.shape}")
         infos = self._advance(list(range(self.num_envs)), actions.tolist(),
-                              self._autoreset.tolist())
+                              self._autoreset.tolist(), columns=True)
         return (self._obs.copy(), self._rewards.copy(), self._terminated.copy(),
-                self._truncated.copy(), batch_infos(infos))
+                self._truncated.copy(), infos if isinstance(infos, dict) else batch_infos(infos))
 
     # ------------------------------------------------------------------ explicit API
     def reset_envs(self, indices: Iterable[int], seeds: Sequence[int | None],
@@ -256,12 +320,13 @@ class LocalizeVectorEnv(VectorEnv):
         return index
 
     # ------------------------------------------------------------------ stepping
-    def _advance(self, index: list[int], actions: list[int],
-                 resets: list[bool]) -> list[dict[str, Any]]:
+    def _advance(self, index: list[int], actions: list[int], resets: list[bool],
+                 columns: bool = False) -> list[dict[str, Any]] | dict[str, Any]:
         """Step envs ``index`` (or reset those flagged in ``resets``), writing their outputs
-        into the arrays; the ended ones are flagged for gymnasium's autoreset."""
+        into the arrays; the ended ones are flagged for gymnasium's autoreset. The infos: per
+        env, or (``columns``, where the light infos can be read directly) the batched dict."""
         if self.batched:
-            infos = self._step_batched(index, actions, resets)
+            infos = self._step_batched(index, actions, resets, columns and self._direct_info())
         else:
             infos = self._step_each(index, actions, resets)
         self._autoreset[index] = self._terminated[index] | self._truncated[index]
@@ -284,8 +349,14 @@ class LocalizeVectorEnv(VectorEnv):
             infos.append(info)
         return infos
 
-    def _step_batched(self, index: list[int], actions: list[int],
-                      resets: list[bool]) -> list[dict[str, Any]]:
+    def _direct_info(self) -> bool:
+        """Can the light infos be read straight from the envs (:func:`light_info_columns`)?
+        Not with heavy infos or a window to draw after each step."""
+        return DIRECT_INFO and not any(e.heavy_info or e.render_mode == "human"
+                                       for e in self.envs)
+
+    def _step_batched(self, index: list[int], actions: list[int], resets: list[bool],
+                      columns: bool = False) -> list[dict[str, Any]] | dict[str, Any]:
         envs = [self.envs[i] for i in index]
         steps: list[PendingStep | None] = []
         for env, action, reset in zip(envs, actions, resets, strict=True):
@@ -300,6 +371,13 @@ class LocalizeVectorEnv(VectorEnv):
             env._settle(st)
         observe_next([env for env, st in zip(envs, steps, strict=True)
                       if st is None or st.observe])
+        if columns:  # what _end_reset and _end_step give, less the per-env info dicts
+            for i, env, st in zip(index, envs, steps, strict=True):
+                self._obs[i] = env._obs
+                self._rewards[i] = 0.0 if st is None else st.reward
+                self._terminated[i] = st is not None and st.terminated
+                self._truncated[i] = st is not None and st.truncated
+            return light_info_columns(envs, steps, self._obs[index])
         infos = []
         for i, env, st in zip(index, envs, steps, strict=True):
             if st is None:
