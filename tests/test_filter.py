@@ -64,6 +64,24 @@ def test_outcome_draws_are_searchsorted_draws(probs):
     assert got.dtype == want.dtype and np.array_equal(got, want)
 
 
+@pytest.mark.parametrize("noise", [MotionNoise(), MotionNoise(forward_prob=0.5, drift=0.3,
+                                                                current=(0.2, -0.1)),
+                                   MotionNoise(forward_prob=1.0), MotionNoise(kind="none"),
+                                   MotionNoise(kind="gaussian")])
+def test_the_worlds_float_draw_is_the_single_sample(noise):
+    """``draw`` (the world's move) takes what ``sample(u, 1, rng)`` takes from the generator
+    and gives its displacement to the bit, commands repeated (the cache) or not, zero too."""
+    a, b = MotionModel(noise, 7.0, 7.0), MotionModel(noise, 7.0, 7.0)
+    rng_a, rng_b = np.random.default_rng(3), np.random.default_rng(3)
+    commands = np.random.default_rng(4).normal(0.0, 7.0, (300, 2))
+    commands[::7] = commands[::7] * 0.0
+    for u in np.repeat(commands, 3, axis=0):
+        got = a.draw(float(u[0]), float(u[1]), rng_a)
+        want = b.sample(u, 1, rng_b)[0]
+        assert type(got[0]) is float and got == tuple(want.tolist())
+    assert rng_a.random() == rng_b.random()  # the streams are in step
+
+
 def test_collided_particles_lose_weight_and_a_degenerate_belief_recovers():
     belief, assets = _belief()
     rng = np.random.default_rng(0)

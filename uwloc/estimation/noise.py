@@ -93,6 +93,10 @@ class MotionModel:
         self._paper_probs = np.array([noise.forward_prob, side, side])
         self._paper_probs.flags.writeable = False  # shared by every command's outcomes
         self._last: tuple[tuple[float, float], tuple[np.ndarray, np.ndarray]] | None = None
+        # the last command's outcomes for :meth:`draw`, as Python floats: the displacements,
+        # the running sums of their probabilities (the inverse CDF's thresholds) and the total
+        self._last_floats: (tuple[tuple[float, float], list[list[float]], list[float], float]
+                            | None) = None
 
     @property
     def discrete(self) -> bool:
@@ -182,6 +186,28 @@ class MotionModel:
             i = self._draw_one(probs, rng)
             return disp[i : i + 1]
         return disp[self.sample_outcomes(probs, n, rng)]
+
+    def draw(self, ux: float, uy: float, rng: np.random.Generator) -> tuple[float, float]:
+        """One executed displacement for command (ux, uy): ``sample(u, 1, rng)[0]``, the same
+        draw from ``rng`` and the same values, in plain floats (the world's move, every step:
+        no arrays but the outcomes' once per command)."""
+        if self.noise.kind == "gaussian":
+            dx, dy = self.sample(np.array([ux, uy]), 1, rng)[0].tolist()
+            return dx, dy
+        key = (ux, uy)
+        if self._last_floats is None or self._last_floats[0] != key:
+            disp, probs = self.outcomes(np.array([ux, uy]))
+            acc, sums = 0.0, []
+            for p in probs.tolist():  # the running sums _draw_one forms
+                acc += p
+                sums.append(acc)
+            self._last_floats = (key, disp.tolist(), sums, float(probs.sum()))
+        _, rows, sums, total = self._last_floats
+        if len(rows) == 1:  # one outcome: nothing drawn
+            return rows[0][0], rows[0][1]
+        r = rng.random() * total
+        row = next((rows[i] for i, s in enumerate(sums) if r < s), rows[-1])
+        return row[0], row[1]
 
     @staticmethod
     def _draw_one(probs: np.ndarray, rng: np.random.Generator) -> int:

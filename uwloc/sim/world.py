@@ -20,7 +20,7 @@ from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene
 
 
 class MotionSampler(Protocol):
-    def sample(self, u: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray: ...
+    def draw(self, ux: float, uy: float, rng: np.random.Generator) -> tuple[float, float]: ...
 
 
 class FixSampler(Protocol):
@@ -115,8 +115,8 @@ class World:
     def move(self, u: np.ndarray) -> MoveResult:
         """Execute command ``u`` with the world's motion noise; contacts come from MuJoCo."""
         start = self.position
-        disp = self.motion.sample(np.asarray(u, dtype=float), 1, self._rng_motion)[0]
-        dx, dy = disp.tolist()
+        dx, dy = self.motion.draw(float(u[0]), float(u[1]), self._rng_motion)
+        disp = np.array([dx, dy])
         length = math.hypot(dx, dy)
         if length > 0:
             self.heading = math.atan2(dy, dx)
