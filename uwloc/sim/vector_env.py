@@ -171,8 +171,9 @@ def light_info_columns(envs: Sequence[LocalizeEnv], steps: Sequence[PendingStep 
     columns["p_hat"], columns["d_hat"] = (obs[:, 0].astype(np.float64),
                                           obs[:, 1].astype(np.float64))
     out: dict[str, Any] = {}
-    for key in _INFO_ORDER:
-        out[key], out[f"_{key}"] = columns[key], np.ones(n, dtype=np.bool_)
+    everyone = np.ones(n, dtype=np.bool_)
+    for key in _INFO_ORDER:  # a mask of its own per key, as gymnasium's
+        out[key], out[f"_{key}"] = columns[key], everyone.copy()
     extra: dict[str, list[int]] = {}  # the step's own fields ("fix"), in order of appearance
     for i, st in enumerate(steps):
         for key in () if st is None else st.extra:
