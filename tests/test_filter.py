@@ -71,7 +71,7 @@ def test_outcome_draws_are_searchsorted_draws(probs):
 def test_the_worlds_float_draw_is_the_single_sample(noise):
     """``draw`` (the world's move) takes what ``sample(u, 1, rng)`` takes from the generator
     and gives its displacement to the bit, commands repeated (the cache) or not, zero too."""
-    a, b = MotionModel(noise, 7.0, 7.0), MotionModel(noise, 7.0, 7.0)
+    a, b = MotionModel(noise, 7.0, 5.0), MotionModel(noise, 7.0, 5.0)
     rng_a, rng_b = np.random.default_rng(3), np.random.default_rng(3)
     commands = np.random.default_rng(4).normal(0.0, 7.0, (300, 2))
     commands[::7] = commands[::7] * 0.0

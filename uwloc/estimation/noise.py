@@ -8,6 +8,7 @@ commanded, so a short correction move drifts less than a full step.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -93,10 +94,10 @@ class MotionModel:
         self._paper_probs = np.array([noise.forward_prob, side, side])
         self._paper_probs.flags.writeable = False  # shared by every command's outcomes
         self._last: tuple[tuple[float, float], tuple[np.ndarray, np.ndarray]] | None = None
-        # the last command's outcomes for :meth:`draw`, as Python floats: the displacements,
-        # the running sums of their probabilities (the inverse CDF's thresholds) and the total
-        self._last_floats: (tuple[tuple[float, float], list[list[float]], list[float], float]
-                            | None) = None
+        # for :meth:`draw`: the running sums of the paper outcomes' probabilities (the inverse
+        # CDF's thresholds, as _draw_one forms them) and their total
+        self._paper_sums = list(itertools.accumulate(self._paper_probs.tolist()))
+        self._paper_total = float(self._paper_probs.sum())
 
     @property
     def discrete(self) -> bool:
@@ -190,24 +191,24 @@ class MotionModel:
     def draw(self, ux: float, uy: float, rng: np.random.Generator) -> tuple[float, float]:
         """One executed displacement for command (ux, uy): ``sample(u, 1, rng)[0]``, the same
         draw from ``rng`` and the same values, in plain floats (the world's move, every step:
-        no arrays but the outcomes' once per command)."""
-        if self.noise.kind == "gaussian":
+        :meth:`_outcomes`' arithmetic on Python floats is the same IEEE operations)."""
+        kind = self.noise.kind
+        if kind == "gaussian":
             dx, dy = self.sample(np.array([ux, uy]), 1, rng)[0].tolist()
             return dx, dy
-        key = (ux, uy)
-        if self._last_floats is None or self._last_floats[0] != key:
-            disp, probs = self.outcomes(np.array([ux, uy]))
-            acc, sums = 0.0, []
-            for p in probs.tolist():  # the running sums _draw_one forms
-                acc += p
-                sums.append(acc)
-            self._last_floats = (key, disp.tolist(), sums, float(probs.sum()))
-        _, rows, sums, total = self._last_floats
-        if len(rows) == 1:  # one outcome: nothing drawn
-            return rows[0][0], rows[0][1]
-        r = rng.random() * total
-        row = next((rows[i] for i, s in enumerate(sums) if r < s), rows[-1])
-        return row[0], row[1]
+        length = math.hypot(ux, uy)
+        scale = length / self.step if self.step > 0 else 0.0
+        cx, cy = self.noise.current
+        bx, by = ux + cx * scale, uy + cy * scale
+        if kind == "none" or length == 0.0:  # one outcome: nothing drawn
+            return bx, by
+        r = rng.random() * self._paper_total
+        outcome = next((i for i, s in enumerate(self._paper_sums) if r < s), 2)
+        if outcome == 0:
+            return bx, by
+        lateral = self.noise.drift * self.cell * scale
+        lx, ly = lateral * (-uy / length), lateral * (ux / length)
+        return (bx + lx, by + ly) if outcome == 1 else (bx - lx, by - ly)
 
     @staticmethod
     def _draw_one(probs: np.ndarray, rng: np.random.Generator) -> int:
