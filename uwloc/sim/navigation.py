@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numba import njit
@@ -43,11 +43,16 @@ class Route:
     """Shortest-path tree towards one goal cell."""
 
     goal: Cell
-    next_hop: list[int]  # flat cell index of the next cell towards the goal (-1 unreachable)
+    hops: np.ndarray  # flat cell index of the next cell towards the goal (-1 unreachable)
     steps: np.ndarray  # (rows, cols) geometric path length to the goal in cells (inf: none)
-    steps_list: list[float]  # the same, flat, for fast scalar lookups
     # cell centres (k, 2) from a start cell to the goal, filled as replanning asks for them
     chains: dict[int, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
+
+    @cached_property
+    def next_hop(self) -> list[int]:
+        """``hops`` as a list, for callers that walk it hop by hop in Python (CC-POMCP's
+        model); built on first use: the env's walks are short (85 us per new goal saved)."""
+        return self.hops.tolist()
 
 
 class RoutePlanner:
@@ -81,16 +86,16 @@ class RoutePlanner:
         _, pred = dijkstra(self._graph, directed=True, indices=g, return_predecessors=True)
         next_hop = np.where(pred < 0, -1, pred)
         next_hop[g] = g
+        next_hop.flags.writeable = False  # shared by every episode towards this goal
         steps = self._path_lengths(next_hop, g)
-        return Route(goal=goal, next_hop=next_hop.tolist(), steps=steps.reshape(self.map.shape),
-                     steps_list=steps.tolist())
+        return Route(goal=goal, hops=next_hop, steps=steps.reshape(self.map.shape))
 
     def steps_to_goal(self, route: Route, xy: np.ndarray) -> float:
         """Steps from ``xy`` to the route's goal along the route."""
         node = self.node(xy)
         cx, cy = self._center_list[node]
         to_center = math.hypot(cx - float(xy[0]), cy - float(xy[1])) / self.step
-        return route.steps_list[node] + to_center
+        return route.steps.item(node) + to_center
 
     def path(self, route: Route, xy: np.ndarray) -> np.ndarray:
         """Waypoints one step apart from ``xy`` along the route to its goal.
@@ -113,9 +118,9 @@ class RoutePlanner:
         centers = route.chains.get(start)
         if centers is None:
             chain = [start]
-            hops = route.next_hop
-            while chain[-1] != hops[chain[-1]]:
-                nxt = hops[chain[-1]]
+            hops = route.hops
+            while chain[-1] != hops.item(chain[-1]):
+                nxt = hops.item(chain[-1])
                 if nxt < 0:
                     xy = self._center_list[start]
                     raise UwlocError(f"{self.map.source}: no path from {xy} to the goal")
