@@ -203,12 +203,12 @@ class MotionModel:
         if kind == "none" or length == 0.0:  # one outcome: nothing drawn
             return bx, by
         r = rng.random() * self._paper_total
-        outcome = next((i for i, s in enumerate(self._paper_sums) if r < s), 2)
-        if outcome == 0:
+        forward, left = self._paper_sums[:2]  # _draw_one's rule: the last one when r >= both
+        if r < forward:
             return bx, by
         lateral = self.noise.drift * self.cell * scale
         lx, ly = lateral * (-uy / length), lateral * (ux / length)
-        return (bx + lx, by + ly) if outcome == 1 else (bx - lx, by - ly)
+        return (bx + lx, by + ly) if r < left else (bx - lx, by - ly)
 
     @staticmethod
     def _draw_one(probs: np.ndarray, rng: np.random.Generator) -> int:
