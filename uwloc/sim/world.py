@@ -27,9 +27,10 @@ class FixSampler(Protocol):
     def sample(self, position: np.ndarray, rng: np.random.Generator) -> np.ndarray: ...
 
 
-@dataclass(frozen=True)
+@dataclass
 class MoveResult:
-    """What really happened during one MOVE."""
+    """What really happened during one MOVE (a record no one changes; not frozen: a frozen
+    dataclass's ``__init__`` cost 1.2 us of every move, a tenth of the world's move)."""
 
     start: np.ndarray  # (2,) true position before
     end: np.ndarray  # (2,) true position after (the last free probe when the move collided)
@@ -139,17 +140,11 @@ class World:
         self.position = np.array([ex, ey])  # (MuJoCo's qpos keeps the last query's poses)
         duration = math.hypot(ex - sx, ey - sy) / self._speed
         self.time += duration
-        return MoveResult(
-            start=start,
-            end=np.array([ex, ey]),
-            displacement=disp,
-            first_hit=first_hit,
-            collided=first < k and first <= first_out,
-            out_of_bounds=first_out < k and first_out < first,
-            duration=duration,
-            n_probes=k,
-            spacing=self.spacing,
-        )
+        # by position (keywords cost 0.3 us a move): start, end, displacement, first_hit,
+        # collided, out_of_bounds, duration, n_probes, spacing
+        return MoveResult(start, np.array([ex, ey]), disp, first_hit,
+                          first < k and first <= first_out, first_out < k and first_out < first,
+                          duration, k, self.spacing)
 
     def surface(self) -> SurfaceResult:
         """Ascend to z = 0, take a fix with the world's fix noise, dive back to cruise depth."""
