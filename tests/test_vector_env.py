@@ -112,6 +112,24 @@ def test_family_members_change_per_episode_as_in_single_envs():
     sync.close()
 
 
+def test_info_columns_read_from_the_envs_cover_the_light_info():
+    """``step`` reads the light info's columns straight from the envs (``DIRECT_INFO``: every
+    key of ``LIGHT_INFO`` known; a new key turns it off until it is added there); with the
+    heavy fields it builds them from the per-env infos: the sync env's infos either way."""
+    from uwloc.sim import vector_env
+
+    assert vector_env.DIRECT_INFO
+    native, sync = (_make(mode, 2, max_steps=20, full_info=True)
+                    for mode in ("vector_entry_point", "sync"))
+    assert not native.unwrapped._direct_info()
+    assert _assert_same_steps(native, sync, _random_mix(0.2), 60, seed=8) >= 2
+    native.reset(seed=1)
+    info = native.step(np.array([0, 1]))[4]
+    assert {"particles", "sweep", "surfacing"} <= info.keys()
+    native.close()
+    sync.close()
+
+
 def test_batched_infos_match_gymnasium_layout():
     """:func:`batch_infos` builds what gymnasium's ``_add_info`` builds env by env, keys
     missing in some envs (``fix``) and object fields included."""
