@@ -11,8 +11,9 @@ one compiled call over (envs, particles) per map (predict, condition on survival
 then ``p_hat`` of every next command: ``uwloc.estimation.particle_filter.advance`` and
 ``assess``); a family (``gen:0-3``) groups the sub-envs by the member map each has bound.
 The single env runs the same calls with one env, so the episodes are those of N single envs
-seeded ``seed + i``, bit for bit, exactly as ``SyncVectorEnv`` gives them (tested). Speed in
-``BENCHMARKS.md`` (issue 13).
+seeded ``seed + i``, bit for bit, exactly as ``SyncVectorEnv`` gives them (tested). The
+autoreset ``step`` reads its ``info`` columns straight from the envs' fields
+(:func:`light_info_columns`), not from per-env dicts. Speed in ``BENCHMARKS.md`` (issue 13).
 
 Callers that schedule episodes themselves (training's collection, evaluation's chunks) use the
 explicit interface instead of the autoreset: :meth:`LocalizeVectorEnv.reset_envs` and
