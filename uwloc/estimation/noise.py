@@ -8,6 +8,7 @@ commanded, so a short correction move drifts less than a full step.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -93,6 +94,10 @@ class MotionModel:
         self._paper_probs = np.array([noise.forward_prob, side, side])
         self._paper_probs.flags.writeable = False  # shared by every command's outcomes
         self._last: tuple[tuple[float, float], tuple[np.ndarray, np.ndarray]] | None = None
+        # for :meth:`draw`: the running sums of the paper outcomes' probabilities (the inverse
+        # CDF's thresholds, as _draw_one forms them) and their total
+        self._paper_sums = list(itertools.accumulate(self._paper_probs.tolist()))
+        self._paper_total = float(self._paper_probs.sum())
 
     @property
     def discrete(self) -> bool:
@@ -182,6 +187,28 @@ class MotionModel:
             i = self._draw_one(probs, rng)
             return disp[i : i + 1]
         return disp[self.sample_outcomes(probs, n, rng)]
+
+    def draw(self, ux: float, uy: float, rng: np.random.Generator) -> tuple[float, float]:
+        """One executed displacement for command (ux, uy): ``sample(u, 1, rng)[0]``, the same
+        draw from ``rng`` and the same values, in plain floats (the world's move, every step:
+        :meth:`_outcomes`' arithmetic on Python floats is the same IEEE operations)."""
+        kind = self.noise.kind
+        if kind == "gaussian":
+            dx, dy = self.sample(np.array([ux, uy]), 1, rng)[0].tolist()
+            return dx, dy
+        length = math.hypot(ux, uy)
+        scale = length / self.step if self.step > 0 else 0.0
+        cx, cy = self.noise.current
+        bx, by = ux + cx * scale, uy + cy * scale
+        if kind == "none" or length == 0.0:  # one outcome: nothing drawn
+            return bx, by
+        r = rng.random() * self._paper_total
+        forward, left = self._paper_sums[:2]  # _draw_one's rule: the last one when r >= both
+        if r < forward:
+            return bx, by
+        lateral = self.noise.drift * self.cell * scale
+        lx, ly = lateral * (-uy / length), lateral * (ux / length)
+        return (bx + lx, by + ly) if r < left else (bx - lx, by - ly)
 
     @staticmethod
     def _draw_one(probs: np.ndarray, rng: np.random.Generator) -> int:
