@@ -69,7 +69,9 @@ class RoutePlanner:
         self._cols = cols
         # nearest traversable cell of every cell, for beliefs that sit in or next to rock
         _, (nr, nc) = ndimage.distance_transform_edt(~self.traversable, return_indices=True)
-        self._nearest_list = (nr * cols + nc).ravel().tolist()
+        self.nearest = (nr * cols + nc).ravel().astype(np.int64)  # read-only, per map
+        self.nearest.flags.writeable = False
+        self._nearest_list = self.nearest.tolist()
         self._graph = _both_directions(self._build_graph())
         self.centers = gmap.cell_centers(np.argwhere(np.ones(gmap.shape, dtype=bool)))
         self._center_list = self.centers.tolist()
@@ -341,5 +343,5 @@ def route_tree_arrays(planner: RoutePlanner, route: Route) -> tuple[np.ndarray, 
     """Read-only arrays of ``route`` for the estimation side (``uwloc.estimation.lm_floor``):
     each cell's next hop towards the goal (-1: unreachable), the traversable cell a plan from
     each cell starts at (``RoutePlanner.node``), and each cell's path length to the goal."""
-    return (np.asarray(route.next_hop, dtype=np.int64),
-            np.asarray(planner._nearest_list, dtype=np.int64), route.steps.ravel())
+    return (route.hops.astype(np.int64, copy=False),
+            planner.nearest, route.steps.ravel())
