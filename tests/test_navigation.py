@@ -163,3 +163,24 @@ def test_waypoints_match_numpys_interpolation():
         want = _resample_by_numpy(polyline, step)
         got = navigation._resample(polyline, step)
         assert got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+def test_compiled_walk_follows_the_hops_to_the_goal():
+    """``_walk`` lists the cells a Python walk of the hops visits, and ends in -1 (which
+    ``_chain`` turns into an error) where a hop leads nowhere."""
+    planner = load_assets("chesapeake").planner
+    cells = np.argwhere(planner.traversable)
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        route = planner.route_to(tuple(int(v) for v in cells[rng.integers(len(cells))]))
+        for start in rng.choice(np.flatnonzero(route.hops >= 0), 10):
+            want = [int(start)]
+            while route.hops[want[-1]] != want[-1]:
+                want.append(int(route.hops[want[-1]]))
+            assert navigation._walk(route.hops, int(start)).tolist() == want
+    broken = np.array([1, 2, -1, 3])
+    assert navigation._walk(broken, 0).tolist() == [0, 1, 2, -1]
+    assert navigation._walk(broken, 3).tolist() == [3]
+    with pytest.raises(navigation.UwlocError, match="no path"):
+        planner._chain(navigation.Route(goal=(0, 0), hops=np.full(len(route.hops), -1),
+                                        steps=route.steps), 5)

@@ -119,14 +119,10 @@ class RoutePlanner:
         after every fix walks the same chains again)."""
         centers = route.chains.get(start)
         if centers is None:
-            chain = [start]
-            hops = route.hops
-            while chain[-1] != hops.item(chain[-1]):
-                nxt = hops.item(chain[-1])
-                if nxt < 0:
-                    xy = self._center_list[start]
-                    raise UwlocError(f"{self.map.source}: no path from {xy} to the goal")
-                chain.append(nxt)
+            chain = _walk(route.hops, start)
+            if chain[-1] < 0:
+                xy = self._center_list[start]
+                raise UwlocError(f"{self.map.source}: no path from {xy} to the goal")
             centers = route.chains[start] = self.centers[chain]
         return centers
 
@@ -300,6 +296,28 @@ def _resample(polyline: np.ndarray, step: float) -> np.ndarray:  # pragma: no co
                         v = kept[j, c]
                 out[i, c] = v
     return out
+
+
+@njit(cache=True)
+def _walk(hops: np.ndarray, start: int) -> np.ndarray:  # pragma: no cover - compiled
+    """The cells (flat indices) from ``start`` along ``hops`` to the cell that hops to itself
+    (the goal), both ends included; ending in -1 where a hop leads nowhere. Compiled: a new
+    start's walk, hop by hop in Python, cost a replan 15-50 us on a harbour."""
+    n = hops.shape[0]
+    out = np.empty(n + 1, dtype=np.int64)
+    out[0] = start
+    m = 1
+    cell = start
+    while m <= n:  # a tree from Dijkstra has no cycle: at most n cells
+        nxt = hops[cell]
+        if nxt == cell:
+            break
+        out[m] = nxt
+        m += 1
+        if nxt < 0:
+            break
+        cell = nxt
+    return out[:m]
 
 
 @njit(cache=True)

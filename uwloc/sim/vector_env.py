@@ -374,12 +374,12 @@ class LocalizeVectorEnv(VectorEnv):
         observe_next([env for env, st in zip(envs, steps, strict=True)
                       if st is None or st.observe])
         if columns:  # what _end_reset and _end_step give, less the per-env info dicts
-            for i, env, st in zip(index, envs, steps, strict=True):
-                self._obs[i] = env._obs
-                self._rewards[i] = 0.0 if st is None else st.reward
-                self._terminated[i] = st is not None and st.terminated
-                self._truncated[i] = st is not None and st.truncated
-            return light_info_columns(envs, steps, self._obs[index])
+            obs = np.array([env._obs for env in envs])  # one assignment per array, not per env
+            self._obs[index] = obs
+            self._rewards[index] = [0.0 if st is None else st.reward for st in steps]
+            self._terminated[index] = [st is not None and st.terminated for st in steps]
+            self._truncated[index] = [st is not None and st.truncated for st in steps]
+            return light_info_columns(envs, steps, obs)
         infos = []
         for i, env, st in zip(index, envs, steps, strict=True):
             if st is None:
