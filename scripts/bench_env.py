@@ -1,7 +1,7 @@
 """Env steps per second on one core under realistic action mixes, resets included.
 
     python scripts/bench_env.py [--steps 20000] [--profile] [--vector-envs 16] [--vector-only]
-                                [--world-cuts]
+                                [--world-cuts] [--phases]
 
 Through ``gym.make`` (the wrappers users get), for train and chesapeake with 100 and 10,000
 particles, under three action mixes: random play with P(localize) = 0.1 (a trained planner
@@ -15,6 +15,9 @@ vector env. ``--world-cuts``: what the world's collision shortcuts save, in one 
 vector env at P(localize) = 0.1, 100 particles, blocks of steps alternating between the world
 as it is, without the out-of-reach skip, and without any shortcut: ``mj_kinematics`` over
 every geom and the 24-probe sweep for every move), as CPU microseconds per ``World.move``.
+``--phases``: where a vector env step goes (16 envs, 100 particles, P(localize) = 0.1), wall
+microseconds per env step of each phase of ``LocalizeVectorEnv._step_batched``, timing
+wrappers' own cost included (best of three runs).
 Targets (issue 13): >= 6,000 steps/s (100 particles), >= 1,500 (10,000), >= 25,000 (16 envs).
 """
 
@@ -152,6 +155,52 @@ def world_cuts(name: str, num_envs: int, steps: int) -> dict[str, tuple[float, f
             for k in labels}
 
 
+def phases(name: str, num_envs: int, steps: int) -> tuple[float, dict[str, float]]:
+    """Wall us per env step of the whole step and of each timed phase (best of three runs):
+    the batched phases once per step, the per-env ones (resets, the world's moves, route
+    searches, the new routes' floors) once per call."""
+    import uwloc.sim.env as env_module
+    import uwloc.sim.navigation as navigation
+    import uwloc.sim.vector_env as vector_env
+    import uwloc.sim.world as world_module
+
+    timed = [(vector_env, "observe_next"), (vector_env, "advance_beliefs"),
+             (vector_env, "light_info_columns"), (env_module.LocalizeEnv, "_begin_reset"),
+             (navigation.RoutePlanner, "_search"), (world_module.World, "move"),
+             (env_module, "route_fix_risk")]
+    # (the route searches are part of the resets, the floors part of observe_next)
+    spent = {f"{owner.__name__}.{attr}" if isinstance(owner, type) else attr: 0.0
+             for owner, attr in timed}
+    originals = [(owner, attr, getattr(owner, attr)) for owner, attr in timed]
+
+    def wrap(label: str, fn: Callable) -> Callable:
+        def run(*args, **kwargs):  # type: ignore[no-untyped-def]
+            tic = time.perf_counter()
+            out = fn(*args, **kwargs)
+            spent[label] += time.perf_counter() - tic
+            return out
+        return run
+
+    for (owner, attr, fn), label in zip(originals, spent, strict=True):
+        setattr(owner, attr, wrap(label, fn))
+    try:
+        vector_steps_per_second(name, 100, num_envs, 1000, "P(loc)=0.1")  # warm caches
+        best: tuple[float, dict[str, float]] | None = None
+        for _ in range(3):
+            spent.update(dict.fromkeys(spent, 0.0))
+            tic = time.perf_counter()
+            vector_steps_per_second(name, 100, num_envs, steps, "P(loc)=0.1")
+            total = time.perf_counter() - tic
+            if best is None or total < best[0]:
+                best = (total, dict(spent))
+    finally:
+        for owner, attr, fn in originals:
+            setattr(owner, attr, fn)
+    assert best is not None
+    per_step = 1e6 / (max(1, steps // num_envs) * num_envs)
+    return best[0] * per_step, {k: v * per_step for k, v in best[1].items()}
+
+
 def profile(steps: int, num_envs: int) -> None:
     env = gym.make(uwloc.ENV_ID, map="chesapeake", n_particles=100)
     choose = MIXES["P(loc)=0.1"](env)
@@ -185,7 +234,18 @@ def main() -> None:
     parser.add_argument("--without-floor", action="store_true",
                         help="measure the env with the route's floor (floor_ahead) zeroed: "
                         "what computing it costs")
+    parser.add_argument("--phases", action="store_true",
+                        help="only the vector env's phases (wall us per env step)")
     args = parser.parse_args()
+    if args.phases:
+        print(f"vector env, {args.vector_envs} envs, 100 particles, P(loc)=0.1: wall us per "
+              "env step (timing wrappers included, best of 3)")
+        for name in ("train", "chesapeake"):
+            total, parts = phases(name, args.vector_envs, args.steps)
+            print(f"{name:<12}{'whole step':>26}: {total:6.1f}")
+            for label, us in parts.items():
+                print(f"{'':<12}{label:>26}: {us:6.1f}", flush=True)
+        return
     if args.without_floor:
         import numpy as np
 
