@@ -397,6 +397,10 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
                           "constraint.c_range": [0.05, 0.5], "constraint.floor_margin": 0.03,
                           "constraint.dual_signal": "ledger", "constraint.cost": "overspend",
                           "constraint.overspend_tolerance": 0.02,
+                          # the multipliers start near where a 24-minute run ended (44-56)
+                          # and move 2.5x faster: at 10 and 0.2 they were still rising at
+                          # the end and the policy overspent every budget (docs/rl.md)
+                          "constraint.lambda_init": 40.0, "constraint.lambda_lr": 0.5,
                           "selection.budgets": [0.1, 0.2, 0.3, 0.4]},
                "baserl": dict(FAMILY)},
     "paper": {algo: {"features.history": False, "features.d_periods": [],
