@@ -99,3 +99,11 @@ def test_risk_sweep_trains_through_the_cli_and_judges_each_policy_by_its_budget(
     ex.risk_sweep(ex.RunOptions(tmp_path / "again", progress=False), episodes=1,
                   levels=(0.1,), runs_dir=tmp_path / "runs", **ENV)
     assert len(calls) == 2
+
+
+def test_the_baselines_time_each_decision_alone(tmp_path: Path) -> None:
+    """The inference-time claim reads the baselines' latency: a batched chunk would hand it
+    each env's share of a batched call instead of one robot's decision time."""
+    ex.baselines(["tp:0.02"], opts(tmp_path), episodes=16, maps=("train",), **ENV)  # chunks of 2
+    rows = [json.loads(line) for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    assert len(rows) == 16 and all(r["decision_ms_shared"] == 1.0 for r in rows)

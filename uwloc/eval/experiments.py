@@ -44,10 +44,13 @@ class RunOptions:
     overwrite: bool = False
     progress: bool = True
 
-    def run(self, plan: EvalPlan, sub: str | None = None, plots: bool = True) -> EvalReport:
+    def run(self, plan: EvalPlan, sub: str | None = None, plots: bool = True,
+            batched: bool = True) -> EvalReport:
+        """``batched=False`` where the run's decision latency is read (each decision timed
+        alone, as one robot makes it; batched rows hold a share of a batched call)."""
         out = self.out / sub if sub else self.out
         return evaluate(plan, out, self.workers, self.backend, self.address, self.resume,
-                        self.overwrite, self.progress, plots)
+                        self.overwrite, self.progress, plots, batched=batched)
 
 
 def map_setting(name: str, **env: Any) -> Setting:
@@ -72,7 +75,7 @@ def baselines(planners: list[str], opts: RunOptions, episodes: int = 100,
     """Every planner on every map: the paper's bar charts of localizations and success."""
     plan = grid_plan(planners, [map_setting(m, **env) for m in maps], episodes, seed, c_hat,
                      meta={"experiment": "baselines"})
-    report = opts.run(plan)
+    report = opts.run(plan, batched=False)  # the inference-time claim reads its latency
     _write_table(report, "Baseline comparison", PAPER_HEADLINE)
     return report
 
