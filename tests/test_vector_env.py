@@ -130,6 +130,19 @@ def test_info_columns_read_from_the_envs_cover_the_light_info():
     sync.close()
 
 
+def test_the_optional_floor_lm_reaches_the_vector_info():
+    """``floor_lm`` (opt-in, not in ``LIGHT_INFO``) comes through ``step`` as the sync env
+    gives it: the direct columns step aside for it."""
+    native, sync = (_make(mode, 2, max_steps=20, floor_lm=True)
+                    for mode in ("vector_entry_point", "sync"))
+    assert not native.unwrapped._direct_info()
+    assert _assert_same_steps(native, sync, _random_mix(0.2), 30, seed=3) >= 1
+    native.reset(seed=1)
+    assert "floor_lm" in native.step(np.array([0, 0]))[4]
+    native.close()
+    sync.close()
+
+
 def test_batched_infos_match_gymnasium_layout():
     """:func:`batch_infos` builds what gymnasium's ``_add_info`` builds env by env, keys
     missing in some envs (``fix``) and object fields included."""

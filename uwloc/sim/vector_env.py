@@ -353,9 +353,10 @@ class LocalizeVectorEnv(VectorEnv):
 
     def _direct_info(self) -> bool:
         """Can the light infos be read straight from the envs (:func:`light_info_columns`)?
-        Not with heavy infos or a window to draw after each step."""
-        return DIRECT_INFO and not any(e.heavy_info or e.render_mode == "human"
-                                       for e in self.envs)
+        Not with heavy infos, an optional key (``floor_lm``: the columns read
+        :data:`LIGHT_INFO` only) or a window to draw after each step."""
+        return DIRECT_INFO and not any(e.heavy_info or e.config.floor_lm
+                                       or e.render_mode == "human" for e in self.envs)
 
     def _step_batched(self, index: list[int], actions: list[int], resets: list[bool],
                       columns: bool = False) -> list[dict[str, Any]] | dict[str, Any]:
