@@ -42,7 +42,6 @@ class _Setting:
     single episodes, and ``env`` with ``more`` envs for batched chunks."""
 
     env: LocalizeEnv
-    kwargs: dict[str, Any]  # the env's, for more of them
     planners: dict[tuple[str, float], Planner] = field(default_factory=dict)
     batches: dict[tuple[str, float, int], PlannerBatch | None] = field(default_factory=dict)
     more: list[LocalizeEnv] = field(default_factory=list)
@@ -54,8 +53,7 @@ class _Setting:
         if key not in self.planners:
             self.planners[key] = make_planner(spec, env_config=self.env.config, env=self.env,
                                               c_hat=c_hat)
-            if "torch" in sys.modules and _in_pool:
-                sys.modules["torch"].set_num_threads(1)  # one core per worker process
+            _one_thread()
         return self.planners[key]
 
     def batch(self, spec: str, c_hat: float, n: int) -> PlannerBatch | None:
@@ -64,15 +62,14 @@ class _Setting:
         if key not in self.batches:
             self.batches[key] = make_batch(spec, n, env_config=self.env.config, env=self.env,
                                            c_hat=c_hat)
-            if "torch" in sys.modules and _in_pool:
-                sys.modules["torch"].set_num_threads(1)
+            _one_thread()
         return self.batches[key]
 
     def vector(self, n: int) -> LocalizeVectorEnv:
         """A vector env of ``n`` envs of this setting: ``env`` and ``n - 1`` of ``more``."""
         if n not in self.vectors:
             while len(self.more) < n - 1:
-                self.more.append(LocalizeEnv(**self.kwargs))
+                self.more.append(LocalizeEnv(self.env.config))
             self.vectors[n] = LocalizeVectorEnv.of([self.env, *self.more[: n - 1]])
         return self.vectors[n]
 
@@ -82,8 +79,13 @@ _SETTINGS: Memo[str, _Setting] = Memo(8)
 
 
 def _setting(setting: Setting) -> _Setting:
-    return _SETTINGS.get(setting.env_key, lambda: _Setting(LocalizeEnv(**setting.env),
-                                                                setting.env))
+    return _SETTINGS.get(setting.env_key, lambda: _Setting(LocalizeEnv(**setting.env)))
+
+
+def _one_thread() -> None:
+    """One torch thread per pool process (a planner may just have imported torch)."""
+    if "torch" in sys.modules and _in_pool:
+        sys.modules["torch"].set_num_threads(1)
 
 
 def init_pool_worker() -> None:
