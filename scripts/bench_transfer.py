@@ -47,8 +47,9 @@ def run_cells(cells: list[tuple[str, str, float]], episodes: int, out: Path, wor
     from uwloc.eval.evaluate import evaluate
     from uwloc.eval.plan import Cell, EvalPlan, Setting
 
-    # shield=lm reads info["floor_lm"], which the env computes only when asked (its cost)
-    lm = {"floor_lm": True} if any("shield=lm" in spec for _, spec, _ in cells) else {}
+    # shield=lm and split=map read info["floor_lm"], which the env computes only when asked
+    lm = {"floor_lm": True} if any("shield=lm" in spec or "split=map" in spec
+                                   for _, spec, _ in cells) else {}
     settings = {m: Setting(m.replace(":", "_"), {"map": m, "n_particles": particles, **lm})
                 for m, _, _ in cells}
     plan = EvalPlan(tuple(Cell(settings[m], spec, c) for m, spec, c in cells), episodes, 0)

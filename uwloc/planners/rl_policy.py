@@ -9,8 +9,10 @@ faster without thread hand-offs, and evaluation runs many workers.
 Keyword specs: ``riskrl:c=0.2`` runs a budget-aware policy at c_hat 0.2 (plain ``riskrl``:
 0.4, or the ``c_hat`` of ``make_planner``'s context, which ``uwloc eval --c-hat`` sets);
 ``shield=1`` applies :func:`~uwloc.planners.shield.shielded` before the action is committed to
-the policy's memory; ``name=paper`` picks ``riskrl_paper``. A budget-blind policy takes ``c``
-only with the shield (which is what uses it).
+the policy's memory; ``split=map`` gives each episode its share of the map's budget
+(:mod:`uwloc.planners.budget_split`: the easy routes pay for the hard ones, so the map's mean
+keeps c_hat); ``name=paper`` picks ``riskrl_paper``. A budget-blind policy takes ``c`` only with
+the shield (which is what uses it).
 
 :meth:`RLPlanner.batch` acts for many envs with one LSTM pass (:class:`RLBatch`, evaluation's
 batched path). Its probabilities may differ from the one-env pass in the last float32 bit
@@ -29,7 +31,8 @@ import numpy as np
 import torch
 
 from uwloc.errors import UwlocError
-from uwloc.planners.base import MOVE, parse_kwargs, register
+from uwloc.planners.base import LOCALIZE, MOVE, parse_kwargs, register
+from uwloc.planners.budget_split import BudgetSplit, budget_split
 from uwloc.planners.shield import SHIELDS, check_budget, check_env_gives, reserve, shielded
 from uwloc.rl.checkpoint import load_policy
 from uwloc.rl.features import observation
@@ -38,7 +41,8 @@ from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
 POLICIES_DIR = Path(__file__).resolve().parent.parent / "assets" / "policies"
 POLICY_FILE = "policy.pt"
 DEFAULT_C = 0.4  # plain ``riskrl``: the paper's c_hat
-SPEC_KEYS = ("name", "c", "shield")
+SPEC_KEYS = ("name", "c", "shield", "split")
+SPLITS = ("0", "map")
 
 
 class RLPlanner:
@@ -47,48 +51,84 @@ class RLPlanner:
     ``lagrange_multiplier`` is the lambda the policy was selected at (RiskRL; None for BaseRL
     and for checkpoints that did not record it), so recordings can plot it. ``c_hat``: the
     budget a budget-aware policy is given and the shield keeps (None: neither applies).
+    ``split``: the map's budget split over its routes; each episode then plays at its own
+    share of it (``episode_c``), read from the first ``info["floor_lm"]`` of the episode; a
+    route whose share is no more than its floor plays the floor's own play (a fix before
+    every move, as ``static:1``): nothing is left to spend on it.
     """
 
     acts_on_observations: ClassVar[bool] = True  # batches as RLBatch
 
     def __init__(self, policy: RecurrentPolicy, name: str,
                  lagrange_multiplier: float | None = None, c_hat: float | None = None,
-                 shield: str = "") -> None:
+                 shield: str = "", split: BudgetSplit | None = None) -> None:
         if (policy.features.budget or shield) and c_hat is None:
             raise UwlocError(f"{name}: a budget-aware or shielded policy needs a c_hat")
+        if split is not None and split.c_hat != c_hat:
+            raise UwlocError(f"{name}: the budget split is of c={split.c_hat:g}, not {c_hat}")
         self.policy = policy
         self.name = name
         self.lagrange_multiplier = lagrange_multiplier
         self.c_hat = c_hat
         self.shield = shield
+        self.split = split
+        self.episode_c = c_hat  # this episode's budget: c_hat, or its share of the split
         self._state: PolicyState | None = None
         self._last = MOVE
+        self._fresh = True
+        self._strict = False  # this episode localizes before every move
 
     def reset(self, seed: int | None = None) -> None:
         self._state = self.policy.initial_state(1, self.c_hat)
         self._last = MOVE
+        self._fresh = True
+        self._strict = False
+
+    def share(self, info: dict[str, Any]) -> tuple[float | None, bool]:
+        """The budget of the episode that ``info`` (its first) starts, c_hat or the split's
+        share for the route's floor, and whether that share leaves nothing above the floor."""
+        if self.split is None:
+            return self.c_hat, False
+        if "floor_lm" not in info:
+            raise UwlocError(f"{self.name}: split=map reads info['floor_lm'], which the env "
+                             "gives only with floor_lm=true (uwloc eval --env floor_lm=true)")
+        floor = float(info["floor_lm"])
+        return self.split.episode_budget(floor), not self.split.spares(floor)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
         if self._state is None:
             self.reset()
         assert self._state is not None
+        if self._fresh:
+            self.episode_c, self._strict = self.share(info)
+            if self.episode_c is not None:
+                self._state.tracker.set_budget(0, self.episode_c)
+            if self._strict:
+                self._last = LOCALIZE  # the start is known exactly: move first
+            self._fresh = False
         x = observation(obs, info, self.policy.features)[None]  # (1, obs_dim)
         p, state = self.policy.probabilities(x, self._state)
         action = int(choose(p, np.ones(1, dtype=bool), None, self.policy.threshold)[0])
-        if self.shield:
-            action = self._shielded(action, float(x[0, 0]), info, float(state.tracker.spent[0]),
-                                    self._last)
+        action = self._overruled(action, float(x[0, 0]), info, float(state.tracker.spent[0]),
+                                 self._last, self.episode_c, self._strict)
         # the action really taken is what the policy's memory records
         self._state = RecurrentPolicy.commit(x, np.array([action]), state)
         self._last = action
         return action
 
-    def _shielded(self, action: int, p_hat: float, info: dict[str, Any], tracked: float,
-                  last: int) -> int:
-        """The shield's verdict on ``action`` (the ledger from ``info``, else the tracker's)."""
-        assert self.c_hat is not None
+    def _overruled(self, action: int, p_hat: float, info: dict[str, Any], tracked: float,
+                   last: int, c: float | None, strict: bool) -> int:
+        """The action taken: the floor's play where the episode is ``strict`` (a MOVE only
+        right after a LOCALIZE; the start counts as one, as for ``static:1``), else the
+        shield's verdict on ``action`` at the episode's budget ``c`` (the ledger from
+        ``info``, else the tracker's), else ``action``."""
+        if strict:
+            return MOVE if last == LOCALIZE else LOCALIZE
+        if not self.shield:
+            return action
+        assert c is not None
         spent = float(info.get("risk_spent", tracked))
-        return shielded(action, p_hat, spent, self.c_hat, last, reserve(self.shield, info))
+        return shielded(action, p_hat, spent, c, last, reserve(self.shield, info))
 
     def batch(self, n: int) -> RLBatch:
         """This policy acting for ``n`` envs at once (its own state is left alone)."""
@@ -105,6 +145,9 @@ class RLBatch:
         self.planner, self.name, self.n = planner, planner.name, n
         self._state = planner.policy.initial_state(n, planner.c_hat)
         self._last = np.full(n, MOVE, dtype=np.int64)
+        self._fresh = np.ones(n, dtype=bool)
+        self._strict = np.zeros(n, dtype=bool)
+        self._c = np.full(n, np.nan if planner.c_hat is None else planner.c_hat)
         self._blank = np.zeros((n, planner.policy.features.obs_dim), dtype=np.float32)
 
     def reset(self, slots: Sequence[int], seeds: Sequence[int | None]) -> None:
@@ -112,6 +155,8 @@ class RLBatch:
         starts[list(slots)] = True
         self._state = RecurrentPolicy.reset_state(self._state, starts)
         self._last[starts] = MOVE
+        self._fresh[starts] = True
+        self._strict[starts] = False
 
     def act(self, slots: Sequence[int], obs: np.ndarray,
             infos: Sequence[dict[str, Any]]) -> np.ndarray:
@@ -119,14 +164,21 @@ class RLBatch:
         slots = list(slots)
         x = self._blank.copy()
         for k, o, info in zip(slots, obs, infos, strict=True):
+            if self._fresh[k] and planner.split is not None:
+                self._c[k], self._strict[k] = planner.share(info)
+                self._state.tracker.set_budget(k, self._c[k])
+                if self._strict[k]:
+                    self._last[k] = LOCALIZE  # the start is known exactly: move first
+            self._fresh[k] = False
             x[k] = observation(o, info, features)
         p, state = planner.policy.probabilities(x, self._state)
         actions = choose(p, np.ones(self.n, dtype=bool), None, planner.policy.threshold)
-        if planner.shield:
+        if planner.shield or planner.split is not None:
             spent = state.tracker.spent
             for k, info in zip(slots, infos, strict=True):
-                actions[k] = planner._shielded(int(actions[k]), float(x[k, 0]), info,
-                                               float(spent[k]), int(self._last[k]))
+                actions[k] = planner._overruled(int(actions[k]), float(x[k, 0]), info,
+                                                float(spent[k]), int(self._last[k]),
+                                                float(self._c[k]), bool(self._strict[k]))
         idle = np.ones(self.n, dtype=bool)
         idle[slots] = False
         actions[idle] = MOVE  # an idle row's memory is reset before its next episode
@@ -141,7 +193,8 @@ def shipped_policy_path(algo: str, name: str | None = None) -> Path:
 
 def planner_from_checkpoint(path: str | Path, name: str | None = None,
                             c_hat: float | None = None, shield: str = "",
-                            context_c_hat: float | None = None) -> RLPlanner:
+                            context_c_hat: float | None = None, split: bool = False,
+                            env_config: Any = None) -> RLPlanner:
     """The policy in ``path`` as a planner. ``c_hat`` (the spec's) is refused for a
     budget-blind policy without the shield; ``context_c_hat`` (``uwloc eval --c-hat``) goes
     to budget-aware policies and the shield, and is ignored by the others."""
@@ -158,17 +211,22 @@ def planner_from_checkpoint(path: str | Path, name: str | None = None,
             context_c_hat if context_c_hat is not None else DEFAULT_C)
     else:
         c_hat = None
+    if split and c_hat is None:
+        raise UwlocError(f"planner {name!r}: split=map splits a budget, and this policy has "
+                         "none (budget-blind, no shield): add shield=lm")
     lam = meta.get("lambda") if config.constraint.enabled else None  # when it was selected
-    return RLPlanner(policy, name, None if lam is None else float(lam), c_hat, shield)
+    return RLPlanner(policy, name, None if lam is None else float(lam), c_hat, shield,
+                     budget_split(env_config, c_hat) if split and c_hat is not None else None)
 
 
-def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, str]:
-    """``(name, c, shield)`` from ``NAME`` or ``name=NAME,c=C,shield=0|1|floor|lm``; the
-    shield as its mode ("" none, "budget", "floor", "lm": :mod:`uwloc.planners.shield`); one
-    clear error for an unknown key or a value out of range."""
+def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, str, bool]:
+    """``(name, c, shield, split)`` from ``NAME`` or
+    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map``; the shield as its mode ("" none,
+    "budget", "floor", "lm": :mod:`uwloc.planners.shield`); one clear error for an unknown key
+    or a value out of range."""
     where = f"planner {algo}:{arg}"
     if not arg or "=" not in arg:
-        return arg or None, None, ""
+        return arg or None, None, "", False
     kwargs = parse_kwargs(arg, where)
     unknown = sorted(set(kwargs) - set(SPEC_KEYS))
     if unknown:
@@ -183,7 +241,10 @@ def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, st
     shield = kwargs.get("shield", "0")
     if shield not in SHIELDS:
         raise UwlocError(f"{where}: shield must be 0, 1, floor or lm, got {shield!r}")
-    return kwargs.get("name") or None, c, SHIELDS[shield]
+    split = kwargs.get("split", "0")
+    if split not in SPLITS:
+        raise UwlocError(f"{where}: split must be 0 or map, got {split!r}")
+    return kwargs.get("name") or None, c, SHIELDS[shield], split == "map"
 
 
 def _context_c_hat(ctx: dict[str, Any]) -> float | None:
@@ -192,8 +253,13 @@ def _context_c_hat(ctx: dict[str, Any]) -> float | None:
 
 
 def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
-    name, c, shield = parse_spec(algo, arg)
+    name, c, shield, split = parse_spec(algo, arg)
     check_env_gives(shield, ctx.get("env_config"), f"planner {algo}:{arg}")
+    config = ctx.get("env_config")
+    if split and config is not None and not getattr(config, "floor_lm", True):
+        raise UwlocError(f"planner {algo}:{arg}: split=map reads each episode's "
+                         "info['floor_lm'], which the env computes only with floor_lm=true "
+                         "(uwloc eval/rollout --env floor_lm=true)")
     path = shipped_policy_path(algo, name)
     if not path.is_file():
         have = sorted(p.name for p in POLICIES_DIR.glob(f"{algo}_*") if p.is_dir())
@@ -201,7 +267,7 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
                          f"{', '.join(have) or 'none'}); train one with `uwloc train --algo "
                          f"{algo} --export {path.parent}`")
     return planner_from_checkpoint(path, algo if arg is None else f"{algo}:{arg}", c, shield,
-                                   _context_c_hat(ctx))
+                                   _context_c_hat(ctx), split, ctx.get("env_config"))
 
 
 @register("riskrl")
