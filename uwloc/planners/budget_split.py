@@ -32,7 +32,7 @@ from uwloc.errors import UwlocError
 
 SPLIT_TASKS = 200  # tasks drawn per map: the level's standard error is about 0.01 on a harbour
 SPLIT_SEED = 1 << 40  # the private task seeds: SPLIT_SEED + k, k < SPLIT_TASKS
-SPLIT_MARGIN = 0.02  # the mean budget aims this far below c_hat (ledger against failure noise)
+SPLIT_MARGIN = 0.04  # the mean budget aims this far below c_hat (chosen on validation maps)
 
 
 def split_level(floors: np.ndarray, target: float) -> float:
