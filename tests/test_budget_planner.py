@@ -17,12 +17,12 @@ from uwloc.rl.trainer import Trainer
 
 
 def test_spec_parsing() -> None:
-    assert parse_spec("riskrl", None) == (None, None, "", False)
-    assert parse_spec("riskrl", "paper") == ("paper", None, "", False)
-    assert parse_spec("riskrl", "c=0.2") == (None, 0.2, "", False)
-    assert parse_spec("riskrl", "name=paper,c=0.3") == ("paper", 0.3, "", False)
-    assert parse_spec("riskrl", "c=0.2,shield=1") == (None, 0.2, "budget", False)
-    assert parse_spec("riskrl", "c=0.2,shield=floor") == (None, 0.2, "floor", False)
+    assert parse_spec("riskrl", None) == (None, None, "", False, None)
+    assert parse_spec("riskrl", "paper") == ("paper", None, "", False, None)
+    assert parse_spec("riskrl", "c=0.2") == (None, 0.2, "", False, None)
+    assert parse_spec("riskrl", "name=paper,c=0.3") == ("paper", 0.3, "", False, None)
+    assert parse_spec("riskrl", "c=0.2,shield=1") == (None, 0.2, "budget", False, None)
+    assert parse_spec("riskrl", "c=0.2,shield=floor") == (None, 0.2, "floor", False, None)
 
 
 @pytest.mark.parametrize(("arg", "message"), [

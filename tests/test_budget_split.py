@@ -42,10 +42,15 @@ def test_each_route_gets_at_least_its_floor() -> None:
 
 
 def test_spec_parsing_and_errors() -> None:
-    assert parse_spec("riskrl", "c=0.2,shield=lm,split=map") == (None, 0.2, "lm", True)
-    assert parse_spec("riskrl", "c=0.2,split=0") == (None, 0.2, "", False)
+    assert parse_spec("riskrl", "c=0.2,shield=lm,split=map") == (None, 0.2, "lm", True, None)
+    assert parse_spec("riskrl", "c=0.2,split=0") == (None, 0.2, "", False, None)
     with pytest.raises(UwlocError, match="split must be 0 or map"):
         parse_spec("riskrl", "c=0.2,split=yes")
+    assert parse_spec("riskrl", "c=0.2,split=map,margin=0.01").margin == 0.01
+    for bad, message in (("margin=0.01", "add split=map"), ("split=map,margin=x", "a number"),
+                         ("split=map,margin=-0.1", r"\[0, 1\)")):
+        with pytest.raises(UwlocError, match=message):
+            parse_spec("riskrl", f"c=0.2,{bad}")
     # the env must compute info["floor_lm"], before any episode
     with pytest.raises(UwlocError, match="floor_lm=true"):
         make_planner("riskrl:c=0.2,split=map", env_config=make_config(map="train"))
@@ -107,6 +112,12 @@ def test_the_shipped_policy_splits_the_maps_budget(monkeypatch: pytest.MonkeyPat
     planner = make_planner("riskrl:c=0.3,shield=lm,split=map", env_config=cfg)
     assert isinstance(planner, RLPlanner) and planner.split is not None
     assert planner.split.c_hat == 0.3
+    tighter = make_planner("riskrl:c=0.3,shield=lm,split=map,margin=0.1", env_config=cfg)
+    assert isinstance(tighter, RLPlanner) and tighter.split is not None
+    floors = planner.split.floors
+    for p, margin in ((planner, split_module.SPLIT_MARGIN), (tighter, 0.1)):
+        assert p.split is not None
+        assert p.split.level == split_level(floors, 0.3 - margin)
     assert make_batch("riskrl:c=0.3,shield=lm,split=map", 3, env_config=cfg) is not None
 
 

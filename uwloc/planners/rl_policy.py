@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 import torch
@@ -41,7 +41,7 @@ from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
 POLICIES_DIR = Path(__file__).resolve().parent.parent / "assets" / "policies"
 POLICY_FILE = "policy.pt"
 DEFAULT_C = 0.4  # plain ``riskrl``: the paper's c_hat
-SPEC_KEYS = ("name", "c", "shield", "split")
+SPEC_KEYS = ("name", "c", "shield", "split", "margin")
 SPLITS = ("0", "map")
 
 
@@ -194,10 +194,11 @@ def shipped_policy_path(algo: str, name: str | None = None) -> Path:
 def planner_from_checkpoint(path: str | Path, name: str | None = None,
                             c_hat: float | None = None, shield: str = "",
                             context_c_hat: float | None = None, split: bool = False,
-                            env_config: Any = None) -> RLPlanner:
+                            env_config: Any = None, margin: float | None = None) -> RLPlanner:
     """The policy in ``path`` as a planner. ``c_hat`` (the spec's) is refused for a
     budget-blind policy without the shield; ``context_c_hat`` (``uwloc eval --c-hat``) goes
-    to budget-aware policies and the shield, and is ignored by the others."""
+    to budget-aware policies and the shield, and is ignored by the others. ``split``: the
+    map's budget split over the routes of ``env_config`` (``margin`` below c_hat)."""
     torch.set_num_threads(1)
     policy, config, meta = load_policy(path)
     name = name or f"{config.algo}:{Path(path).name}"
@@ -216,35 +217,53 @@ def planner_from_checkpoint(path: str | Path, name: str | None = None,
                          "none (budget-blind, no shield): add shield=lm")
     lam = meta.get("lambda") if config.constraint.enabled else None  # when it was selected
     return RLPlanner(policy, name, None if lam is None else float(lam), c_hat, shield,
-                     budget_split(env_config, c_hat) if split and c_hat is not None else None)
+                     budget_split(env_config, c_hat, margin) if split and c_hat is not None
+                     else None)
 
 
-def parse_spec(algo: str, arg: str | None) -> tuple[str | None, float | None, str, bool]:
-    """``(name, c, shield, split)`` from ``NAME`` or
-    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map``; the shield as its mode ("" none,
-    "budget", "floor", "lm": :mod:`uwloc.planners.shield`); one clear error for an unknown key
-    or a value out of range."""
+class Spec(NamedTuple):
+    """The keys of an RL planner spec."""
+
+    name: str | None
+    c: float | None
+    shield: str  # its mode: "" none, "budget", "floor", "lm" (uwloc.planners.shield)
+    split: bool
+    margin: float | None  # the split's margin below c_hat (None: its default)
+
+
+def parse_spec(algo: str, arg: str | None) -> Spec:
+    """The :class:`Spec` of ``NAME`` or
+    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map,margin=M``; one clear error for an
+    unknown key or a value out of range."""
     where = f"planner {algo}:{arg}"
     if not arg or "=" not in arg:
-        return arg or None, None, "", False
+        return Spec(arg or None, None, "", False, None)
     kwargs = parse_kwargs(arg, where)
     unknown = sorted(set(kwargs) - set(SPEC_KEYS))
     if unknown:
         raise UwlocError(f"{where}: unknown key {unknown[0]!r} (keys: {', '.join(SPEC_KEYS)})")
-    c = None
-    if "c" in kwargs:
-        try:
-            c = float(kwargs["c"])
-        except ValueError:
-            raise UwlocError(f"{where}: c must be a number, got {kwargs['c']!r}") from None
-        c = check_budget(c, where)
+    c = None if "c" not in kwargs else check_budget(_number(kwargs, "c", where), where)
     shield = kwargs.get("shield", "0")
     if shield not in SHIELDS:
         raise UwlocError(f"{where}: shield must be 0, 1, floor or lm, got {shield!r}")
     split = kwargs.get("split", "0")
     if split not in SPLITS:
         raise UwlocError(f"{where}: split must be 0 or map, got {split!r}")
-    return kwargs.get("name") or None, c, SHIELDS[shield], split == "map"
+    margin = None
+    if "margin" in kwargs:
+        if split != "map":
+            raise UwlocError(f"{where}: margin is the budget split's; add split=map")
+        margin = _number(kwargs, "margin", where)
+        if not 0.0 <= margin < 1.0:
+            raise UwlocError(f"{where}: margin must lie in [0, 1), got {margin:g}")
+    return Spec(kwargs.get("name") or None, c, SHIELDS[shield], split == "map", margin)
+
+
+def _number(kwargs: dict[str, str], key: str, where: str) -> float:
+    try:
+        return float(kwargs[key])
+    except ValueError:
+        raise UwlocError(f"{where}: {key} must be a number, got {kwargs[key]!r}") from None
 
 
 def _context_c_hat(ctx: dict[str, Any]) -> float | None:
@@ -253,7 +272,7 @@ def _context_c_hat(ctx: dict[str, Any]) -> float | None:
 
 
 def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
-    name, c, shield, split = parse_spec(algo, arg)
+    name, c, shield, split, margin = parse_spec(algo, arg)
     check_env_gives(shield, ctx.get("env_config"), f"planner {algo}:{arg}")
     config = ctx.get("env_config")
     if split and config is not None and not getattr(config, "floor_lm", True):
@@ -267,7 +286,7 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
                          f"{', '.join(have) or 'none'}); train one with `uwloc train --algo "
                          f"{algo} --export {path.parent}`")
     return planner_from_checkpoint(path, algo if arg is None else f"{algo}:{arg}", c, shield,
-                                   _context_c_hat(ctx), split, ctx.get("env_config"))
+                                   _context_c_hat(ctx), split, config, margin)
 
 
 @register("riskrl")
