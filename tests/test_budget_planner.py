@@ -11,18 +11,18 @@ from toy import Corridor, toy_config  # tests/toy.py
 
 from uwloc.errors import UwlocError
 from uwloc.planners.base import LOCALIZE, MOVE, make_planner
-from uwloc.planners.rl_policy import RLPlanner, parse_spec
+from uwloc.planners.rl_policy import RLPlanner, Spec, parse_spec
 from uwloc.rl.sac import DiscreteSAC
 from uwloc.rl.trainer import Trainer
 
 
 def test_spec_parsing() -> None:
-    assert parse_spec("riskrl", None) == (None, None, "", False, None)
-    assert parse_spec("riskrl", "paper") == ("paper", None, "", False, None)
-    assert parse_spec("riskrl", "c=0.2") == (None, 0.2, "", False, None)
-    assert parse_spec("riskrl", "name=paper,c=0.3") == ("paper", 0.3, "", False, None)
-    assert parse_spec("riskrl", "c=0.2,shield=1") == (None, 0.2, "budget", False, None)
-    assert parse_spec("riskrl", "c=0.2,shield=floor") == (None, 0.2, "floor", False, None)
+    assert parse_spec("riskrl", None) == Spec(None, None, "", False, None)
+    assert parse_spec("riskrl", "paper") == Spec("paper", None, "", False, None)
+    assert parse_spec("riskrl", "c=0.2") == Spec(None, 0.2, "", False, None)
+    assert parse_spec("riskrl", "name=paper,c=0.3") == Spec("paper", 0.3, "", False, None)
+    assert parse_spec("riskrl", "c=0.2,shield=1") == Spec(None, 0.2, "budget", False, None)
+    assert parse_spec("riskrl", "c=0.2,shield=floor") == Spec(None, 0.2, "floor", False, None)
 
 
 @pytest.mark.parametrize(("arg", "message"), [

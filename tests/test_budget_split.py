@@ -10,7 +10,7 @@ from uwloc.errors import UwlocError
 from uwloc.planners import budget_split as split_module
 from uwloc.planners.base import LOCALIZE, MOVE, make_batch, make_planner
 from uwloc.planners.budget_split import BudgetSplit, budget_split, split_level
-from uwloc.planners.rl_policy import RLPlanner, parse_spec
+from uwloc.planners.rl_policy import RLPlanner, Spec, parse_spec
 from uwloc.rl.sac import DiscreteSAC
 from uwloc.sim.env import make_config
 
@@ -42,11 +42,16 @@ def test_each_route_gets_at_least_its_floor() -> None:
 
 
 def test_spec_parsing_and_errors() -> None:
-    assert parse_spec("riskrl", "c=0.2,shield=lm,split=map") == (None, 0.2, "lm", True, None)
-    assert parse_spec("riskrl", "c=0.2,split=0") == (None, 0.2, "", False, None)
+    assert parse_spec("riskrl", "c=0.2,shield=lm,split=map") == Spec(None, 0.2, "lm", True, None)
+    assert parse_spec("riskrl", "c=0.2,split=0") == Spec(None, 0.2, "", False, None)
     with pytest.raises(UwlocError, match="split must be 0 or map"):
         parse_spec("riskrl", "c=0.2,split=yes")
     assert parse_spec("riskrl", "c=0.2,split=map,margin=0.01").margin == 0.01
+    assert parse_spec("riskrl", "c=0.2,threshold=0.7").threshold == 0.7
+    assert make_planner("riskrl:c=0.2,threshold=0.7").policy.threshold == 0.7  # type: ignore[attr-defined]
+    assert make_planner("riskrl:c=0.2").policy.threshold != 0.7  # type: ignore[attr-defined]
+    with pytest.raises(UwlocError, match=r"threshold must lie in \(0, 1\)"):
+        parse_spec("riskrl", "c=0.2,threshold=1")
     for bad, message in (("margin=0.01", "add split=map"), ("split=map,margin=x", "a number"),
                          ("split=map,margin=-0.1", r"\[0, 1\)")):
         with pytest.raises(UwlocError, match=message):

@@ -19,7 +19,7 @@ from uwloc.estimation.lm_floor import (
 )
 from uwloc.estimation.noise import MotionModel, MotionNoise
 from uwloc.planners.base import LOCALIZE, MOVE
-from uwloc.planners.rl_policy import parse_spec
+from uwloc.planners.rl_policy import Spec, parse_spec
 from uwloc.planners.shield import reserve, shielded
 from uwloc.sim.env import LocalizeEnv
 from uwloc.sim.navigation import route_tree_arrays
@@ -167,7 +167,7 @@ def test_lattice_needs_a_positive_integer_subdivision() -> None:
 
 
 def test_the_lm_shield_reserves_the_lm_floor() -> None:
-    assert parse_spec("riskrl", "c=0.2,shield=lm") == (None, 0.2, "lm", False, None)
+    assert parse_spec("riskrl", "c=0.2,shield=lm") == Spec(None, 0.2, "lm", False, None)
     info = {"floor_ahead": 0.0, "floor_lm": 0.18, "risk_spent": 0.0}
     assert reserve("lm", info) == 0.18 and reserve("floor", info) == 0.0
     assert reserve("budget", info) == 0.0

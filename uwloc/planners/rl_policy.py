@@ -41,7 +41,7 @@ from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
 POLICIES_DIR = Path(__file__).resolve().parent.parent / "assets" / "policies"
 POLICY_FILE = "policy.pt"
 DEFAULT_C = 0.4  # plain ``riskrl``: the paper's c_hat
-SPEC_KEYS = ("name", "c", "shield", "split", "margin")
+SPEC_KEYS = ("name", "c", "shield", "split", "margin", "threshold")
 SPLITS = ("0", "map")
 
 
@@ -229,12 +229,13 @@ class Spec(NamedTuple):
     shield: str  # its mode: "" none, "budget", "floor", "lm" (uwloc.planners.shield)
     split: bool
     margin: float | None  # the split's margin below c_hat (None: its default)
+    threshold: float | None = None  # LOCALIZE when P(localize) exceeds it (None: the policy's)
 
 
 def parse_spec(algo: str, arg: str | None) -> Spec:
     """The :class:`Spec` of ``NAME`` or
-    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map,margin=M``; one clear error for an
-    unknown key or a value out of range."""
+    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map,margin=M,threshold=T``; one clear error
+    for an unknown key or a value out of range."""
     where = f"planner {algo}:{arg}"
     if not arg or "=" not in arg:
         return Spec(arg or None, None, "", False, None)
@@ -256,7 +257,13 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
         margin = _number(kwargs, "margin", where)
         if not 0.0 <= margin < 1.0:
             raise UwlocError(f"{where}: margin must lie in [0, 1), got {margin:g}")
-    return Spec(kwargs.get("name") or None, c, SHIELDS[shield], split == "map", margin)
+    threshold = None
+    if "threshold" in kwargs:
+        threshold = _number(kwargs, "threshold", where)
+        if not 0.0 < threshold < 1.0:
+            raise UwlocError(f"{where}: threshold must lie in (0, 1), got {threshold:g}")
+    return Spec(kwargs.get("name") or None, c, SHIELDS[shield], split == "map", margin,
+                threshold)
 
 
 def _number(kwargs: dict[str, str], key: str, where: str) -> float:
@@ -272,7 +279,7 @@ def _context_c_hat(ctx: dict[str, Any]) -> float | None:
 
 
 def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
-    name, c, shield, split, margin = parse_spec(algo, arg)
+    name, c, shield, split, margin, threshold = parse_spec(algo, arg)
     check_env_gives(shield, ctx.get("env_config"), f"planner {algo}:{arg}")
     config = ctx.get("env_config")
     if split and config is not None and not getattr(config, "floor_lm", True):
@@ -285,8 +292,11 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
         raise UwlocError(f"no shipped {algo} policy {path.parent.name!r} (have: "
                          f"{', '.join(have) or 'none'}); train one with `uwloc train --algo "
                          f"{algo} --export {path.parent}`")
-    return planner_from_checkpoint(path, algo if arg is None else f"{algo}:{arg}", c, shield,
-                                   _context_c_hat(ctx), split, config, margin)
+    planner = planner_from_checkpoint(path, algo if arg is None else f"{algo}:{arg}", c,
+                                      shield, _context_c_hat(ctx), split, config, margin)
+    if threshold is not None:  # the policy's trade-off moved: more (lower) or fewer fixes
+        planner.policy.threshold = threshold
+    return planner
 
 
 @register("riskrl")
