@@ -64,17 +64,19 @@ def test_queries_out_of_reach_of_rocks_find_nothing(name):
     starts, disps, steps = _moves(assets, world, 3000, rng)
     reach = world.reach
     assert reach is not None and not reach.seabed_reachable
-    skipped = []
-    clear = reach.clear
+    queries = []
+    collide = world._collide
 
-    def counting(*box):
-        skipped.append(clear(*box))
-        return skipped[-1]
+    def counting(*args):
+        queries.append(args)
+        return collide(*args)
 
-    reach.clear = counting  # type: ignore[method-assign]
+    world._collide = counting  # type: ignore[method-assign]
     fast = [world.first_contact(a, d, s) for a, d, s in zip(starts, disps, steps, strict=True)]
-    del reach.clear
+    ran = len(queries)
     world.reach = None  # every query through MuJoCo
     full = [world.first_contact(a, d, s) for a, d, s in zip(starts, disps, steps, strict=True)]
+    del world._collide
     assert fast == full
-    assert 0.2 < np.mean(skipped) < 0.95  # many queries skipped, many not
+    skipped = 1.0 - ran / (len(queries) - ran)
+    assert 0.2 < skipped < 0.95  # many queries skipped, many not

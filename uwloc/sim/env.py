@@ -500,7 +500,7 @@ class LocalizeEnv(gym.Env):
         # (plus its radius and a rounding margin) cannot be touched, and usually is not
         gx, gy = self.goal.position.tolist()
         sx, sy = move.start.tolist()
-        reach = math.hypot(*move.displacement.tolist()) + self.goal.radius
+        reach = math.hypot(move.dx, move.dy) + self.goal.radius
         if math.hypot(sx - gx, sy - gy) > reach * (1.0 + 1e-9) + 1e-9:
             return False
         off = move.probes[: move.first_hit] - self.goal.position

@@ -19,6 +19,7 @@ from functools import cached_property
 import mujoco
 import numpy as np
 import trimesh
+from numba import njit
 
 from uwloc.atomic import atomic_path, atomic_write_bytes
 from uwloc.cache import cache_dir, cache_key
@@ -106,6 +107,7 @@ class RockReach:
 
     def __init__(self, scene: Scene) -> None:
         gmap, r = scene.map, scene.vehicle.radius + 1e-3
+        self.radius = scene.vehicle.radius  # metres between a move's probes
         self.res = gmap.cell_size / 4
         lo = np.array([r.mesh.bounds[0, :2] for r in scene.rocks]).reshape(-1, 2) - r
         hi = np.array([r.mesh.bounds[1, :2] for r in scene.rocks]).reshape(-1, 2) + r
@@ -125,24 +127,70 @@ class RockReach:
         # summed-area table, flat with a zero row and column in front: one lookup per corner
         table = np.zeros((ny + 1, nx + 1), dtype=np.int64)
         table[1:, 1:] = marked.cumsum(axis=0).cumsum(axis=1)
-        self._table = table.ravel().tolist()
+        self.table = table.ravel()
+        self.table.flags.writeable = False  # shared by every world on this scene
         self._ox, self._oy = self.origin.tolist()
         self._inv = 1.0 / self.res
 
     def clear(self, xmin: float, ymin: float, xmax: float, ymax: float) -> bool:
         """Is no sphere centred in the box [xmin, xmax] x [ymin, ymax] able to touch?"""
+        return not self.seabed_reachable and _box_clear(
+            self.table, *self.shape, self._ox, self._oy, self._inv, xmin, ymin, xmax, ymax)
+
+    def next_query(self, sx: float, sy: float, dx: float, dy: float, ux: float, uy: float,
+                   n_inner: int, chunk: int) -> int:
+        """The first chunk of the move (dx, dy) from (sx, sy), from ``chunk`` on, that may touch
+        (:func:`_next_query`), or -1 where none may: the world's queries to run, in one
+        compiled call (the Python box test cost a move 7 us on a slow core)."""
         if self.seabed_reachable:
-            return False
-        ny, nx = self.shape
-        inv, ox, oy = self._inv, self._ox, self._oy
-        # int() truncates where floor rounds down, which differs below 0 only: clamped to 0
-        j0 = min(max(int((xmin - ox) * inv), 0), nx - 1)
-        j1 = min(max(int((xmax - ox) * inv), 0), nx - 1)
-        i0 = min(max(int((ymin - oy) * inv), 0), ny - 1)
-        i1 = min(max(int((ymax - oy) * inv), 0), ny - 1)
-        t, w = self._table, nx + 1
-        return (t[(i1 + 1) * w + j1 + 1] - t[i0 * w + j1 + 1] - t[(i1 + 1) * w + j0]
-                + t[i0 * w + j0]) == 0
+            return chunk
+        return _next_query(self.table, *self.shape, self._ox, self._oy, self._inv, self.radius,
+                           sx, sy, dx, dy, ux, uy, n_inner, chunk)
+
+
+@njit(cache=True)
+def _box_clear(table: np.ndarray, ny: int, nx: int, ox: float, oy: float, inv: float,
+               xmin: float, ymin: float, xmax: float, ymax: float) -> bool:  # pragma: no cover
+    """No marked square meets the box (the summed-area table's four corners)."""
+    # int() truncates where floor rounds down, which differs below 0 only: clamped to 0
+    j0 = min(max(int((xmin - ox) * inv), 0), nx - 1)
+    j1 = min(max(int((xmax - ox) * inv), 0), nx - 1)
+    i0 = min(max(int((ymin - oy) * inv), 0), ny - 1)
+    i1 = min(max(int((ymax - oy) * inv), 0), ny - 1)
+    w = nx + 1
+    return (table[(i1 + 1) * w + j1 + 1] - table[i0 * w + j1 + 1] - table[(i1 + 1) * w + j0]
+            + table[i0 * w + j0]) == 0
+
+
+@njit(cache=True)
+def _next_query(table: np.ndarray, ny: int, nx: int, ox: float, oy: float, inv: float,
+                r: float, sx: float, sy: float, dx: float, dy: float, ux: float, uy: float,
+                n_inner: int, chunk: int) -> int:  # pragma: no cover - compiled
+    """The first chunk (a multiple of ``SWEEP_PROBES``, from ``chunk``) of the move's
+    ``n_inner`` inner probes, ``r`` apart along the unit direction (ux, uy), whose spheres may
+    touch a rock, or -1. A chunk's spheres: its probes (the box of the first and the last
+    centre), and in the last chunk the hull at the move's end (a move without inner probes:
+    the hull alone); the poses :meth:`World._collide` gives them, in the same floats."""
+    while chunk < max(n_inner, 1):
+        count = min(SWEEP_PROBES, n_inner - chunk)
+        at = chunk * r
+        px, py = sx + ux * at, sy + uy * at
+        if count > 0:  # the box of the first and the last probe's centres ...
+            ax, bx = px + ux * r, px + ux * (count * r)
+            ay, by = py + uy * r, py + uy * (count * r)
+            x0, x1 = (ax, bx) if ax <= bx else (bx, ax)
+            y0, y1 = (ay, by) if ay <= by else (by, ay)
+            if chunk + SWEEP_PROBES >= n_inner:  # ... and the hull's
+                ex, ey = sx + dx, sy + dy
+                x0, x1 = (ex if ex < x0 else x0), (ex if ex > x1 else x1)
+                y0, y1 = (ey if ey < y0 else y0), (ey if ey > y1 else y1)
+        else:
+            x0 = x1 = sx + dx
+            y0 = y1 = sy + dy
+        if not _box_clear(table, ny, nx, ox, oy, inv, x0, y0, x1, y1):
+            return chunk
+        chunk += SWEEP_PROBES
+    return -1
 
 
 def load_scene(gmap: GridMap, vehicle: VehicleConfig | None = None,

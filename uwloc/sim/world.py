@@ -34,13 +34,19 @@ class MoveResult:
 
     start: np.ndarray  # (2,) true position before
     end: np.ndarray  # (2,) true position after (the last free probe when the move collided)
-    displacement: np.ndarray  # (2,) the executed (noisy) displacement
+    dx: float  # the executed (noisy) displacement, as floats (most moves never build the array)
+    dy: float
     first_hit: int  # index of the first probe in contact (K when none)
     collided: bool  # touched a rock
     out_of_bounds: bool  # left the map
     duration: float  # simulated seconds
     n_probes: int  # K, the probes checked along the move
     spacing: float  # metres between probes
+
+    @cached_property
+    def displacement(self) -> np.ndarray:
+        """(2,) the executed (noisy) displacement."""
+        return np.array([self.dx, self.dy])
 
     @cached_property
     def probes(self) -> np.ndarray:
@@ -114,10 +120,11 @@ class World:
         self._place_vehicle(self.position, self.heading)
 
     def move(self, u: np.ndarray) -> MoveResult:
-        """Execute command ``u`` with the world's motion noise; contacts come from MuJoCo."""
+        """Execute command ``u`` ((2,) array) with the world's motion noise; contacts come from
+        MuJoCo."""
         start = self.position
-        dx, dy = self.motion.draw(float(u[0]), float(u[1]), self._rng_motion)
-        disp = np.array([dx, dy])
+        cx, cy = u.tolist()
+        dx, dy = self.motion.draw(cx, cy, self._rng_motion)
         length = math.hypot(dx, dy)
         if length > 0:
             self.heading = math.atan2(dy, dx)
@@ -129,7 +136,7 @@ class World:
         w, h = self._size
         if not (0.0 <= sx + dx <= w and 0.0 <= sy + dy <= h):  # GridMap.in_bounds
             first_out = int(np.argmin(self.scene.map.in_bounds(
-                _probes(start, disp, k, self.spacing))))
+                _probes(start, np.array([dx, dy]), k, self.spacing))))
         first_hit = min(first, first_out)
         # the end: probe first_hit - 1 (the last free one) as _probes places it, in floats
         if first_hit == 0 or length == 0:
@@ -137,14 +144,15 @@ class World:
         else:
             f = 1.0 if first_hit == k else self.spacing * first_hit / length
             ex, ey = sx + f * dx, sy + f * dy
-        self.position = np.array([ex, ey])  # (MuJoCo's qpos keeps the last query's poses)
+        # one array for the new position and the record's end: both are replaced, never
+        # written (MuJoCo's qpos keeps the last query's poses)
+        self.position = end = np.array([ex, ey])
         duration = math.hypot(ex - sx, ey - sy) / self._speed
         self.time += duration
-        # by position (keywords cost 0.3 us a move): start, end, displacement, first_hit,
-        # collided, out_of_bounds, duration, n_probes, spacing
-        return MoveResult(start, np.array([ex, ey]), disp, first_hit,
-                          first < k and first <= first_out, first_out < k and first_out < first,
-                          duration, k, self.spacing)
+        # by position (keywords cost 0.3 us a move): start, end, dx, dy, first_hit, collided,
+        # out_of_bounds, duration, n_probes, spacing
+        return MoveResult(start, end, dx, dy, first_hit, first < k and first <= first_out,
+                          first_out < k and first_out < first, duration, k, self.spacing)
 
     def surface(self) -> SurfaceResult:
         """Ascend to z = 0, take a fix with the world's fix noise, dive back to cruise depth."""
@@ -176,25 +184,16 @@ class World:
         ux, uy = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
         quat: tuple[float, float] | None = None  # the yaw about z, once a query runs
         r, reach = self.spacing, self.reach
-        for chunk in range(0, max(n_inner, 1), SWEEP_PROBES):
+        chunk = 0
+        while chunk < max(n_inner, 1):
+            if reach is not None:  # skip the chunks with no rock within reach of a sphere
+                chunk = reach.next_query(sx, sy, dx, dy, ux, uy, n_inner, chunk)
+                if chunk < 0:
+                    break
             count = min(SWEEP_PROBES, n_inner - chunk)
             at = chunk * r
             ox, oy = sx + ux * at, sy + uy * at
             end = (sx + dx, sy + dy) if chunk + SWEEP_PROBES >= n_inner else None
-            if reach is not None:  # no rock within reach of any sphere: no query
-                if count > 0:  # the box of the first and the last probe's centres ...
-                    ax, bx = ox + ux * r, ox + ux * (count * r)
-                    ay, by = oy + uy * r, oy + uy * (count * r)
-                    x0, x1 = (ax, bx) if ax <= bx else (bx, ax)
-                    y0, y1 = (ay, by) if ay <= by else (by, ay)
-                    if end is not None:  # ... and the hull's
-                        x0, x1 = min(x0, end[0]), max(x1, end[0])
-                        y0, y1 = min(y0, end[1]), max(y1, end[1])
-                else:
-                    x0 = x1 = sx + dx
-                    y0 = y1 = sy + dy
-                if reach.clear(x0, y0, x1, y1):
-                    continue
             if quat is None:
                 half = math.atan2(uy, ux) / 2
                 quat = (math.cos(half), math.sin(half))
@@ -202,6 +201,7 @@ class World:
             if hits is not None:
                 k, is_end = hits
                 return n_inner if is_end else chunk + k
+            chunk += SWEEP_PROBES
         return n_inner + 1
 
     def hull_in_contact(self, position: np.ndarray) -> bool:
