@@ -178,7 +178,9 @@ class RouteRisk:
     def __init__(self, risk: np.ndarray) -> None:
         # ahead[i] = sum of risk[i:], with ahead[m - 1] = 0 at the end of the route
         self.ahead = np.concatenate([np.cumsum(risk[::-1])[::-1], [0.0]])
+        self._ahead = self.ahead.tolist()  # read every step, built once per route
 
     def floor_ahead(self, index: int) -> float:
         """The least risk still to spend from waypoint ``index`` on (0 past the end)."""
-        return float(self.ahead[min(max(index, 0), len(self.ahead) - 1)])
+        last = len(self._ahead) - 1
+        return self._ahead[0 if index < 0 else last if index > last else index]

@@ -65,7 +65,7 @@ class RoutePlanner:
         self.step = gmap.cell_size
         self.clearance = clearance / gmap.cell_size  # cells
         self.traversable = gmap.water & (self.clearance >= self.config.min_clearance)
-        cols = gmap.shape[1]
+        self._rows, cols = gmap.shape
         self._cols = cols
         # nearest traversable cell of every cell, for beliefs that sit in or next to rock
         _, (nr, nc) = ndimage.distance_transform_edt(~self.traversable, return_indices=True)
@@ -94,9 +94,10 @@ class RoutePlanner:
 
     def steps_to_goal(self, route: Route, xy: np.ndarray) -> float:
         """Steps from ``xy`` to the route's goal along the route."""
-        node = self.node(xy)
+        x, y = _floats(xy)
+        node = self._node(x, y)
         cx, cy = self._center_list[node]
-        to_center = math.hypot(cx - float(xy[0]), cy - float(xy[1])) / self.step
+        to_center = math.hypot(cx - x, cy - y) / self.step
         return route.steps.item(node) + to_center
 
     def path(self, route: Route, xy: np.ndarray) -> np.ndarray:
@@ -135,9 +136,16 @@ class RoutePlanner:
 
     def node(self, xy: np.ndarray) -> int:
         """Flat index of the traversable cell at, or nearest to, ``xy`` (plain Python: hot)."""
-        rows, cols = self.map.shape
-        col = min(max(math.floor(float(xy[0]) / self.step), 0), cols - 1)
-        row = min(max(rows - 1 - math.floor(float(xy[1]) / self.step), 0), rows - 1)
+        return self._node(*_floats(xy))
+
+    def _node(self, x: float, y: float) -> int:
+        """:meth:`node` of (x, y): the grid cell clamped to the map (the clamps as
+        comparisons: ``min``/``max`` calls cost d_hat a microsecond per step)."""
+        rows, cols = self._rows, self._cols
+        col = math.floor(x / self.step)
+        col = 0 if col < 0 else cols - 1 if col > cols - 1 else col
+        row = rows - 1 - math.floor(y / self.step)
+        row = 0 if row < 0 else rows - 1 if row > rows - 1 else row
         return self._nearest_list[row * cols + col]
 
     # ------------------------------------------------------------------ internals
@@ -231,6 +239,14 @@ class Navigator:
     def advance(self) -> None:
         """The last command was executed (the vehicle now believes it is one waypoint on)."""
         self.index = min(self.index + 1, len(self.waypoints) - 1)
+
+
+def _floats(xy: np.ndarray) -> tuple[float, float]:
+    """A point's two coordinates as Python floats (one ``tolist`` for an array)."""
+    if isinstance(xy, np.ndarray):
+        x, y = xy.tolist()[:2]
+        return x, y
+    return float(xy[0]), float(xy[1])
 
 
 def _both_directions(graph: csr_matrix) -> csr_matrix:

@@ -123,7 +123,6 @@ def _stacked(values: list[Any], dtype: np.dtype, shape: tuple[int, ...]) -> np.n
 
 # The light info's keys in the order of ``LocalizeEnv._info``, by the column each comes in.
 _FLOAT_KEYS = ("cost", "risk_spent", "floor_ahead", "sim_time")
-_VECTOR_KEYS = (("true_pose", 4), ("belief_mean", 2), ("command", 2), ("start", 2), ("goal", 2))
 _BOOL_KEYS = ("collided", "success", "timeout", "belief_recovered", "final_approach")
 _INT_KEYS = ("localizations", "steps", "max_steps")
 _INFO_ORDER = ("cost", "collided", "success", "failure", "timeout", "localizations",
@@ -142,39 +141,44 @@ def light_info_columns(envs: Sequence[LocalizeEnv], steps: Sequence[PendingStep 
     new observations (``p_hat``, ``d_hat``). What ``LocalizeEnv._info`` says, bit for bit,
     dtypes and key order included (tested against gymnasium's ``SyncVectorEnv``)."""
     n = len(envs)
-    floats, bools, ints, failures = [], [], [], []
+    scalars: list[float] = []  # flat (a list of tuples costs numpy twice the time)
+    bools: list[bool] = []
+    ints: list[int] = []
+    failures = []
     for env, st in zip(envs, steps, strict=True):
         failure, success, timeout = ("", False, False) if st is None else (
             st.failure, st.success, st.truncated)
-        world, (u, final), mean = env.world, env._command, env.belief.mean
-        (x, y), (sx, sy), (gx, gy) = (world.position.tolist(), env._start_xy.tolist(),
-                                      env.goal.position.tolist())
-        mx, my = mean.tolist()
-        floats.append((1.0 if failure else 0.0, env.risk_spent, env.floor_ahead, world.time,
-                       x, y, world.depth, world.heading, mx, my, float(u[0]), float(u[1]),
-                       sx, sy, gx, gy))
-        bools.append((failure in ("collision", "out_of_bounds"), success, timeout,
-                      env.belief.recovered, final))
-        ints.append((env.localizations, env.steps, env.max_steps))
+        world = env.world
+        scalars += (1.0 if failure else 0.0, env.risk_spent, env.floor_ahead, world.time,
+                    world.depth, world.heading)
+        bools += (failure in ("collision", "out_of_bounds"), success, timeout,
+                  env.belief.recovered, env._command[1])
+        ints += (env.localizations, env.steps, env.max_steps)
         failures.append(failure)
-    table = np.array(floats, dtype=np.float64)
-    columns: dict[str, np.ndarray] = {key: table[:, j].copy() for j, key in enumerate(_FLOAT_KEYS)}
-    at = len(_FLOAT_KEYS)
-    for key, width in _VECTOR_KEYS:
-        columns[key] = table[:, at : at + width].copy()
-        at += width
-    flags = np.array(bools, dtype=np.bool_)
-    columns.update((key, flags[:, j].copy()) for j, key in enumerate(_BOOL_KEYS))
-    counts = np.array(ints, dtype=np.int64)
-    columns.update((key, counts[:, j].copy()) for j, key in enumerate(_INT_KEYS))
+    # the (n, 2) columns: one C call each over the envs' arrays; the scalar columns as rows
+    # of one transposed table (each key its own row: fresh, contiguous, nothing shared)
+    table = np.array(scalars, dtype=np.float64).reshape(n, -1).T.copy()
+    columns: dict[str, np.ndarray] = dict(zip(_FLOAT_KEYS, table, strict=False))
+    pose = np.empty((n, 4))
+    pose[:, :2] = [env.world.position for env in envs]
+    pose[:, 2:] = table[len(_FLOAT_KEYS):].T
+    columns["true_pose"] = pose
+    columns["belief_mean"] = np.array([env.belief.mean for env in envs], dtype=np.float64)
+    columns["command"] = np.array([env._command[0] for env in envs], dtype=np.float64)
+    columns["start"] = np.array([env._start_xy for env in envs], dtype=np.float64)
+    columns["goal"] = np.array([env.goal.position for env in envs], dtype=np.float64)
+    columns.update(zip(_BOOL_KEYS, np.array(bools, dtype=np.bool_).reshape(n, -1).T.copy(),
+                       strict=True))
+    columns.update(zip(_INT_KEYS, np.array(ints, dtype=np.int64).reshape(n, -1).T.copy(),
+                       strict=True))
     columns["failure"] = np.empty(n, dtype=object)
     columns["failure"][:] = failures
     columns["p_hat"], columns["d_hat"] = (obs[:, 0].astype(np.float64),
                                           obs[:, 1].astype(np.float64))
     out: dict[str, Any] = {}
-    everyone = np.ones(n, dtype=np.bool_)
-    for key in _INFO_ORDER:  # a mask of its own per key, as gymnasium's
-        out[key], out[f"_{key}"] = columns[key], everyone.copy()
+    masks = np.ones((len(_INFO_ORDER), n), dtype=np.bool_)  # a mask of its own per key
+    for key, mask in zip(_INFO_ORDER, masks, strict=True):
+        out[key], out[f"_{key}"] = columns[key], mask
     extra: dict[str, list[int]] = {}  # the step's own fields ("fix"), in order of appearance
     for i, st in enumerate(steps):
         for key in () if st is None else st.extra:
