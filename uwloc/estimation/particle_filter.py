@@ -140,7 +140,12 @@ class OutcomeSweeps:
                  goal: Goal | None, final: bool) -> None:
         self.batch, self.row = batch, row
         self.command, self.goal, self.final = command, goal, final
-        self.p_hat = float(batch.p_hat[row])
+
+    @property
+    def p_hat(self) -> float:
+        """Probability under the belief that the move fails (read from the batch on demand:
+        the env takes every belief's at once from :func:`assess`)."""
+        return float(self.batch.p_hat[self.row])
 
     @property
     def _u(self) -> int:
@@ -266,17 +271,17 @@ def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
         goal_xy = np.array([_NO_GOAL if g is None else g.position for g in targets], dtype=float)
         goal_r = np.array([-1.0 if g is None else g.radius for g in targets])
         field = bs[0].field
-        final = np.array([bool(finals[i]) for i in group])
+        final_list = [bool(finals[i]) for i in group]
+        final = np.array(final_list)
         positions = _stack([b.positions for b in bs])
         weights = _stack([b.weights for b in bs])
         batch = SweepBatch(positions, weights, disp, n_out, probs, kernels.sweep_batch(
             *field.kernel_grid, field.radius, field.kernel_margin, bs[0].spacing, positions,
             weights, _stack([b.ids for b in bs]), np.array([b._collapsed for b in bs]), disp,
             n_out, probs, goal_xy, goal_r, final))
-        for e, (b, i) in enumerate(zip(bs, group, strict=True)):
+        for e, (b, i, last) in enumerate(zip(bs, group, final_list, strict=True)):
             u = commands[i]
-            b._sweeps = OutcomeSweeps(batch, e, (float(u[0]), float(u[1])), goals[i],
-                                      bool(final[e]))
+            b._sweeps = OutcomeSweeps(batch, e, (float(u[0]), float(u[1])), goals[i], last)
         if out is None:
             return batch.p_hat.copy()
         out[group] = batch.p_hat
@@ -312,31 +317,36 @@ def _advance_discrete(bs: list[ParticleBelief], commands: list[np.ndarray],
         assess(bs, commands, goals, [sw.final for sw in sweeps])
         sweeps = [b._sweeps for b in bs]  # type: ignore[misc]
         batch = sweeps[0].batch
-    rows = np.array([sw.row for sw in sweeps], dtype=np.intp)
+    row_list = [sw.row for sw in sweeps]
+    rows = np.array(row_list, dtype=np.intp)
     n = bs[0].n
     uniforms = np.zeros((len(bs), n))
-    for e, (b, r) in enumerate(zip(bs, rows.tolist(), strict=True)):
-        if batch.n_out[r] > 1:  # one uniform per particle; a single outcome draws nothing
-            b._rng.random(n, out=uniforms[e])
+    for b, drawn, out in zip(bs, (batch.n_out[rows] > 1).tolist(), uniforms, strict=True):
+        if drawn:  # one uniform per particle; a single outcome draws nothing
+            b._rng.random(n, out=out)
     ends, cell, collided, reached, new_weights, status, mean = kernels.move_views(
         *kernels.move_batch(rows, batch.positions, batch.weights, batch.disp, batch.n_out,
                            batch.probs, batch.ints, batch.floats, uniforms, np.array(survive),
                            bs[0].config.resample_threshold * n), len(bs), n)
     resample: list[ParticleBelief] = []
-    for e, (b, s) in enumerate(zip(bs, status.tolist(), strict=True)):
-        b._last_move = _DrawnMove(batch, int(rows[e]), ends[e], cell[e])
-        b.positions, b.collided, b.reached = ends[e], collided[e], reached[e]
-        b._set_ids(cell[e])
+    # each belief's rows as views, made in one C loop per array (``list``) rather than by
+    # indexing one by one
+    for b, s, r, end, ids, hit, reach, w, m, alive in zip(
+            bs, status.tolist(), row_list, list(ends), list(cell), list(collided),
+            list(reached), list(new_weights), list(mean), survive, strict=True):
+        b._last_move = _DrawnMove(batch, r, end, ids)
+        b.positions, b.collided, b.reached = end, hit, reach
+        b._set_ids(ids)
         if s == 3:
             b._recover()
             continue
-        b.weights = new_weights[e]
-        if survive[e]:
+        b.weights = w
+        if alive:
             b.recovered = False
         if s == 2:
             resample.append(b)
         else:
-            b._mean = mean[e]
+            b._mean = m
     if resample:
         _resample(resample)
 
