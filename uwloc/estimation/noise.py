@@ -21,6 +21,7 @@ from uwloc.estimation import kernels
 # Probabilists' Gauss-Hermite nodes and weights for E[f(Z)], Z ~ N(0, 1), three points.
 _GH_NODES = np.array([-np.sqrt(3.0), 0.0, np.sqrt(3.0)])
 _GH_WEIGHTS = np.array([1.0, 4.0, 1.0]) / 6.0
+OUTCOME_CACHE = 64  # commands whose outcomes a motion model keeps (cleared when full)
 
 
 def _check_prob(value: float, name: str, owner: str) -> None:
@@ -93,7 +94,8 @@ class MotionModel:
         side = (1.0 - noise.forward_prob) / 2.0
         self._paper_probs = np.array([noise.forward_prob, side, side])
         self._paper_probs.flags.writeable = False  # shared by every command's outcomes
-        self._last: tuple[tuple[float, float], tuple[np.ndarray, np.ndarray]] | None = None
+        # outcomes of recent commands (a path's commands repeat: a few directions, one length)
+        self._cache: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
         # for :meth:`draw`: the running sums of the paper outcomes' probabilities (the inverse
         # CDF's thresholds, as _draw_one forms them) and their total
         self._paper_sums = list(itertools.accumulate(self._paper_probs.tolist()))
@@ -115,28 +117,35 @@ class MotionModel:
         """Displacements (M, 2) and probabilities (M,) that represent the executed move.
 
         Exact for ``paper`` and ``none``; a 3x3 Gauss-Hermite quadrature for ``gaussian``.
-        The last command's answer is cached: the env asks for it several times per step.
+        Cached per command (the arrays are shared: read them, never write them): the env asks
+        for each several times per step, and a route's commands repeat.
         """
         key = (float(u[0]), float(u[1]))
-        if self._last is not None and self._last[0] == key:
-            return self._last[1]
-        result = self._outcomes(np.asarray(u, dtype=float))
-        self._last = (key, result)
+        result = self._cache.get(key)
+        if result is None:
+            if len(self._cache) >= OUTCOME_CACHE:
+                self._cache.clear()
+            result = self._cache[key] = self._outcomes(np.asarray(u, dtype=float))
         return result
 
     def _outcomes(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        kind = self.noise.kind
+        if kind == "paper":  # in Python floats: the same IEEE operations as on arrays
+            ux, uy = float(u[0]), float(u[1])
+            length = math.hypot(ux, uy)
+            if length > 0.0:  # (_frame's along and left, base = u + current * scale)
+                scale = length / self.step if self.step > 0 else 0.0
+                cx, cy = self.noise.current
+                bx, by = ux + cx * scale, uy + cy * scale
+                lateral = self.noise.drift * self.cell * scale
+                lx, ly = lateral * (-uy / length), lateral * (ux / length)
+                disp = np.array([[bx, by], [bx + lx, by + ly], [bx - lx, by - ly]])
+                return disp, self._paper_probs
         length, along, left = self._frame(u)
         scale = length / self.step if self.step > 0 else 0.0
         base = u + self._current * scale
-        kind = self.noise.kind
         if kind == "none" or length == 0.0:
             return base[None, :], np.ones(1)
-        if kind == "paper":  # in Python floats: the same IEEE operations as on arrays
-            lateral = self.noise.drift * self.cell * scale
-            bx, by = float(base[0]), float(base[1])
-            lx, ly = lateral * float(left[0]), lateral * float(left[1])
-            disp = np.array([[bx, by], [bx + lx, by + ly], [bx - lx, by - ly]])
-            return disp, self._paper_probs
         sa = self.noise.sigma_along * self.cell * scale
         sl = self.noise.sigma_lateral * self.cell * scale
         na, nl = np.meshgrid(_GH_NODES, _GH_NODES, indexing="ij")

@@ -136,6 +136,8 @@ class OutcomeSweeps:
     """Every motion outcome of one command from every distinct particle position, and the
     ``p_hat`` they give: one belief's row of a :class:`SweepBatch`."""
 
+    __slots__ = ("batch", "command", "final", "goal", "row")  # one per belief and step
+
     def __init__(self, batch: SweepBatch, row: int, command: tuple[float, float],
                  goal: Goal | None, final: bool) -> None:
         self.batch, self.row = batch, row
