@@ -346,12 +346,17 @@ def _doubled_lengths(next_hop: np.ndarray, cols: int, goal: int) -> np.ndarray:
     n = len(next_hop)
     ptr = np.empty(n, dtype=np.int64)
     acc = np.zeros(n)
+    diagonal = np.hypot(1.0, 1.0)  # a hop's length, 1 or sqrt 2 (np.hypot's, as before)
+    active = np.empty(n, dtype=np.int64)  # the cells whose pointer still moves
+    m = 0
     for v in range(n):
         h = next_hop[v]
         ptr[v] = h if h >= 0 else v
         if h >= 0 and h != v:  # one hop: 1 or sqrt 2, as in the graph
-            acc[v] = np.hypot(v // cols - h // cols, v % cols - h % cols)
-    active = np.flatnonzero(ptr != np.arange(n))
+            acc[v] = diagonal if v // cols != h // cols and v % cols != h % cols else 1.0
+            active[m] = v
+            m += 1
+    active = active[:m]
     nxt_ptr = ptr.copy()
     nxt_acc = acc.copy()
     while len(active):
