@@ -68,6 +68,36 @@ def test_compiled_fix_risk_is_the_probed_one(kind):
 def test_suffix_sums_read_at_the_navigator_index():
     ahead = RouteRisk(np.array([0.1, 0.0, 0.2]))
     assert [ahead.floor_ahead(i) for i in range(5)] == pytest.approx([0.3, 0.2, 0.2, 0.0, 0.0])
+    assert ahead.floor_ahead(-1) == ahead.floor_ahead(0)
+
+
+def test_suffix_sums_are_numpys_reversed_cumsum_to_the_bit():
+    rng = np.random.default_rng(4)
+    for size in [0, 1, 2, *rng.integers(3, 90, size=200).tolist()]:
+        risk = rng.random(size) * rng.choice([1e-9, 1e-3, 1.0])
+        want = np.concatenate([np.cumsum(risk[::-1])[::-1], [0.0]])
+        assert RouteRisk(risk).ahead.tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("current", [(0.0, 0.0), (0.2, -0.1)])
+def test_the_paper_floor_in_one_call_is_the_outcomes_then_the_kernel_to_the_bit(current):
+    from uwloc.estimation import lookahead
+
+    env = LocalizeEnv(map="chesapeake", n_particles=20,
+                      world_motion=MotionNoise(kind="paper", current=current))
+    b = env.belief
+    rng = np.random.default_rng(5)
+    for seed in range(8):
+        env.reset(seed=seed)
+        route = env.navigator.waypoints
+        waypoints = route + rng.normal(0.0, 0.4 * env.map.cell_size, size=route.shape)
+        f = b.field
+        disp, probs = route_outcomes(b.motion, np.diff(waypoints, axis=0))
+        want = lookahead._fix_risk(*f.kernel_grid, f.radius, 2 * f.resolution, waypoints, disp,
+                                   probs, float(b.spacing), *env.goal.position.tolist(),
+                                   float(env.goal.radius) ** 2)
+        got = route_fix_risk(b.field, b.motion, waypoints, b.spacing, env.goal)
+        assert got.tobytes() == want.tobytes()
 
 
 def test_floor_at_the_start_predicts_the_failure_of_localizing_before_every_move():

@@ -45,9 +45,17 @@ def route_fix_risk(field: CollisionField, motion: MotionModel, waypoints: np.nda
     waypoints = np.ascontiguousarray(waypoints, dtype=float)
     if len(waypoints) < 2:
         return np.zeros(0)
-    disp, probs = route_outcomes(motion, np.diff(waypoints, axis=0))  # (m-1, M, 2), (M,)
     gx, gy, r2 = ((float(goal.position[0]), float(goal.position[1]), float(goal.radius) ** 2)
                   if goal is not None else (0.0, 0.0, -1.0))  # r2 < 0: no goal region
+    noise = motion.noise
+    if noise.kind == "paper" and motion.step > 0:  # the commands' outcomes in the same call
+        side = (1.0 - noise.forward_prob) / 2.0
+        return _paper_fix_risk(*field.kernel_grid, field.radius, 2 * field.resolution,
+                               waypoints, np.array([noise.forward_prob, side, side]),
+                               float(spacing), gx, gy, r2, motion.step,
+                               float(noise.current[0]), float(noise.current[1]),
+                               noise.drift * motion.cell)
+    disp, probs = route_outcomes(motion, np.diff(waypoints, axis=0))  # (m-1, M, 2), (M,)
     return _fix_risk(*field.kernel_grid, field.radius, 2 * field.resolution, waypoints,
                      np.ascontiguousarray(disp, dtype=float),
                      np.ascontiguousarray(probs, dtype=float), float(spacing), gx, gy, r2)
@@ -100,6 +108,40 @@ def _paper_outcomes(u: np.ndarray, step: float, cx: float, cy: float,
         out[i, 0, 0], out[i, 0, 1] = bx, by
         out[i, 1, 0], out[i, 1, 1] = bx + lx, by + ly
         out[i, 2, 0], out[i, 2, 1] = bx - lx, by - ly
+    return out
+
+
+@njit(cache=True)
+def _paper_fix_risk(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
+                    gmax_x: float, gmax_y: float, radius: float, two_res: float,
+                    waypoints: np.ndarray, probs: np.ndarray, spacing: float, gx: float,
+                    gy: float, r2: float, step: float, cx: float, cy: float,
+                    lateral_per_step: float) -> np.ndarray:  # pragma: no cover - compiled
+    """:func:`_fix_risk` of the paper model's outcomes of the route's commands (the
+    waypoints' differences, :func:`_paper_outcomes`), in one call: a replan's floor paid a
+    dozen small numpy calls around the kernel."""
+    n = waypoints.shape[0] - 1
+    commands = np.empty((n, 2))
+    for i in range(n):
+        commands[i, 0] = waypoints[i + 1, 0] - waypoints[i, 0]
+        commands[i, 1] = waypoints[i + 1, 1] - waypoints[i, 1]
+    disp = _paper_outcomes(commands, step, cx, cy, lateral_per_step)
+    return _fix_risk(flat, nx, ox, oy, inv, gmax_x, gmax_y, radius, two_res, waypoints, disp,
+                     probs, spacing, gx, gy, r2)
+
+
+@njit(cache=True)
+def _suffix_sums(risk: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """(n + 1,): the sums of ``risk[i:]``, added from the end as ``np.cumsum`` of the reversed
+    array adds them, and 0 at the end."""
+    n = risk.shape[0]
+    out = np.zeros(n + 1)
+    if n:
+        acc = risk[n - 1]
+        out[n - 1] = acc
+        for i in range(n - 2, -1, -1):
+            acc += risk[i]
+            out[i] = acc
     return out
 
 
@@ -177,7 +219,7 @@ class RouteRisk:
 
     def __init__(self, risk: np.ndarray) -> None:
         # ahead[i] = sum of risk[i:], with ahead[m - 1] = 0 at the end of the route
-        self.ahead = np.concatenate([np.cumsum(risk[::-1])[::-1], [0.0]])
+        self.ahead = _suffix_sums(np.ascontiguousarray(risk, dtype=float))
         self._ahead = self.ahead.tolist()  # read every step, built once per route
 
     def floor_ahead(self, index: int) -> float:
