@@ -255,8 +255,7 @@ def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
     out = np.zeros(len(beliefs)) if len(groups) > 1 else None
     for group in groups:
         bs = [beliefs[i] for i in group]
-        outcomes = [b.motion.outcomes(np.asarray(commands[i], dtype=float))
-                    for b, i in zip(bs, group, strict=True)]
+        outcomes = [b.motion.outcomes(commands[i]) for b, i in zip(bs, group, strict=True)]
         lengths = [len(p) for _, p in outcomes]
         n_out = np.array(lengths, dtype=np.intp)
         if min(lengths) == max(lengths):

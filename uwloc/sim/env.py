@@ -143,12 +143,17 @@ class _MapBinding:
 
 def observe_next(envs: Sequence[LocalizeEnv]) -> None:
     """``o_{t+1}`` of each env: its next command from the belief mean, then the ``p_hat`` of
-    all of them in one batched call (``assess``), then ``d_hat``."""
+    all of them in one batched call (``assess``), then ``d_hat``. The observations are rows
+    of one float32 array (one cast for all envs; each env's row is its own, replaced and
+    never written)."""
     commands = [env._plan_next() for env in envs]
     p_hats = assess([env.belief for env in envs], [u for u, _ in commands],
                     [env.goal for env in envs], [final for _, final in commands])
-    for env, p_hat in zip(envs, p_hats.tolist(), strict=True):
-        env._observed(p_hat)
+    obs = np.empty((len(envs), 2), dtype=np.float32)
+    obs[:, 0] = p_hats
+    obs[:, 1] = [env._observed() for env in envs]
+    for env, row in zip(envs, list(obs), strict=True):
+        env._obs = row
 
 
 def advance_beliefs(envs: Sequence[LocalizeEnv], steps: Sequence[PendingStep]) -> None:
@@ -445,11 +450,10 @@ class LocalizeEnv(gym.Env):
         self._command = self.navigator.next_command(self.belief.mean)
         return self._command
 
-    def _observed(self, p_hat: float) -> None:
-        """``o_{t+1}``: ``p_hat`` of the NEXT move (assessed by the caller) and steps to go,
-        from the belief alone; a new route's floor after a replan."""
+    def _observed(self) -> float:
+        """``d_hat`` of ``o_{t+1}`` (the caller assessed ``p_hat`` of the NEXT move): steps to
+        go, from the belief alone; a new route's floor after a replan."""
         d_hat = self.navigator.steps_to_goal(self.belief.mean)
-        self._obs = np.array([p_hat, d_hat], dtype=np.float32)
         if self.navigator.waypoints is not self._risk_route:  # replanned: a new route's floor
             self._risk_route = self.navigator.waypoints
             b = self.belief
@@ -457,6 +461,7 @@ class LocalizeEnv(gym.Env):
                                                         b.spacing, self.goal))
             if self.config.floor_lm:
                 self._lm_floor = self._lm_floor_of_goal()
+        return d_hat
 
     def _lm_floor_of_goal(self) -> LMFloor:
         """The L-M floor towards the current goal: one per map and goal (the 8 most recent
