@@ -318,36 +318,31 @@ def _advance_discrete(bs: list[ParticleBelief], commands: list[np.ndarray],
         assess(bs, commands, goals, [sw.final for sw in sweeps])
         sweeps = [b._sweeps for b in bs]  # type: ignore[misc]
         batch = sweeps[0].batch
-    row_list = [sw.row for sw in sweeps]
-    rows = np.array(row_list, dtype=np.intp)
+    rows = np.array([sw.row for sw in sweeps], dtype=np.intp)
     n = bs[0].n
     uniforms = np.zeros((len(bs), n))
-    for b, drawn, out in zip(bs, (batch.n_out[rows] > 1).tolist(), uniforms, strict=True):
-        if drawn:  # one uniform per particle; a single outcome draws nothing
-            b._rng.random(n, out=out)
+    for e, (b, r) in enumerate(zip(bs, rows.tolist(), strict=True)):
+        if batch.n_out[r] > 1:  # one uniform per particle; a single outcome draws nothing
+            b._rng.random(n, out=uniforms[e])
     ends, cell, collided, reached, new_weights, status, mean = kernels.move_views(
         *kernels.move_batch(rows, batch.positions, batch.weights, batch.disp, batch.n_out,
                            batch.probs, batch.ints, batch.floats, uniforms, np.array(survive),
                            bs[0].config.resample_threshold * n), len(bs), n)
     resample: list[ParticleBelief] = []
-    # each belief's rows as views, made in one C loop per array (``list``) rather than by
-    # indexing one by one
-    for b, s, r, end, ids, hit, reach, w, m, alive in zip(
-            bs, status.tolist(), row_list, list(ends), list(cell), list(collided),
-            list(reached), list(new_weights), list(mean), survive, strict=True):
-        b._last_move = _DrawnMove(batch, r, end, ids)
-        b.positions, b.collided, b.reached = end, hit, reach
-        b._set_ids(ids)
+    for e, (b, s) in enumerate(zip(bs, status.tolist(), strict=True)):
+        b._last_move = _DrawnMove(batch, int(rows[e]), ends[e], cell[e])
+        b.positions, b.collided, b.reached = ends[e], collided[e], reached[e]
+        b._set_ids(cell[e])
         if s == 3:
             b._recover()
             continue
-        b.weights = w
-        if alive:
+        b.weights = new_weights[e]
+        if survive[e]:
             b.recovered = False
         if s == 2:
             resample.append(b)
         else:
-            b._mean = m
+            b._mean = mean[e]
     if resample:
         _resample(resample)
 

@@ -143,17 +143,12 @@ class _MapBinding:
 
 def observe_next(envs: Sequence[LocalizeEnv]) -> None:
     """``o_{t+1}`` of each env: its next command from the belief mean, then the ``p_hat`` of
-    all of them in one batched call (``assess``), then ``d_hat``. The observations are rows
-    of one float32 array (one cast for all envs; each env's row is its own, replaced and
-    never written)."""
+    all of them in one batched call (``assess``), then ``d_hat``."""
     commands = [env._plan_next() for env in envs]
     p_hats = assess([env.belief for env in envs], [u for u, _ in commands],
                     [env.goal for env in envs], [final for _, final in commands])
-    obs = np.empty((len(envs), 2), dtype=np.float32)
-    obs[:, 0] = p_hats
-    obs[:, 1] = [env._observed() for env in envs]
-    for env, row in zip(envs, list(obs), strict=True):
-        env._obs = row
+    for env, p_hat in zip(envs, p_hats.tolist(), strict=True):
+        env._obs = np.array([p_hat, env._observed()], dtype=np.float32)
 
 
 def advance_beliefs(envs: Sequence[LocalizeEnv], steps: Sequence[PendingStep]) -> None:
