@@ -111,7 +111,7 @@ def _lengths_by_numpy(next_hop: np.ndarray, cols: int, goal: int) -> np.ndarray:
     return acc
 
 
-@pytest.mark.parametrize("name", ["train", "chesapeake", "gen:1000"])
+@pytest.mark.parametrize("name", ["train", "chesapeake", "gen:0", "gen:1000"])
 def test_route_lengths_match_the_numpy_pointer_doubling(name):
     planner = load_assets(name).planner
     goals = np.flatnonzero(planner.traversable.ravel())

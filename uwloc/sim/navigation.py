@@ -356,23 +356,31 @@ def _doubled_lengths(next_hop: np.ndarray, cols: int, goal: int) -> np.ndarray:
             acc[v] = diagonal if v // cols != h // cols and v % cols != h % cols else 1.0
             active[m] = v
             m += 1
-    active = active[:m]
     nxt_ptr = ptr.copy()
     nxt_acc = acc.copy()
-    while len(active):
+    while m:
+        # one round from (ptr, acc) into (nxt_ptr, nxt_acc), then the two swap: a cell done
+        # this round writes its final values into both, so either may be read from then on
         keep = 0
-        for v in active:  # from the last round's values: ptr, acc
+        for i in range(m):
+            v = active[i]
             p = ptr[v]
             nxt_acc[v] = acc[v] + acc[p]
             nxt_ptr[v] = ptr[p]
-        for v in active:
-            acc[v] = nxt_acc[v]
-            ptr[v] = nxt_ptr[v]
-            if ptr[ptr[v]] != ptr[v]:
+        for i in range(m):
+            v = active[i]
+            q = nxt_ptr[v]
+            if nxt_ptr[q] != q:
                 active[keep] = v
                 keep += 1
-        active = active[:keep]
-    out = np.where(ptr == goal, acc, np.inf)
+            else:
+                ptr[v], acc[v] = q, nxt_acc[v]
+        m = keep
+        ptr, nxt_ptr = nxt_ptr, ptr
+        acc, nxt_acc = nxt_acc, acc
+    out = np.empty(n)
+    for v in range(n):
+        out[v] = acc[v] if ptr[v] == goal else np.inf
     out[goal] = 0.0
     return out
 
