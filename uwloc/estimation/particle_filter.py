@@ -136,11 +136,18 @@ class OutcomeSweeps:
     """Every motion outcome of one command from every distinct particle position, and the
     ``p_hat`` they give: one belief's row of a :class:`SweepBatch`."""
 
+    __slots__ = ("batch", "command", "final", "goal", "row")  # one per belief and step
+
     def __init__(self, batch: SweepBatch, row: int, command: tuple[float, float],
                  goal: Goal | None, final: bool) -> None:
         self.batch, self.row = batch, row
         self.command, self.goal, self.final = command, goal, final
-        self.p_hat = float(batch.p_hat[row])
+
+    @property
+    def p_hat(self) -> float:
+        """Probability under the belief that the move fails (read from the batch on demand:
+        the env takes every belief's at once from :func:`assess`)."""
+        return float(self.batch.p_hat[self.row])
 
     @property
     def _u(self) -> int:
@@ -248,8 +255,7 @@ def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
     out = np.zeros(len(beliefs)) if len(groups) > 1 else None
     for group in groups:
         bs = [beliefs[i] for i in group]
-        outcomes = [b.motion.outcomes(np.asarray(commands[i], dtype=float))
-                    for b, i in zip(bs, group, strict=True)]
+        outcomes = [b.motion.outcomes(commands[i]) for b, i in zip(bs, group, strict=True)]
         lengths = [len(p) for _, p in outcomes]
         n_out = np.array(lengths, dtype=np.intp)
         if min(lengths) == max(lengths):
@@ -266,17 +272,17 @@ def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
         goal_xy = np.array([_NO_GOAL if g is None else g.position for g in targets], dtype=float)
         goal_r = np.array([-1.0 if g is None else g.radius for g in targets])
         field = bs[0].field
-        final = np.array([bool(finals[i]) for i in group])
+        final_list = [bool(finals[i]) for i in group]
+        final = np.array(final_list)
         positions = _stack([b.positions for b in bs])
         weights = _stack([b.weights for b in bs])
         batch = SweepBatch(positions, weights, disp, n_out, probs, kernels.sweep_batch(
             *field.kernel_grid, field.radius, field.kernel_margin, bs[0].spacing, positions,
             weights, _stack([b.ids for b in bs]), np.array([b._collapsed for b in bs]), disp,
             n_out, probs, goal_xy, goal_r, final))
-        for e, (b, i) in enumerate(zip(bs, group, strict=True)):
+        for e, (b, i, last) in enumerate(zip(bs, group, final_list, strict=True)):
             u = commands[i]
-            b._sweeps = OutcomeSweeps(batch, e, (float(u[0]), float(u[1])), goals[i],
-                                      bool(final[e]))
+            b._sweeps = OutcomeSweeps(batch, e, (float(u[0]), float(u[1])), goals[i], last)
         if out is None:
             return batch.p_hat.copy()
         out[group] = batch.p_hat

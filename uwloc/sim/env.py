@@ -148,7 +148,7 @@ def observe_next(envs: Sequence[LocalizeEnv]) -> None:
     p_hats = assess([env.belief for env in envs], [u for u, _ in commands],
                     [env.goal for env in envs], [final for _, final in commands])
     for env, p_hat in zip(envs, p_hats.tolist(), strict=True):
-        env._observed(p_hat)
+        env._obs = np.array([p_hat, env._observed()], dtype=np.float32)
 
 
 def advance_beliefs(envs: Sequence[LocalizeEnv], steps: Sequence[PendingStep]) -> None:
@@ -445,11 +445,10 @@ class LocalizeEnv(gym.Env):
         self._command = self.navigator.next_command(self.belief.mean)
         return self._command
 
-    def _observed(self, p_hat: float) -> None:
-        """``o_{t+1}``: ``p_hat`` of the NEXT move (assessed by the caller) and steps to go,
-        from the belief alone; a new route's floor after a replan."""
+    def _observed(self) -> float:
+        """``d_hat`` of ``o_{t+1}`` (the caller assessed ``p_hat`` of the NEXT move): steps to
+        go, from the belief alone; a new route's floor after a replan."""
         d_hat = self.navigator.steps_to_goal(self.belief.mean)
-        self._obs = np.array([p_hat, d_hat], dtype=np.float32)
         if self.navigator.waypoints is not self._risk_route:  # replanned: a new route's floor
             self._risk_route = self.navigator.waypoints
             b = self.belief
@@ -457,6 +456,7 @@ class LocalizeEnv(gym.Env):
                                                         b.spacing, self.goal))
             if self.config.floor_lm:
                 self._lm_floor = self._lm_floor_of_goal()
+        return d_hat
 
     def _lm_floor_of_goal(self) -> LMFloor:
         """The L-M floor towards the current goal: one per map and goal (the 8 most recent
@@ -500,7 +500,7 @@ class LocalizeEnv(gym.Env):
         # (plus its radius and a rounding margin) cannot be touched, and usually is not
         gx, gy = self.goal.position.tolist()
         sx, sy = move.start.tolist()
-        reach = math.hypot(*move.displacement.tolist()) + self.goal.radius
+        reach = math.hypot(move.dx, move.dy) + self.goal.radius
         if math.hypot(sx - gx, sy - gy) > reach * (1.0 + 1e-9) + 1e-9:
             return False
         off = move.probes[: move.first_hit] - self.goal.position

@@ -65,7 +65,7 @@ class RoutePlanner:
         self.step = gmap.cell_size
         self.clearance = clearance / gmap.cell_size  # cells
         self.traversable = gmap.water & (self.clearance >= self.config.min_clearance)
-        cols = gmap.shape[1]
+        self._rows, cols = gmap.shape
         self._cols = cols
         # nearest traversable cell of every cell, for beliefs that sit in or next to rock
         _, (nr, nc) = ndimage.distance_transform_edt(~self.traversable, return_indices=True)
@@ -94,9 +94,10 @@ class RoutePlanner:
 
     def steps_to_goal(self, route: Route, xy: np.ndarray) -> float:
         """Steps from ``xy`` to the route's goal along the route."""
-        node = self.node(xy)
+        x, y = _floats(xy)
+        node = self._node(x, y)
         cx, cy = self._center_list[node]
-        to_center = math.hypot(cx - float(xy[0]), cy - float(xy[1])) / self.step
+        to_center = math.hypot(cx - x, cy - y) / self.step
         return route.steps.item(node) + to_center
 
     def path(self, route: Route, xy: np.ndarray) -> np.ndarray:
@@ -135,9 +136,16 @@ class RoutePlanner:
 
     def node(self, xy: np.ndarray) -> int:
         """Flat index of the traversable cell at, or nearest to, ``xy`` (plain Python: hot)."""
-        rows, cols = self.map.shape
-        col = min(max(math.floor(float(xy[0]) / self.step), 0), cols - 1)
-        row = min(max(rows - 1 - math.floor(float(xy[1]) / self.step), 0), rows - 1)
+        return self._node(*_floats(xy))
+
+    def _node(self, x: float, y: float) -> int:
+        """:meth:`node` of (x, y): the grid cell clamped to the map (the clamps as
+        comparisons: ``min``/``max`` calls cost d_hat a microsecond per step)."""
+        rows, cols = self._rows, self._cols
+        col = math.floor(x / self.step)
+        col = 0 if col < 0 else cols - 1 if col > cols - 1 else col
+        row = rows - 1 - math.floor(y / self.step)
+        row = 0 if row < 0 else rows - 1 if row > rows - 1 else row
         return self._nearest_list[row * cols + col]
 
     # ------------------------------------------------------------------ internals
@@ -231,6 +239,14 @@ class Navigator:
     def advance(self) -> None:
         """The last command was executed (the vehicle now believes it is one waypoint on)."""
         self.index = min(self.index + 1, len(self.waypoints) - 1)
+
+
+def _floats(xy: np.ndarray) -> tuple[float, float]:
+    """A point's two coordinates as Python floats (one ``tolist`` for an array)."""
+    if isinstance(xy, np.ndarray):
+        x, y = xy.tolist()[:2]
+        return x, y
+    return float(xy[0]), float(xy[1])
 
 
 def _both_directions(graph: csr_matrix) -> csr_matrix:
@@ -330,28 +346,41 @@ def _doubled_lengths(next_hop: np.ndarray, cols: int, goal: int) -> np.ndarray:
     n = len(next_hop)
     ptr = np.empty(n, dtype=np.int64)
     acc = np.zeros(n)
+    diagonal = np.hypot(1.0, 1.0)  # a hop's length, 1 or sqrt 2 (np.hypot's, as before)
+    active = np.empty(n, dtype=np.int64)  # the cells whose pointer still moves
+    m = 0
     for v in range(n):
         h = next_hop[v]
         ptr[v] = h if h >= 0 else v
         if h >= 0 and h != v:  # one hop: 1 or sqrt 2, as in the graph
-            acc[v] = np.hypot(v // cols - h // cols, v % cols - h % cols)
-    active = np.flatnonzero(ptr != np.arange(n))
+            acc[v] = diagonal if v // cols != h // cols and v % cols != h % cols else 1.0
+            active[m] = v
+            m += 1
     nxt_ptr = ptr.copy()
     nxt_acc = acc.copy()
-    while len(active):
+    while m:
+        # one round from (ptr, acc) into (nxt_ptr, nxt_acc), then the two swap: a cell done
+        # this round writes its final values into both, so either may be read from then on
         keep = 0
-        for v in active:  # from the last round's values: ptr, acc
+        for i in range(m):
+            v = active[i]
             p = ptr[v]
             nxt_acc[v] = acc[v] + acc[p]
             nxt_ptr[v] = ptr[p]
-        for v in active:
-            acc[v] = nxt_acc[v]
-            ptr[v] = nxt_ptr[v]
-            if ptr[ptr[v]] != ptr[v]:
+        for i in range(m):
+            v = active[i]
+            q = nxt_ptr[v]
+            if nxt_ptr[q] != q:
                 active[keep] = v
                 keep += 1
-        active = active[:keep]
-    out = np.where(ptr == goal, acc, np.inf)
+            else:
+                ptr[v], acc[v] = q, nxt_acc[v]
+        m = keep
+        ptr, nxt_ptr = nxt_ptr, ptr
+        acc, nxt_acc = nxt_acc, acc
+    out = np.empty(n)
+    for v in range(n):
+        out[v] = acc[v] if ptr[v] == goal else np.inf
     out[goal] = 0.0
     return out
 
