@@ -141,3 +141,26 @@ def test_a_chunk_on_the_vector_env_gives_the_per_episode_rows(monkeypatch: pytes
     untimed = [[{k: v for k, v in r.items() if not k.startswith("decision_ms")} for r in rows]
                for rows in (worker.run_chunk(tasks), worker.run_chunk(tasks, batched=False))]
     assert untimed[0] == untimed[1]
+
+
+def test_the_split_keeps_the_maps_mean_budget_where_a_budget_per_episode_overruns_it(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``gen:3``'s routes are either easy (floors ~0.03) or hard (0.3-0.9; mean floor ~0.27).
+    At c_hat 0.35 a budget kept per episode spends 0.35 on the easy ones and the floor on the
+    hard ones: its mean ledger (the predicted failure) overruns c_hat. The split pays for the
+    hard routes with the easy ones: on the same episodes its ledger is lower by far more than
+    its standard error, and within c_hat plus noise."""
+    from uwloc.eval import worker
+    from uwloc.eval.plan import Setting, grid_plan
+
+    monkeypatch.setattr(split_module, "SPLIT_TASKS", 40)
+    setting = Setting("g3", {"map": "gen:3", "n_particles": 30, "floor_lm": True})
+    plan = grid_plan(["riskrl:c=0.35,shield=lm", "riskrl:c=0.35,shield=lm,split=map"],
+                     [setting], 60, seed=0)
+    per_episode, split = (
+        np.array([r["risk_spent"] for r in worker.run_chunk(
+            [t for t in plan.tasks() if t.cell == cell])]) for cell in plan.cells)
+    diff = per_episode - split
+    assert per_episode.mean() > 0.35
+    assert diff.mean() > 0.05 and diff.mean() > 4 * diff.std() / np.sqrt(len(diff))
+    assert split.mean() <= 0.35 + 0.05
