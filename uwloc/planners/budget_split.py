@@ -87,7 +87,8 @@ def budget_split(env_config: Any, c_hat: float, margin: float | None = None,
         raise UwlocError("split=map needs the env config of the map it plays (make_planner("
                          "..., env_config=...)); uwloc eval and rollout pass it")
     if not 0.0 <= margin < c_hat:
-        raise UwlocError(f"budget split: margin {margin:g} must lie in [0, c_hat={c_hat:g})")
+        raise UwlocError(f"budget split: margin {margin:g} must lie in [0, c_hat={c_hat:g}) "
+                         "(a smaller one goes in the spec: split=map,margin=M)")
     floors = route_floors(_config_key(env_config), tasks or SPLIT_TASKS)
     return BudgetSplit(float(c_hat), split_level(floors, c_hat - margin), floors)
 
