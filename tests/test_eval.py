@@ -306,3 +306,19 @@ def test_planners_that_read_the_env_keep_the_per_episode_path() -> None:
     plan = grid_plan(["ccpomcp:sims=10"], [TRAIN], 2, seed=5)
     rows = worker.run_chunk(plan.tasks())
     assert [r["decision_ms_shared"] for r in rows] == [1.0, 1.0]
+
+
+def test_a_pool_worker_orphaned_before_its_initializer_exits() -> None:
+    """A spawned worker imports for seconds before its initializer runs; a parent killed in
+    that window has already been replaced by the orphan's adopter, so the worker must judge by
+    the pid its parent passed, not by the parent it finds (it would wait on its queue
+    forever)."""
+    import subprocess
+    import sys
+
+    gone = ("import os; from uwloc.eval.worker import init_pool_worker; "
+            "init_pool_worker(os.getppid() + 10**7); print('still here')")  # no such parent
+    done = subprocess.run([sys.executable, "-c", gone], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 1 and "still here" not in done.stdout
+    assert "Traceback" not in done.stderr  # it exited on purpose

@@ -8,6 +8,7 @@ sorts). Results therefore cannot depend on the back-end or the number of workers
 from __future__ import annotations
 
 import multiprocessing
+import os
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -29,7 +30,8 @@ def run_pool(chunks: list[list[Task]], workers: int, on_rows: OnRows,
              batched: bool = True) -> None:
     """A pool of ``workers`` fresh processes (spawned: no inherited MuJoCo or torch state)."""
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_pool_worker)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_pool_worker,
+                               initargs=(os.getpid(),))
     try:
         pending = {pool.submit(run_chunk, chunk, batched) for chunk in chunks}
         while pending:

@@ -88,14 +88,19 @@ def _one_thread() -> None:
         sys.modules["torch"].set_num_threads(1)
 
 
-def init_pool_worker() -> None:
+def init_pool_worker(parent: int | None = None) -> None:
     """Initializer of pool processes: each is one core's worth of work, and each exits when
     the process that started it dies. A pool worker waits on a task queue whose write end it
-    holds itself, so after a kill -9 of ``uwloc eval`` it would otherwise wait forever."""
+    holds itself, so after a kill -9 of ``uwloc eval`` it would otherwise wait forever.
+    ``parent``: the pid of that process, as it passed it (its own ``os.getpid()``): a spawned
+    worker imports for seconds before this runs, and a parent that died meanwhile has already
+    been replaced by whoever adopted the orphan (None: the parent now)."""
     global _in_pool
     _in_pool = True
-    parent = os.getppid()
-    _killed_with_parent()
+    parent = os.getppid() if parent is None else parent
+    _killed_with_parent()  # from now on the kernel kills it with its parent ...
+    if os.getppid() != parent:  # ... which may have died before
+        os._exit(1)
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True,
                      name="uwloc-exit-with-parent").start()
 
