@@ -207,7 +207,8 @@ def test_pool_workers_exit_when_eval_is_killed(tmp_path: Path) -> None:
         assert len(children) >= 2  # the two workers (and the resource tracker)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
-        deadline = time.monotonic() + 10
+        # a worker still importing (seconds on a loaded machine) exits when its initializer runs
+        deadline = time.monotonic() + 30
         while any(_alive(c) for c in children) and time.monotonic() < deadline:
             time.sleep(0.2)
         assert not [c for c in children if _alive(c)], "orphaned workers still running"
