@@ -132,11 +132,6 @@ class RockReach:
         self._ox, self._oy = self.origin.tolist()
         self._inv = 1.0 / self.res
 
-    def clear(self, xmin: float, ymin: float, xmax: float, ymax: float) -> bool:
-        """Is no sphere centred in the box [xmin, xmax] x [ymin, ymax] able to touch?"""
-        return not self.seabed_reachable and _box_clear(
-            self.table, *self.shape, self._ox, self._oy, self._inv, xmin, ymin, xmax, ymax)
-
     def next_query(self, sx: float, sy: float, dx: float, dy: float, ux: float, uy: float,
                    n_inner: int, chunk: int) -> int:
         """The first chunk of the move (dx, dy) from (sx, sy), from ``chunk`` on, that may touch
