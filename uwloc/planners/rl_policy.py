@@ -33,7 +33,14 @@ import torch
 from uwloc.errors import UwlocError
 from uwloc.planners.base import LOCALIZE, MOVE, parse_kwargs, register
 from uwloc.planners.budget_split import BudgetSplit, budget_split
-from uwloc.planners.shield import SHIELDS, check_budget, check_env_gives, reserve, shielded
+from uwloc.planners.shield import (
+    SHIELDS,
+    check_budget,
+    check_env_gives,
+    check_floor_lm,
+    reserve,
+    shielded,
+)
 from uwloc.rl.checkpoint import load_policy
 from uwloc.rl.features import observation
 from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
@@ -280,12 +287,10 @@ def _context_c_hat(ctx: dict[str, Any]) -> float | None:
 
 def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
     name, c, shield, split, margin, threshold = parse_spec(algo, arg)
-    check_env_gives(shield, ctx.get("env_config"), f"planner {algo}:{arg}")
     config = ctx.get("env_config")
-    if split and config is not None and not getattr(config, "floor_lm", True):
-        raise UwlocError(f"planner {algo}:{arg}: split=map reads each episode's "
-                         "info['floor_lm'], which the env computes only with floor_lm=true "
-                         "(uwloc eval/rollout --env floor_lm=true)")
+    check_env_gives(shield, config, f"planner {algo}:{arg}")
+    if split:
+        check_floor_lm("split=map reads each episode's", config, f"planner {algo}:{arg}")
     path = shipped_policy_path(algo, name)
     if not path.is_file():
         have = sorted(p.name for p in POLICIES_DIR.glob(f"{algo}_*") if p.is_dir())

@@ -66,9 +66,16 @@ def mode_spec(mode: str) -> str:
 
 def check_env_gives(mode: str, env_config: Any, where: str) -> None:
     """Refuse, before any episode, a shield whose reserve the env config does not compute."""
-    if mode == "lm" and env_config is not None and not getattr(env_config, "floor_lm", True):
-        raise UwlocError(f"{where}: shield=lm reserves info['floor_lm'], which the env computes "
-                         "only with floor_lm=true (uwloc eval/rollout --env floor_lm=true)")
+    if mode == "lm":
+        check_floor_lm("shield=lm reserves", env_config, where)
+
+
+def check_floor_lm(reader: str, env_config: Any, where: str) -> None:
+    """Refuse, before any episode, a spec (``reader``: what it does with it) that reads
+    ``info["floor_lm"]`` where the env config does not compute it."""
+    if env_config is not None and not getattr(env_config, "floor_lm", True):
+        raise UwlocError(f"{where}: {reader} info['floor_lm'], which the env computes only "
+                         "with floor_lm=true (uwloc eval/rollout --env floor_lm=true)")
 
 
 def shielded(action: int, p_hat: float, risk_spent: float, c_hat: float, last: int,
