@@ -19,9 +19,11 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/uwloc eval
 
-## The test suite (fast tests; `make test PYTEST_ARGS="-m slow"` for the slow ones).
+## The test suite (fast tests), one pytest worker per core (pytest-xdist; each worker runs torch
+## and numpy on one thread). `make test PYTEST_ARGS="-m slow"` for the slow ones, "-n 0" for one
+## process.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -n auto --dist worksteal $(PYTEST_ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check uwloc tests scripts research
