@@ -23,12 +23,16 @@ def test_spec_parsing() -> None:
     assert parse_spec("riskrl", "name=paper,c=0.3") == Spec("paper", 0.3, "", False, None)
     assert parse_spec("riskrl", "c=0.2,shield=1") == Spec(None, 0.2, "budget", False, None)
     assert parse_spec("riskrl", "c=0.2,shield=floor") == Spec(None, 0.2, "floor", False, None)
+    assert parse_spec("riskrl", "c=0.2,skip=0.002") == Spec(None, 0.2, "", False, None, None,
+                                                            0.002)
 
 
 @pytest.mark.parametrize(("arg", "message"), [
     ("c=0", "c must lie in"), ("c=1.5", "c must lie in"), ("c=-0.1", "c must lie in"),
     ("c=abc", "c must be a number"), ("budget=0.2", "unknown key 'budget'"),
-    ("shield=2", "shield must be 0, 1, floor or lm"), ("c=0.2,shield", "key=value")])
+    ("shield=2", "shield must be 0, 1, floor or lm"), ("c=0.2,shield", "key=value"),
+    ("skip=1", "skip must lie in"), ("skip=-0.1", "skip must lie in"),
+    ("skip=x", "skip must be a number")])
 def test_spec_errors_are_one_line(arg: str, message: str) -> None:
     with pytest.raises(UwlocError, match=message) as err:
         make_planner(f"riskrl:{arg}")
@@ -106,6 +110,50 @@ def test_once_the_budget_is_spent_the_shield_localizes_before_every_move() -> No
     obs, info = env.reset(seed=0)
     unshielded.reset(0)
     assert unshielded.act(obs, info) == MOVE
+
+
+def test_skip_takes_no_fix_before_a_move_that_risks_at_most_it() -> None:
+    """``skip=S``: no LOCALIZE before a move whose ``p_hat`` is at most S, whether the policy,
+    the spent budget's shield or the split's floor play asks for it; above S each acts as
+    without it, alone and batched."""
+    from uwloc.planners.budget_split import BudgetSplit
+
+    env = Corridor(width=0, drift=0.05, length=20)
+    obs, info = env.reset(seed=0)
+
+    def at(p_hat: float) -> np.ndarray:
+        o = obs.copy()
+        o[0] = p_hat
+        return o
+
+    eager_cfg = toy_config(**{"sac.init_localize_prob": 0.99})
+    eager = DiscreteSAC(eager_cfg.features.dim, eager_cfg.net, eager_cfg.sac,
+                        eager_cfg.constraint).policy(eager_cfg.features)
+    for skip, expected in ((None, [LOCALIZE, LOCALIZE]), (0.002, [MOVE, MOVE])):
+        planner = RLPlanner(eager, "eager", skip=skip)
+        planner.reset(0)
+        assert [planner.act(at(p), info) for p in (0.0, 0.001)] == expected
+        assert planner.act(at(0.01), info) == LOCALIZE  # above skip: the policy's own call
+        batch = planner.batch(2)
+        batch.reset([0, 1], [0, 1])
+        assert batch.act([0, 1], np.stack([at(0.0), at(0.01)]), [info, info]).tolist() == [
+            expected[0], LOCALIZE]
+    cfg = toy_config(**{"sac.init_localize_prob": 0.01, "features.budget": True,
+                        "features.d_periods": [], "constraint.c_range": [0.05, 0.5]})
+    never = DiscreteSAC(cfg.features.dim, cfg.net, cfg.sac, cfg.constraint).policy(cfg.features)
+    spent = {**info, "risk_spent": 0.2}  # c 0.05 long gone: the shield wants a fix every time
+    planner = RLPlanner(never, "shielded", c_hat=0.05, shield="budget", skip=0.002)
+    planner.reset(0)
+    assert [planner.act(at(p), spent) for p in (0.0, 0.01, 0.01, 0.001, 0.01)] == [
+        MOVE, LOCALIZE, MOVE, MOVE, LOCALIZE]
+    # a route with nothing above its floor: the floor play skips the fixes that buy nothing
+    hard = {**info, "floor_ahead": 0.0, "floor_lm": 0.3}
+    split = BudgetSplit(0.2, 0.1, np.array([0.0, 0.3]))
+    for skip, expected in ((None, [MOVE, LOCALIZE, MOVE, LOCALIZE, MOVE]),
+                           (0.002, [MOVE, LOCALIZE, MOVE, MOVE, LOCALIZE])):
+        planner = RLPlanner(never, "split", c_hat=0.2, shield="lm", split=split, skip=skip)
+        planner.reset(0)
+        assert [planner.act(at(p), hard) for p in (0.05, 0.05, 0.0, 0.0, 0.05)] == expected
 
 
 def test_the_floor_shield_reserves_what_the_route_will_cost() -> None:

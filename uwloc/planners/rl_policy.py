@@ -48,7 +48,7 @@ from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
 POLICIES_DIR = Path(__file__).resolve().parent.parent / "assets" / "policies"
 POLICY_FILE = "policy.pt"
 DEFAULT_C = 0.4  # plain ``riskrl``: the paper's c_hat
-SPEC_KEYS = ("name", "c", "shield", "split", "margin", "threshold")
+SPEC_KEYS = ("name", "c", "shield", "split", "margin", "threshold", "skip")
 SPLITS = ("0", "map")
 
 
@@ -61,14 +61,19 @@ class RLPlanner:
     ``split``: the map's budget split over its routes; each episode then plays at its own
     share of it (``episode_c``), read from the first ``info["floor_lm"]`` of the episode; a
     route whose share is no more than its floor plays the floor's own play (a fix before
-    every move, as ``static:1``): nothing is left to spend on it.
+    every move, as ``static:1``): nothing is left to spend on it. ``skip``: no LOCALIZE
+    before a move whose ``p_hat`` is at most this, whoever asks for it (the policy, the shield,
+    the floor play; None: any may): with exact fixes a fix taken later, once the risk shows,
+    leaves the same belief, so one taken where the next move risks next to nothing buys next
+    to nothing.
     """
 
     acts_on_observations: ClassVar[bool] = True  # batches as RLBatch
 
     def __init__(self, policy: RecurrentPolicy, name: str,
                  lagrange_multiplier: float | None = None, c_hat: float | None = None,
-                 shield: str = "", split: BudgetSplit | None = None) -> None:
+                 shield: str = "", split: BudgetSplit | None = None,
+                 skip: float | None = None) -> None:
         if (policy.features.budget or shield) and c_hat is None:
             raise UwlocError(f"{name}: a budget-aware or shielded policy needs a c_hat")
         if split is not None and split.c_hat != c_hat:
@@ -79,6 +84,7 @@ class RLPlanner:
         self.c_hat = c_hat
         self.shield = shield
         self.split = split
+        self.skip = skip
         self.episode_c = c_hat  # this episode's budget: c_hat, or its share of the split
         self._state: PolicyState | None = None
         self._last = MOVE
@@ -125,10 +131,13 @@ class RLPlanner:
 
     def _overruled(self, action: int, p_hat: float, info: dict[str, Any], tracked: float,
                    last: int, c: float | None, strict: bool) -> int:
-        """The action taken: the floor's play where the episode is ``strict`` (a MOVE only
-        right after a LOCALIZE; the start counts as one, as for ``static:1``), else the
-        shield's verdict on ``action`` at the episode's budget ``c`` (the ledger from
-        ``info``, else the tracker's), else ``action``."""
+        """The action taken: MOVE where ``p_hat`` is at most ``skip``; else the floor's play
+        where the episode is ``strict`` (a MOVE only right after a LOCALIZE, the start
+        counting as one, as for ``static:1``), else the shield's verdict on ``action`` at the
+        episode's budget ``c`` (the ledger from ``info``, else the tracker's), else
+        ``action``."""
+        if self.skip is not None and p_hat <= self.skip:
+            return MOVE
         if strict:
             return MOVE if last == LOCALIZE else LOCALIZE
         if not self.shield:
@@ -180,7 +189,7 @@ class RLBatch:
             x[k] = observation(o, info, features)
         p, state = planner.policy.probabilities(x, self._state)
         actions = choose(p, np.ones(self.n, dtype=bool), None, planner.policy.threshold)
-        if planner.shield or planner.split is not None:
+        if planner.shield or planner.split is not None or planner.skip is not None:
             spent = state.tracker.spent
             for k, info in zip(slots, infos, strict=True):
                 actions[k] = planner._overruled(int(actions[k]), float(x[k, 0]), info,
@@ -201,11 +210,13 @@ def shipped_policy_path(algo: str, name: str | None = None) -> Path:
 def planner_from_checkpoint(path: str | Path, name: str | None = None,
                             c_hat: float | None = None, shield: str = "",
                             context_c_hat: float | None = None, split: bool = False,
-                            env_config: Any = None, margin: float | None = None) -> RLPlanner:
+                            env_config: Any = None, margin: float | None = None,
+                            skip: float | None = None) -> RLPlanner:
     """The policy in ``path`` as a planner. ``c_hat`` (the spec's) is refused for a
     budget-blind policy without the shield; ``context_c_hat`` (``uwloc eval --c-hat``) goes
     to budget-aware policies and the shield, and is ignored by the others. ``split``: the
-    map's budget split over the routes of ``env_config`` (``margin`` below c_hat)."""
+    map's budget split over the routes of ``env_config`` (``margin`` below c_hat); ``skip``:
+    see :class:`RLPlanner`."""
     torch.set_num_threads(1)
     policy, config, meta = load_policy(path)
     name = name or f"{config.algo}:{Path(path).name}"
@@ -225,7 +236,7 @@ def planner_from_checkpoint(path: str | Path, name: str | None = None,
     lam = meta.get("lambda") if config.constraint.enabled else None  # when it was selected
     return RLPlanner(policy, name, None if lam is None else float(lam), c_hat, shield,
                      budget_split(env_config, c_hat, margin) if split and c_hat is not None
-                     else None)
+                     else None, skip)
 
 
 class Spec(NamedTuple):
@@ -237,11 +248,12 @@ class Spec(NamedTuple):
     split: bool
     margin: float | None  # the split's margin below c_hat (None: its default)
     threshold: float | None = None  # LOCALIZE when P(localize) exceeds it (None: the policy's)
+    skip: float | None = None  # no LOCALIZE before a move with p_hat at most it (None: any)
 
 
 def parse_spec(algo: str, arg: str | None) -> Spec:
     """The :class:`Spec` of ``NAME`` or
-    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map,margin=M,threshold=T``; one clear error
+    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map,margin=M,threshold=T,skip=S``; one clear error
     for an unknown key or a value out of range."""
     where = f"planner {algo}:{arg}"
     if not arg or "=" not in arg:
@@ -269,8 +281,13 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
         threshold = _number(kwargs, "threshold", where)
         if not 0.0 < threshold < 1.0:
             raise UwlocError(f"{where}: threshold must lie in (0, 1), got {threshold:g}")
+    skip = None
+    if "skip" in kwargs:
+        skip = _number(kwargs, "skip", where)
+        if not 0.0 <= skip < 1.0:
+            raise UwlocError(f"{where}: skip must lie in [0, 1), got {skip:g}")
     return Spec(kwargs.get("name") or None, c, SHIELDS[shield], split == "map", margin,
-                threshold)
+                threshold, skip)
 
 
 def _number(kwargs: dict[str, str], key: str, where: str) -> float:
@@ -286,7 +303,7 @@ def _context_c_hat(ctx: dict[str, Any]) -> float | None:
 
 
 def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
-    name, c, shield, split, margin, threshold = parse_spec(algo, arg)
+    name, c, shield, split, margin, threshold, skip = parse_spec(algo, arg)
     config = ctx.get("env_config")
     check_env_gives(shield, config, f"planner {algo}:{arg}")
     if split:
@@ -298,7 +315,7 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
                          f"{', '.join(have) or 'none'}); train one with `uwloc train --algo "
                          f"{algo} --export {path.parent}`")
     planner = planner_from_checkpoint(path, algo if arg is None else f"{algo}:{arg}", c,
-                                      shield, _context_c_hat(ctx), split, config, margin)
+                                      shield, _context_c_hat(ctx), split, config, margin, skip)
     if threshold is not None:  # the policy's trade-off moved: more (lower) or fewer fixes
         planner.policy.threshold = threshold
     return planner
