@@ -149,3 +149,31 @@ def test_compiled_lookups_agree_with_the_scalar_one_and_the_probe_rule():
     assert np.array_equal(first, expected) and not clear
     assert np.array_equal(field.first_hit(probes), expected)
     assert 0 < (first < k).mean() < 1  # both kinds of move are in the sample
+
+
+
+def test_the_compiled_rasterisation_is_the_numpy_one_to_the_bit() -> None:
+    """``CollisionField.from_polygons`` lowers the grid rock by rock in one compiled call;
+    the field equals ``polygon_sdf`` and ``np.minimum`` over every grid point, signed zeros
+    included, on overlapping random rocks and on a square whose corners and edges lie on grid
+    points (distance exactly 0 there)."""
+    from scipy.spatial import ConvexHull
+
+    from uwloc.estimation.field import CollisionField
+
+    rng = np.random.default_rng(4)
+    polygons = [np.array([[1.0, 1.0], [3.0, 1.0], [3.0, 3.0], [1.0, 3.0]])]
+    for _ in range(30):
+        pts = rng.uniform(0, 10, 2) + rng.normal(0, 0.8, (8, 2))
+        polygons.append(pts[ConvexHull(pts).vertices])  # counter-clockwise
+    width, height, res, radius, pad, cap = 10.0, 8.0, 0.25, 0.3, 1.0, 2.0
+    built = CollisionField.from_polygons(polygons, (width, height), res, radius, pad, cap)
+    xs = -pad + np.arange(built.sdf.shape[1]) * res
+    ys = -pad + np.arange(built.sdf.shape[0]) * res
+    gx, gy = np.meshgrid(xs, ys)
+    sdf = np.minimum(np.minimum.reduce([gx, width - gx, gy, height - gy]) + radius, cap)
+    points = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    for poly in polygons:  # every grid point: beyond the field's box no distance is below cap
+        np.minimum(sdf, polygon_sdf(points, poly).reshape(sdf.shape), out=sdf)
+    assert (sdf == 0).any()
+    assert built.sdf.tobytes() == sdf.astype(np.float32).tobytes()

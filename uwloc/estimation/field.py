@@ -93,9 +93,8 @@ class CollisionField:
             iy1 = min(int(np.ceil((hi[1] - origin[1]) / resolution)) + 1, ny)
             if ix0 >= ix1 or iy0 >= iy1:
                 continue
-            pts = np.stack([gx[iy0:iy1, ix0:ix1].ravel(), gy[iy0:iy1, ix0:ix1].ravel()], axis=1)
-            local = polygon_sdf(pts, poly).reshape(iy1 - iy0, ix1 - ix0)
-            np.minimum(sdf[iy0:iy1, ix0:ix1], local, out=sdf[iy0:iy1, ix0:ix1])
+            kernels.lower_to_polygon(sdf, xs, ys, np.ascontiguousarray(poly, dtype=np.float64),
+                                     ix0, ix1, iy0, iy1)
         return cls(
             sdf=sdf.astype(np.float32),
             origin=origin.astype(float),

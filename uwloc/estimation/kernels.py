@@ -457,3 +457,39 @@ def resample_batch(positions: np.ndarray, weights: np.ndarray, ids: np.ndarray,
         mean[e, 0] = mx
         mean[e, 1] = my
     return out, out_ids, mean
+
+
+@njit(cache=True)
+def lower_to_polygon(sdf: np.ndarray, xs: np.ndarray, ys: np.ndarray, poly: np.ndarray,
+                     ix0: int, ix1: int, iy0: int, iy1: int) -> None:
+    """Lower ``sdf[iy, ix]`` (float64, in place) over the box to the exact signed distance
+    from grid point ``(xs[ix], ys[iy])`` to the convex counter-clockwise polygon ``poly``.
+
+    The operations of ``field.polygon_sdf`` and ``np.minimum`` in their order, so the field is
+    the same to the bit (tested), without the (points, edges, 2) temporaries of each rock.
+    """
+    m = poly.shape[0]
+    for iy in range(iy0, iy1):
+        y = ys[iy]
+        for ix in range(ix0, ix1):
+            x = xs[ix]
+            best = np.inf
+            inside = True
+            for k in range(m):
+                j = k + 1 if k + 1 < m else 0
+                ex = poly[j, 0] - poly[k, 0]
+                ey = poly[j, 1] - poly[k, 1]
+                rx = x - poly[k, 0]
+                ry = y - poly[k, 1]
+                t = min(max((rx * ex + ry * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+                dx = rx - t * ex
+                dy = ry - t * ey
+                d2 = dx * dx + dy * dy
+                if d2 < best:
+                    best = d2
+                if ex * ry - ey * rx < 0.0:
+                    inside = False
+            d = np.sqrt(best)
+            v = -d if inside else d
+            if not sdf[iy, ix] < v:  # np.minimum's choice, signed zeros included
+                sdf[iy, ix] = v
