@@ -11,8 +11,12 @@ first use and cached on disk (``cache=True``); the first-call compile time is in
 
 from __future__ import annotations
 
+import ctypes
+
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 # Bound on the gradient of the bilinear interpolant of 1-Lipschitz distance samples (sqrt 2),
 # with room for rounding: a point within (d - radius) / LIPSCHITZ of a point at distance d
@@ -115,6 +119,44 @@ def move_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
 
 
 # ---------------------------------------------------------------------- motion draws
+def generator_address(rng: np.random.Generator) -> tuple[int, int]:
+    """The C entry point of ``rng``'s uniform draws, for compiled code: the address of its bit
+    generator's ``next_double`` and of the state it takes (numpy's documented ``ctypes``
+    interface). ``rng.random(n)`` is ``next_double(state)`` n times, so a kernel that calls it
+    (:func:`next_double`) draws the same numbers and leaves ``rng`` where ``rng.random``
+    would, without a Python call per generator. Valid while ``rng`` lives."""
+    iface = rng.bit_generator.ctypes
+    fn = ctypes.cast(iface.next_double, ctypes.c_void_p).value
+    assert fn is not None
+    return fn, iface.state_address
+
+
+@intrinsic
+def next_double(typingctx, fn, state):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """One uniform in [0, 1) from the generator at :func:`generator_address` (fn, state)."""
+    if not (isinstance(fn, types.Integer) and isinstance(state, types.Integer)):
+        return None
+
+    def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
+        pointer = ir.IntType(8).as_pointer()
+        call = ir.FunctionType(ir.DoubleType(), [pointer])
+        f = builder.inttoptr(args[0], call.as_pointer())
+        return builder.call(f, [builder.inttoptr(args[1], pointer)])
+
+    return types.float64(types.intp, types.intp), codegen
+
+
+@njit(cache=True)
+def draw_uniforms(generators: np.ndarray, n: int) -> np.ndarray:  # pragma: no cover
+    """(E, n): ``n`` uniforms from each generator (E, 2) of :func:`generator_address`, in
+    order: row e is ``rng_e.random(n)`` (tested)."""
+    out = np.empty((generators.shape[0], n))
+    for e in range(generators.shape[0]):
+        for i in range(n):
+            out[e, i] = next_double(generators[e, 0], generators[e, 1])
+    return out
+
+
 @njit(cache=True)
 def inverse_cdf(cdf: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Index (n,) of each value in the non-decreasing ``cdf`` (M,): the number of entries
@@ -330,14 +372,15 @@ def _condition(weights: np.ndarray, collided: np.ndarray, reached: np.ndarray,
 @njit(cache=True)
 def move_batch(rows: np.ndarray, positions: np.ndarray, weights: np.ndarray,
                disp: np.ndarray, n_out: np.ndarray, probs: np.ndarray, sweep_ints: np.ndarray,
-               sweep_floats: np.ndarray, uniforms: np.ndarray, survive: np.ndarray,
+               sweep_floats: np.ndarray, generators: np.ndarray, survive: np.ndarray,
                threshold: float):
     """Predict E beliefs through their drawn outcomes and, where ``survive``, condition them.
 
     Belief e is row ``rows[e]`` of :func:`sweep_batch`'s inputs (``positions`` to ``probs``)
-    and outputs (its buffers); ``uniforms`` and ``survive`` are its own. Particle i draws
-    the outcome ``inverse CDF(uniforms[e, i] * cdf[-1])`` of the CDF of ``probs[r, :n_out[r]]``
-    and moves by it; its collision and goal probes come from
+    and outputs (its buffers); ``generators[e]`` (:func:`generator_address`) and ``survive[e]``
+    are its own. Particle i draws the outcome ``inverse CDF(u_i * cdf[-1])`` of the CDF of
+    ``probs[r, :n_out[r]]``, with u its generator's ``random(N)`` (none drawn for a single
+    outcome), and moves by it; its collision and goal probes come from
     :func:`sweep_batch`'s rows of its lineage ``inverse[e, i]``. Returns the ends (E, N, 2),
     new lineage ids (E, N: lineage * outcomes + outcome), collided and reached flags (E, N),
     the weights (E, N), a status per belief (0: not conditioned, else :func:`_condition`'s)
@@ -370,7 +413,7 @@ def move_batch(rows: np.ndarray, positions: np.ndarray, weights: np.ndarray,
         for i in range(n):
             m = 0
             if m_e > 1:
-                v = uniforms[e, i] * acc
+                v = next_double(generators[e, 0], generators[e, 1]) * acc
                 while m < m_e - 1 and cdf[m] <= v:
                     m += 1
             u = inverse[r, i]

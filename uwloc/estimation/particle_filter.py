@@ -320,14 +320,13 @@ def _advance_discrete(bs: list[ParticleBelief], commands: list[np.ndarray],
         batch = sweeps[0].batch
     rows = np.array([sw.row for sw in sweeps], dtype=np.intp)
     n = bs[0].n
-    uniforms = np.zeros((len(bs), n))
-    for e, (b, r) in enumerate(zip(bs, rows.tolist(), strict=True)):
-        if batch.n_out[r] > 1:  # one uniform per particle; a single outcome draws nothing
-            b._rng.random(n, out=uniforms[e])
+    # each belief's uniforms drawn inside the kernel, from its own generator
+    generators = np.array([b._generator for b in bs], dtype=np.intp)
     ends, cell, collided, reached, new_weights, status, mean = kernels.move_views(
         *kernels.move_batch(rows, batch.positions, batch.weights, batch.disp, batch.n_out,
-                           batch.probs, batch.ints, batch.floats, uniforms, np.array(survive),
-                           bs[0].config.resample_threshold * n), len(bs), n)
+                           batch.probs, batch.ints, batch.floats, generators,
+                           np.array(survive), bs[0].config.resample_threshold * n),
+        len(bs), n)
     resample: list[ParticleBelief] = []
     for e, (b, s) in enumerate(zip(bs, status.tolist(), strict=True)):
         b._last_move = _DrawnMove(batch, int(rows[e]), ends[e], cell[e])
@@ -371,10 +370,10 @@ def _condition(bs: list[ParticleBelief]) -> None:
 
 def _resample(bs: list[ParticleBelief]) -> None:
     """Systematic resampling, one uniform from each belief's own generator."""
-    uniforms = np.array([b._rng.random() for b in bs])
+    uniforms = kernels.draw_uniforms(np.array([b._generator for b in bs], dtype=np.intp), 1)
     positions, ids, mean = kernels.resample_batch(
         _stack([b.positions for b in bs]), _stack([b.weights for b in bs]),
-        _stack([b.ids for b in bs]), uniforms)
+        _stack([b.ids for b in bs]), uniforms.ravel())
     for e, b in enumerate(bs):
         b.positions = positions[e]
         b.weights = np.full(b.n, 1.0 / b.n)
@@ -408,6 +407,7 @@ class ParticleBelief:
         self.ids = self._zeros
         self._collapsed = True
         self._rng = np.random.default_rng(0)
+        self._generator = kernels.generator_address(self._rng)  # _rng's draws, compiled
         self._sweeps: OutcomeSweeps | None = None
         self._mean: np.ndarray | None = None
         self._last_move: _DrawnMove | tuple[np.ndarray, MoveDraw] | None = None
@@ -420,6 +420,7 @@ class ParticleBelief:
     def reset(self, position: np.ndarray, rng: np.random.Generator) -> None:
         """All particles at the known start position (the paper's initial belief)."""
         self._rng = rng
+        self._generator = kernels.generator_address(rng)
         self.positions = np.repeat(np.asarray(position, dtype=float)[None, :2], self.n, axis=0)
         self.weights = np.full(self.n, 1.0 / self.n)
         self.collided = np.zeros(self.n, dtype=bool)
