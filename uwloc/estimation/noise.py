@@ -120,12 +120,16 @@ class MotionModel:
         Cached per command (the arrays are shared: read them, never write them): the env asks
         for each several times per step, and a route's commands repeat.
         """
-        key = (float(u[0]), float(u[1]))
+        return self.outcomes_at((float(u[0]), float(u[1])))
+
+    def outcomes_at(self, key: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`outcomes` of the command (ux, uy) given as two Python floats (the filter's
+        batch reads every env's command in one call)."""
         result = self._cache.get(key)
         if result is None:
             if len(self._cache) >= OUTCOME_CACHE:
                 self._cache.clear()
-            result = self._cache[key] = self._outcomes(np.asarray(u, dtype=float))
+            result = self._cache[key] = self._outcomes(np.array(key))
         return result
 
     def _outcomes(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -63,22 +63,25 @@ class MoveDraw:
 
 
 class _DrawnMove:
-    """A discrete move as drawn by ``kernels.move_batch``: enough to rebuild its
-    :class:`MoveDraw` when a recovery needs it (rare), instead of building it every move."""
+    """The discrete moves of one ``kernels.move_batch`` call (E beliefs): enough to rebuild a
+    belief's :class:`MoveDraw` when a recovery needs it (rare), instead of building it every
+    move. A belief keeps ``(this, its row)``."""
 
-    def __init__(self, batch: SweepBatch, row: int, ends: np.ndarray, cell: np.ndarray) -> None:
-        self.batch, self.row, self.ends, self.cell = batch, row, ends, cell
+    __slots__ = ("batch", "cell", "ends", "rows")
 
-    def draw(self) -> tuple[np.ndarray, MoveDraw]:
-        """The starts (N, 2) and the move of every particle."""
-        b, r = self.batch, self.row
-        m = self.cell % b.n_out[r]
+    def __init__(self, batch: SweepBatch, rows: np.ndarray, ends: np.ndarray,
+                 cell: np.ndarray) -> None:
+        self.batch, self.rows, self.ends, self.cell = batch, rows, ends, cell
+
+    def draw(self, e: int) -> tuple[np.ndarray, MoveDraw]:
+        """The starts (N, 2) and the move of every particle of belief ``e``."""
+        b, r, cell = self.batch, int(self.rows[e]), self.cell[e]
+        m = cell % b.n_out[r]
         inverse = b.inverse[r]
         k = int(b.k[r])
-        return b.positions[r], MoveDraw(disp=b.disp[r][m], ends=self.ends,
+        return b.positions[r], MoveDraw(disp=b.disp[r][m], ends=self.ends[e],
                                         first=b.first_hit[r][inverse, m],
-                                        goal_first=b.first_goal[r][inverse, m], k=k,
-                                        ids=self.cell)
+                                        goal_first=b.first_goal[r][inverse, m], k=k, ids=cell)
 
 
 class SweepBatch:
@@ -252,42 +255,46 @@ def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
     if not beliefs:
         return np.zeros(0)
     groups = _groups(beliefs)
-    out = np.zeros(len(beliefs)) if len(groups) > 1 else None
+    if len(groups) == 1:  # one map: the lists as they come, no regrouping
+        return _assess_group(beliefs, commands, goals, finals).p_hat.copy()
+    out = np.zeros(len(beliefs))
     for group in groups:
-        bs = [beliefs[i] for i in group]
-        outcomes = [b.motion.outcomes(commands[i]) for b, i in zip(bs, group, strict=True)]
-        lengths = [len(p) for _, p in outcomes]
-        n_out = np.array(lengths, dtype=np.intp)
-        if min(lengths) == max(lengths):
-            disp = _stack([d for d, _ in outcomes])
-            # a copy even for one belief: the shared outcome probabilities are read-only, and
-            # a read-only argument would compile the kernel a second time
-            probs = np.array([p for _, p in outcomes])
-        else:  # a zero-length command has one outcome: pad the others
-            disp = np.zeros((len(bs), max(lengths), 2))
-            probs = np.zeros(disp.shape[:2])
-            for e, (d, p) in enumerate(outcomes):
-                disp[e, : len(p)], probs[e, : len(p)] = d, p
-        targets = [goals[i] for i in group]
-        goal_xy = np.array([_NO_GOAL if g is None else g.position for g in targets], dtype=float)
-        goal_r = np.array([-1.0 if g is None else g.radius for g in targets])
-        field = bs[0].field
-        final_list = [bool(finals[i]) for i in group]
-        final = np.array(final_list)
-        positions = _stack([b.positions for b in bs])
-        weights = _stack([b.weights for b in bs])
-        batch = SweepBatch(positions, weights, disp, n_out, probs, kernels.sweep_batch(
-            *field.kernel_grid, field.radius, field.kernel_margin, bs[0].spacing, positions,
-            weights, _stack([b.ids for b in bs]), np.array([b._collapsed for b in bs]), disp,
-            n_out, probs, goal_xy, goal_r, final))
-        for e, (b, i, last) in enumerate(zip(bs, group, final_list, strict=True)):
-            u = commands[i]
-            b._sweeps = OutcomeSweeps(batch, e, (float(u[0]), float(u[1])), goals[i], last)
-        if out is None:
-            return batch.p_hat.copy()
-        out[group] = batch.p_hat
-    assert out is not None
+        out[group] = _assess_group([beliefs[i] for i in group], [commands[i] for i in group],
+                                   [goals[i] for i in group], [finals[i] for i in group]).p_hat
     return out
+
+
+def _assess_group(bs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
+                  goals: Sequence[Goal | None], finals: Sequence[bool]) -> SweepBatch:
+    """:func:`assess` of beliefs on one collision field: one compiled call."""
+    # every command's two floats in one C call (the outcomes' cache keys)
+    keys = [(x, y) for x, y in np.array(commands, dtype=float).reshape(len(bs), 2).tolist()]
+    outcomes = [b.motion.outcomes_at(key) for b, key in zip(bs, keys, strict=True)]
+    lengths = [len(p) for _, p in outcomes]
+    n_out = np.array(lengths, dtype=np.intp)
+    if min(lengths) == max(lengths):
+        disp = _stack([d for d, _ in outcomes])
+        # a copy even for one belief: the shared outcome probabilities are read-only, and
+        # a read-only argument would compile the kernel a second time
+        probs = np.array([p for _, p in outcomes])
+    else:  # a zero-length command has one outcome: pad the others
+        disp = np.zeros((len(bs), max(lengths), 2))
+        probs = np.zeros(disp.shape[:2])
+        for e, (d, p) in enumerate(outcomes):
+            disp[e, : len(p)], probs[e, : len(p)] = d, p
+    goal_xy = np.array([_NO_GOAL if g is None else g.position for g in goals], dtype=float)
+    goal_r = np.array([-1.0 if g is None else g.radius for g in goals])
+    field = bs[0].field
+    final_list = [bool(f) for f in finals]
+    positions = _stack([b.positions for b in bs])
+    weights = _stack([b.weights for b in bs])
+    batch = SweepBatch(positions, weights, disp, n_out, probs, kernels.sweep_batch(
+        *field.kernel_grid, field.radius, field.kernel_margin, bs[0].spacing, positions,
+        weights, _stack([b.ids for b in bs]), np.array([b._collapsed for b in bs]), disp,
+        n_out, probs, goal_xy, goal_r, np.array(final_list)))
+    for e, (b, key, goal, last) in enumerate(zip(bs, keys, goals, final_list, strict=True)):
+        b._sweeps = OutcomeSweeps(batch, e, key, goal, last)
+    return batch
 
 
 def advance(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
@@ -297,11 +304,15 @@ def advance(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
     :meth:`ParticleBelief.condition_on_survival`, for many beliefs in one compiled call."""
     if not beliefs:
         return
+    groups = _groups(beliefs)
     continuous = [i for i, b in enumerate(beliefs) if not b.motion.discrete]
+    if not continuous and len(groups) == 1:  # the usual case: the lists as they come
+        _advance_discrete(beliefs, commands, goals, [bool(s) for s in survive])
+        return
     for i in continuous:
         beliefs[i].predict(commands[i], goals[i])
     conditioned = [i for i in continuous if survive[i]]
-    for group in _groups(beliefs):
+    for group in groups:
         group = [i for i in group if beliefs[i].motion.discrete]
         if group:
             _advance_discrete([beliefs[i] for i in group], [commands[i] for i in group],
@@ -310,8 +321,8 @@ def advance(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
         _condition([beliefs[i] for i in conditioned])
 
 
-def _advance_discrete(bs: list[ParticleBelief], commands: list[np.ndarray],
-                      goals: list[Goal | None], survive: list[bool]) -> None:
+def _advance_discrete(bs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
+                      goals: Sequence[Goal | None], survive: list[bool]) -> None:
     sweeps = [b.outcome_sweeps(u, goal) for b, u, goal in zip(bs, commands, goals, strict=True)]
     batch = sweeps[0].batch
     if not all(sw.batch is batch for sw in sweeps):  # assessed apart: assess them together
@@ -327,21 +338,19 @@ def _advance_discrete(bs: list[ParticleBelief], commands: list[np.ndarray],
                            batch.probs, batch.ints, batch.floats, generators,
                            np.array(survive), bs[0].config.resample_threshold * n),
         len(bs), n)
+    moved = _DrawnMove(batch, rows, ends, cell)
     resample: list[ParticleBelief] = []
-    for e, (b, s) in enumerate(zip(bs, status.tolist(), strict=True)):
-        b._last_move = _DrawnMove(batch, int(rows[e]), ends[e], cell[e])
-        b.positions, b.collided, b.reached = ends[e], collided[e], reached[e]
-        b._set_ids(cell[e])
+    # the rows of the kernel's buffers as the beliefs' new arrays (views, iterated in C)
+    for e, (b, s, alive, *state) in enumerate(zip(bs, status.tolist(), survive, ends, cell,
+                                                  collided, reached, new_weights, mean,
+                                                  strict=True)):
+        b._moved((moved, e), *state)
         if s == 3:
             b._recover()
-            continue
-        b.weights = new_weights[e]
-        if survive[e]:
-            b.recovered = False
-        if s == 2:
+        elif s == 2:
             resample.append(b)
-        else:
-            b._mean = mean[e]
+        if alive and s != 3:
+            b.recovered = False
     if resample:
         _resample(resample)
 
@@ -410,7 +419,7 @@ class ParticleBelief:
         self._generator = kernels.generator_address(self._rng)  # _rng's draws, compiled
         self._sweeps: OutcomeSweeps | None = None
         self._mean: np.ndarray | None = None
-        self._last_move: _DrawnMove | tuple[np.ndarray, MoveDraw] | None = None
+        self._last_move: tuple[_DrawnMove, int] | tuple[np.ndarray, MoveDraw] | None = None
 
     @property
     def n(self) -> int:
@@ -539,7 +548,7 @@ class ParticleBelief:
         if self._last_move is None:
             return self.positions
         last = self._last_move
-        starts, step = last.draw() if isinstance(last, _DrawnMove) else last
+        starts, step = last[0].draw(last[1]) if isinstance(last[0], _DrawnMove) else last
         hit = np.flatnonzero(step.first < step.k)
         if not len(hit):
             return step.ends
@@ -547,6 +556,18 @@ class ParticleBelief:
         last_free[hit] = self.field.probe_before(starts[hit], step.disp[hit], step.first[hit],
                                                  self.spacing)
         return last_free
+
+    def _moved(self, last_move: tuple[_DrawnMove, int], positions: np.ndarray,
+               ids: np.ndarray, collided: np.ndarray, reached: np.ndarray,
+               weights: np.ndarray, mean: np.ndarray) -> None:
+        """The state after a batched discrete move (one call, not one per field: the vector
+        env pays this per env and step); ``mean`` is ``move_batch``'s, taken unless the
+        weights are about to be resampled or recovered."""
+        self._last_move = last_move
+        self.positions, self.ids, self.collided, self.reached = positions, ids, collided, reached
+        self.weights, self._mean = weights, mean
+        self._collapsed = False
+        self._sweeps = None
 
     def _set_ids(self, ids: np.ndarray, collapsed: bool = False) -> None:
         self.ids = ids
