@@ -248,3 +248,20 @@ def test_compiled_draws_are_the_generators_own():
         for rng, ref, row in zip(drawn, reference, out, strict=True):
             assert row.tolist() == ref.random(257).tolist()
             assert rng.random(5).tolist() == ref.random(5).tolist()  # in step afterwards
+
+
+def test_distinct_points_groups_equal_floats_only():
+    """The sweeps run once per distinct start point: equal floats share a row (0.0 and -0.0
+    included: they sweep alike), points an ulp apart do not, NaN and inf stand alone."""
+    from uwloc.estimation import kernels
+
+    rng = np.random.default_rng(4)
+    base = rng.uniform(0, 500, (40, 2))
+    points = np.concatenate([base, base[::-1], base[:5] + np.spacing(base[:5]) * [1.0, 0.0],
+                             [[0.0, 1.0], [-0.0, 1.0], [np.nan, 1.0], [np.nan, 1.0],
+                              [np.inf, 2.0], [np.inf, 2.0]]])
+    rows, of = kernels.distinct_points(points)
+    assert len(rows) == 40 + 5 + 1 + 2 + 2
+    assert np.array_equal(rows[of], points, equal_nan=True)  # -0.0 == 0.0 here too
+    assert of[:40].tolist() == of[40:80][::-1].tolist() == list(range(40))
+    assert of[85] == of[86] and len({of[87], of[88], of[89], of[90]}) == 4

@@ -201,6 +201,42 @@ def weighted_mean(weights: np.ndarray, positions: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def distinct_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows (D, 2) of ``points`` (P, 2), in order of first appearance, and the
+    row (P,) of each point among them; equal means equal floats (equal starts sweep alike,
+    whatever lineage they carry). An open-addressing table on the points' quarter-metre
+    squares finds the candidates; a point beyond 1e15 m (or NaN) is kept apart unhashed."""
+    n = points.shape[0]
+    size = 16
+    while size < 2 * n:
+        size *= 2
+    mask = size - 1
+    slots = np.full(size, -1, dtype=np.intp)
+    out = np.empty((n, 2))
+    of = np.empty(n, dtype=np.intp)
+    d = 0
+    for i in range(n):
+        x, y = points[i, 0], points[i, 1]
+        found = -1
+        if abs(x) < 1e15 and abs(y) < 1e15:  # False for NaN too
+            h = ((int(x * 4.0) * 73856093) ^ (int(y * 4.0) * 19349663)) & mask
+            while slots[h] >= 0:
+                q = slots[h]
+                if out[q, 0] == x and out[q, 1] == y:
+                    found = q
+                    break
+                h = (h + 1) & mask
+            if found < 0:
+                slots[h] = d
+        if found < 0:
+            out[d, 0], out[d, 1] = x, y
+            found = d
+            d += 1
+        of[i] = found
+    return out[:d], of
+
+
+@njit(cache=True)
 def sweep_batch(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gmax_x: float,
                 gmax_y: float, radius: float, margin: float, spacing: float,
                 positions: np.ndarray, weights: np.ndarray, ids: np.ndarray,
@@ -279,11 +315,15 @@ def sweep_batch(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gma
             for i in range(n):
                 totals[e, inverse[e, i]] += weights[e, i]
         m_e = n_out[e]
+        # lineages that reached the same point (left then right, right then left) sweep
+        # alike: each distinct point once (a third of the lineages are repeats, usually)
+        points, point_of = distinct_points(starts[e, :c])
         hits, k, clear = move_first_hits(flat, nx, ox, oy, inv, gmax_x, gmax_y, radius,
-                                         margin, starts[e, :c], disp[e, :m_e], spacing)
+                                         margin, points, disp[e, :m_e], spacing)
         k_out[e] = k
         clear_out[e] = clear
-        first_hit[e, :c, :m_e] = hits
+        for j in range(c):
+            first_hit[e, j, :m_e] = hits[point_of[j]]
         first_goal[e, :c, :m_e] = k
         # goal probes only from the starts within reach of the goal
         r = goal_radius[e]
