@@ -113,7 +113,7 @@ class RoutePlanner:
         centers = self._chain(route, start)
         if len(centers) > 1 and self._cell_index(xy) == start:
             centers = centers[1:]
-        return _resample(np.vstack([xy[None, :], centers]), self.step)
+        return _resample(np.concatenate((xy[None, :], centers)), self.step)  # vstack: +3 us
 
     def _chain(self, route: Route, start: int) -> np.ndarray:
         """Centres of the cells from ``start`` to the goal along the route (cached: replanning
