@@ -1,7 +1,7 @@
 """Env steps per second on one core under realistic action mixes, resets included.
 
     python scripts/bench_env.py [--steps 20000] [--profile] [--vector-envs 16] [--vector-only]
-                                [--world-cuts] [--phases]
+                                [--world-cuts] [--phases] [--particles 100 ...]
 
 Through ``gym.make`` (the wrappers users get), for train and chesapeake with 100 and 10,000
 particles, under three action mixes: random play with P(localize) = 0.1 (a trained planner
@@ -234,6 +234,8 @@ def main() -> None:
     parser.add_argument("--without-floor", action="store_true",
                         help="measure the env with the route's floor (floor_ahead) zeroed: "
                         "what computing it costs")
+    parser.add_argument("--particles", type=int, nargs="+", default=[100, 10_000],
+                        help="the particle counts of the tables (default: 100 10000)")
     parser.add_argument("--phases", action="store_true",
                         help="only the vector env's phases (wall us per env step)")
     args = parser.parse_args()
@@ -266,7 +268,7 @@ def main() -> None:
         print(f"{'map':<12}{'particles':>10}" + "".join(f"{m:>14}" for m in MIXES)
               + "   (steps per CPU second, gym.make, one core)")
     for name in () if args.vector_only else ("train", "chesapeake"):
-        for n in (100, 10_000):
+        for n in args.particles:
             steps = args.steps if n == 100 else max(args.steps // 5, 1000)
             row = f"{name:<12}{n:>10}"
             for make in MIXES.values():
@@ -279,7 +281,7 @@ def main() -> None:
         print(f"\nvector env, {args.vector_envs} envs (total steps per CPU second, one core)")
         print(f"{'map':<12}{'particles':>10}{'P(loc)=0.1':>14}{'tp:0.02':>14}")
         for name in ("train", "chesapeake"):
-            for n in (100, 10_000):
+            for n in args.particles:
                 steps = args.steps if n == 100 else max(args.steps // 5, 1000)
                 rates = [vector_steps_per_second(name, n, args.vector_envs, steps, mix)
                          for mix in ("P(loc)=0.1", "tp:0.02")]
