@@ -11,8 +11,12 @@ first use and cached on disk (``cache=True``); the first-call compile time is in
 
 from __future__ import annotations
 
+import ctypes
+
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 # Bound on the gradient of the bilinear interpolant of 1-Lipschitz distance samples (sqrt 2),
 # with room for rounding: a point within (d - radius) / LIPSCHITZ of a point at distance d
@@ -115,6 +119,54 @@ def move_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
 
 
 # ---------------------------------------------------------------------- motion draws
+_capsule_pointer = ctypes.pythonapi.PyCapsule_GetPointer
+_capsule_pointer.restype = ctypes.c_void_p
+_capsule_pointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
+
+
+def generator_address(rng: np.random.Generator) -> int:
+    """The address of ``rng``'s ``bitgen_t`` (numpy's C interface to a bit generator, from its
+    ``capsule``: the state and the ``next_double`` that draws from it), for compiled code.
+    ``rng.random(n)`` is ``next_double(state)`` n times, so a kernel that calls it
+    (:func:`next_double`) draws the same numbers and leaves ``rng`` where ``rng.random``
+    would, without a Python call per generator. Valid while ``rng`` lives; 1.5 us a call
+    (the ``ctypes`` interface costs 16)."""
+    address = _capsule_pointer(rng.bit_generator.capsule, b"BitGenerator")
+    assert address is not None
+    return address
+
+
+@intrinsic
+def next_double(typingctx, bitgen):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """One uniform in [0, 1) from the generator at :func:`generator_address`: numpy's
+    ``bitgen_t`` is ``{state, next_uint64, next_uint32, next_double, next_raw}``, five
+    pointers; this calls ``next_double(state)``."""
+    if not isinstance(bitgen, types.Integer):
+        return None
+
+    def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
+        pointer = ir.IntType(8).as_pointer()
+        call = ir.FunctionType(ir.DoubleType(), [pointer])
+        struct = builder.inttoptr(args[0], ir.LiteralStructType([pointer] * 5).as_pointer())
+        zero = ir.Constant(ir.IntType(32), 0)
+        state = builder.load(builder.gep(struct, [zero, ir.Constant(ir.IntType(32), 0)]))
+        fn = builder.load(builder.gep(struct, [zero, ir.Constant(ir.IntType(32), 3)]))
+        return builder.call(builder.bitcast(fn, call.as_pointer()), [state])
+
+    return types.float64(types.intp), codegen
+
+
+@njit(cache=True)
+def draw_uniforms(generators: np.ndarray, n: int) -> np.ndarray:  # pragma: no cover
+    """(E, n): ``n`` uniforms from each generator (E,) of :func:`generator_address`, in
+    order: row e is ``rng_e.random(n)`` (tested)."""
+    out = np.empty((generators.shape[0], n))
+    for e in range(generators.shape[0]):
+        for i in range(n):
+            out[e, i] = next_double(generators[e])
+    return out
+
+
 @njit(cache=True)
 def inverse_cdf(cdf: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Index (n,) of each value in the non-decreasing ``cdf`` (M,): the number of entries
@@ -156,6 +208,42 @@ def weighted_mean(weights: np.ndarray, positions: np.ndarray) -> np.ndarray:
     out[0] = mx
     out[1] = my
     return out
+
+
+@njit(cache=True)
+def distinct_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows (D, 2) of ``points`` (P, 2), in order of first appearance, and the
+    row (P,) of each point among them; equal means equal floats (equal starts sweep alike,
+    whatever lineage they carry). An open-addressing table on the points' quarter-metre
+    squares finds the candidates; a point beyond 1e15 m (or NaN) is kept apart unhashed."""
+    n = points.shape[0]
+    size = 16
+    while size < 2 * n:
+        size *= 2
+    mask = size - 1
+    slots = np.full(size, -1, dtype=np.intp)
+    out = np.empty((n, 2))
+    of = np.empty(n, dtype=np.intp)
+    d = 0
+    for i in range(n):
+        x, y = points[i, 0], points[i, 1]
+        found = -1
+        if abs(x) < 1e15 and abs(y) < 1e15:  # False for NaN too
+            h = ((int(x * 4.0) * 73856093) ^ (int(y * 4.0) * 19349663)) & mask
+            while slots[h] >= 0:
+                q = slots[h]
+                if out[q, 0] == x and out[q, 1] == y:
+                    found = q
+                    break
+                h = (h + 1) & mask
+            if found < 0:
+                slots[h] = d
+        if found < 0:
+            out[d, 0], out[d, 1] = x, y
+            found = d
+            d += 1
+        of[i] = found
+    return out[:d], of
 
 
 @njit(cache=True)
@@ -237,11 +325,15 @@ def sweep_batch(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gma
             for i in range(n):
                 totals[e, inverse[e, i]] += weights[e, i]
         m_e = n_out[e]
+        # lineages that reached the same point (left then right, right then left) sweep
+        # alike: each distinct point once (a third of the lineages are repeats, usually)
+        points, point_of = distinct_points(starts[e, :c])
         hits, k, clear = move_first_hits(flat, nx, ox, oy, inv, gmax_x, gmax_y, radius,
-                                         margin, starts[e, :c], disp[e, :m_e], spacing)
+                                         margin, points, disp[e, :m_e], spacing)
         k_out[e] = k
         clear_out[e] = clear
-        first_hit[e, :c, :m_e] = hits
+        for j in range(c):
+            first_hit[e, j, :m_e] = hits[point_of[j]]
         first_goal[e, :c, :m_e] = k
         # goal probes only from the starts within reach of the goal
         r = goal_radius[e]
@@ -330,14 +422,15 @@ def _condition(weights: np.ndarray, collided: np.ndarray, reached: np.ndarray,
 @njit(cache=True)
 def move_batch(rows: np.ndarray, positions: np.ndarray, weights: np.ndarray,
                disp: np.ndarray, n_out: np.ndarray, probs: np.ndarray, sweep_ints: np.ndarray,
-               sweep_floats: np.ndarray, uniforms: np.ndarray, survive: np.ndarray,
+               sweep_floats: np.ndarray, generators: np.ndarray, survive: np.ndarray,
                threshold: float):
     """Predict E beliefs through their drawn outcomes and, where ``survive``, condition them.
 
     Belief e is row ``rows[e]`` of :func:`sweep_batch`'s inputs (``positions`` to ``probs``)
-    and outputs (its buffers); ``uniforms`` and ``survive`` are its own. Particle i draws
-    the outcome ``inverse CDF(uniforms[e, i] * cdf[-1])`` of the CDF of ``probs[r, :n_out[r]]``
-    and moves by it; its collision and goal probes come from
+    and outputs (its buffers); ``generators[e]`` (:func:`generator_address`) and ``survive[e]``
+    are its own. Particle i draws the outcome ``inverse CDF(u_i * cdf[-1])`` of the CDF of
+    ``probs[r, :n_out[r]]``, with u its generator's ``random(N)`` (none drawn for a single
+    outcome), and moves by it; its collision and goal probes come from
     :func:`sweep_batch`'s rows of its lineage ``inverse[e, i]``. Returns the ends (E, N, 2),
     new lineage ids (E, N: lineage * outcomes + outcome), collided and reached flags (E, N),
     the weights (E, N), a status per belief (0: not conditioned, else :func:`_condition`'s)
@@ -370,7 +463,7 @@ def move_batch(rows: np.ndarray, positions: np.ndarray, weights: np.ndarray,
         for i in range(n):
             m = 0
             if m_e > 1:
-                v = uniforms[e, i] * acc
+                v = next_double(generators[e]) * acc
                 while m < m_e - 1 and cdf[m] <= v:
                     m += 1
             u = inverse[r, i]
