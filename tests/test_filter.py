@@ -233,6 +233,27 @@ def test_a_batch_of_beliefs_steps_as_each_alone(noise):
     advance([], [], [], [])
 
 
+def test_a_copied_or_unpickled_belief_draws_from_its_own_generator():
+    """The compiled draws read the generator's C state by address; a deep copy or a pickled
+    and restored belief must take its own, so it moves as the original would and leaves the
+    original's stream alone."""
+    import copy
+    import pickle
+
+    (original,), assets = _stepped_beliefs(1)
+    (reference,), _ = _stepped_beliefs(1)
+    u = np.array([assets.map.cell_size, 0.0])
+    copies = [copy.deepcopy(original), pickle.loads(pickle.dumps(original))]
+    for c in copies:
+        assert c._generator != original._generator
+        c.predict(u)
+    reference.predict(u)
+    for c in copies:
+        assert np.array_equal(c.positions, reference.positions)
+    original.predict(u)  # its stream untouched by the copies' draws
+    assert np.array_equal(original.positions, reference.positions)
+
+
 def test_compiled_draws_are_the_generators_own():
     """The filter's kernels draw each belief's uniforms through its generator's C entry point
     (``kernels.generator_address``): the same numbers as ``rng.random`` and the generator left

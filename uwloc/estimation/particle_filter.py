@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -420,6 +421,18 @@ class ParticleBelief:
         self._sweeps: OutcomeSweeps | None = None
         self._mean: np.ndarray | None = None
         self._last_move: tuple[_DrawnMove, int] | tuple[np.ndarray, MoveDraw] | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Without the address of ``_rng``'s C state: it is this object's, in this process. A
+        copy or an unpickled belief takes its own generator's (``__setstate__``), so it never
+        draws from, or outlives, the original's."""
+        state = self.__dict__.copy()
+        del state["_generator"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._generator = kernels.generator_address(self._rng)
 
     @property
     def n(self) -> int:
