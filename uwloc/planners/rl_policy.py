@@ -38,6 +38,7 @@ from uwloc.planners.shield import (
     check_budget,
     check_env_gives,
     check_floor_lm,
+    info_value,
     reserve,
     shielded,
 )
@@ -102,10 +103,7 @@ class RLPlanner:
         share for the route's floor, and whether that share leaves nothing above the floor."""
         if self.split is None:
             return self.c_hat, False
-        if "floor_lm" not in info:
-            raise UwlocError(f"{self.name}: split=map reads info['floor_lm'], which the env "
-                             "gives only with floor_lm=true (uwloc eval --env floor_lm=true)")
-        floor = float(info["floor_lm"])
+        floor = info_value(info, "floor_lm", f"{self.name}: split=map")
         return self.split.episode_budget(floor), not self.split.spares(floor)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
@@ -122,12 +120,19 @@ class RLPlanner:
         x = observation(obs, info, self.policy.features)[None]  # (1, obs_dim)
         p, state = self.policy.probabilities(x, self._state)
         action = int(choose(p, np.ones(1, dtype=bool), None, self.policy.threshold)[0])
-        action = self._overruled(action, float(x[0, 0]), info, float(state.tracker.spent[0]),
-                                 self._last, self.episode_c, self._strict)
+        if self.overrules:
+            action = self._overruled(action, float(x[0, 0]), info,
+                                     float(state.tracker.spent[0]), self._last, self.episode_c,
+                                     self._strict)
         # the action really taken is what the policy's memory records
         self._state = RecurrentPolicy.commit(x, np.array([action]), state)
         self._last = action
         return action
+
+    @property
+    def overrules(self) -> bool:
+        """Does anything overrule the policy's action (the shield, the split, ``skip``)?"""
+        return bool(self.shield) or self.split is not None or self.skip is not None
 
     def _overruled(self, action: int, p_hat: float, info: dict[str, Any], tracked: float,
                    last: int, c: float | None, strict: bool) -> int:
@@ -189,7 +194,7 @@ class RLBatch:
             x[k] = observation(o, info, features)
         p, state = planner.policy.probabilities(x, self._state)
         actions = choose(p, np.ones(self.n, dtype=bool), None, planner.policy.threshold)
-        if planner.shield or planner.split is not None or planner.skip is not None:
+        if planner.overrules:
             spent = state.tracker.spent
             for k, info in zip(slots, infos, strict=True):
                 actions[k] = planner._overruled(int(actions[k]), float(x[k, 0]), info,

@@ -50,12 +50,16 @@ def reserve(mode: str, info: dict[str, Any]) -> float:
     """What shield ``mode`` keeps back for the route ahead: ``info[RESERVES[mode]]``, or 0
     for the plain budget shield."""
     key = RESERVES.get(mode)
-    if key is None:
-        return 0.0
+    return 0.0 if key is None else info_value(info, key, f"shield={mode_spec(mode)}")
+
+
+def info_value(info: dict[str, Any], key: str, reader: str) -> float:
+    """``info[key]`` as a float, or one clear error naming ``reader`` (the spec that reads it)
+    and, for ``floor_lm``, the env option that computes it."""
     if key not in info:
-        raise UwlocError(f"shield={mode_spec(mode)} reads info[{key!r}], which this env does not "
-                         f"give" + (" (run it with floor_lm=true: uwloc eval --env floor_lm=true)"
-                                    if key == "floor_lm" else ""))
+        raise UwlocError(f"{reader} reads info[{key!r}], which this env does not give"
+                         + (" (run it with floor_lm=true: uwloc eval --env floor_lm=true)"
+                            if key == "floor_lm" else ""))
     return float(info[key])
 
 
