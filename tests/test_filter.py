@@ -17,11 +17,12 @@ from uwloc.sim.assembly import load_assets
 from uwloc.sim.env import LOCALIZE, MOVE, LocalizeEnv
 
 
-def _belief(fix: FixNoise | None = None, n: int = 200, motion: MotionNoise | None = None):
+def _belief(fix: FixNoise | None = None, n: int = 200, motion: MotionNoise | None = None,
+            propagation: str = "independent"):
     assets = load_assets("train")
     cs = assets.map.cell_size
     belief = ParticleBelief(assets.field, MotionModel(motion or MotionNoise(), cs, cs),
-                            FixModel(fix or FixNoise(), cs), FilterConfig(n))
+                            FixModel(fix or FixNoise(), cs), FilterConfig(n, 0.5, propagation))
     return belief, assets
 
 
@@ -286,3 +287,63 @@ def test_distinct_points_groups_equal_floats_only():
     assert np.array_equal(rows[of], points, equal_nan=True)  # -0.0 == 0.0 here too
     assert of[:40].tolist() == of[40:80][::-1].tolist() == list(range(40))
     assert of[85] == of[86] and len({of[87], of[88], of[89], of[90]}) == 4
+
+
+def _lateral_counts(belief, start: np.ndarray, reach: int = 2) -> np.ndarray:
+    """Particles per lateral offset (-reach..reach cells) of a belief moved east from
+    ``start``."""
+    cs = belief.motion.cell
+    lateral = np.round((belief.positions[:, 1] - start[1]) / cs).astype(int)
+    return np.bincount(lateral + reach, minlength=2 * reach + 1)
+
+
+def test_stratified_propagation_keeps_the_models_proportions():
+    """One uniform per start point: a collapsed belief of 100 moves to exactly 10 / 80 / 10
+    particles on the paper's three outcomes, and after a second move each stratum splits
+    alike (64 of the 80 stay ahead, 8 / 1 / 1 of each side's 10), where independent draws
+    scatter both binomially. (Strata this size split the same way for every uniform.)"""
+    belief, assets = _belief(n=100, propagation="stratified")
+    start = assets.map.cell_center(assets.map.start)
+    u = np.array([assets.map.cell_size, 0.0])
+    for seed in range(5):
+        belief.reset(start, np.random.default_rng(seed))
+        belief.predict(u)
+        assert _lateral_counts(belief, start).tolist() == [0, 10, 80, 10, 0]
+        belief.predict(u)
+        counts = _lateral_counts(belief, start)
+        assert counts.tolist() == [1, 16, 66, 16, 1]
+    loose, _ = _belief(n=100)
+    loose.reset(start, np.random.default_rng(0))
+    loose.predict(u)
+    assert _lateral_counts(loose, start).tolist() != [0, 10, 80, 10, 0]
+
+
+def test_stratified_propagation_is_unbiased_where_strata_are_single_particles():
+    """By the third move strata hold one particle each, which draws its outcome at the
+    model's odds: the mean count per lateral offset over many seeds is 100 times the
+    three-move law (0.001, 0.024, 0.195, 0.56, ...), not a rounding of it, and the spread of
+    the count ahead is far below the binomial's."""
+    belief, assets = _belief(n=100, propagation="stratified")
+    start = assets.map.cell_center(assets.map.start)
+    u = np.array([assets.map.cell_size, 0.0])
+    counts = []
+    for seed in range(600):
+        belief.reset(start, np.random.default_rng(seed))
+        for _ in range(3):
+            belief.predict(u)
+        counts.append(_lateral_counts(belief, start, reach=3))
+    counts = np.array(counts)
+    law = np.array([0.001, 0.024, 0.195, 0.56, 0.195, 0.024, 0.001])
+    assert counts.mean(axis=0) == pytest.approx(100 * law, abs=0.25)
+    assert counts[:, 3].std() < 0.5 * np.sqrt(100 * 0.56 * 0.44)
+
+
+def test_stratified_propagation_is_refused_where_nothing_is_discrete():
+    from uwloc.errors import UwlocError
+    from uwloc.sim.env import make_config
+
+    with pytest.raises(UwlocError, match="propagation must be one of independent, stratified"):
+        FilterConfig(100, 0.5, "systematic")
+    with pytest.raises(UwlocError, match="gaussian"):
+        make_config(propagation="stratified", world_motion="gaussian")
+    make_config(propagation="stratified", world_motion="gaussian", filter_motion="paper")

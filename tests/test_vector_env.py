@@ -67,6 +67,7 @@ def test_same_episodes_as_single_envs_with_autoreset(mix):
 @pytest.mark.parametrize(("map", "noise"), [
     ("train", {"world_motion": "gaussian", "world_fix": "pattern"}),  # moves drawn apart
     ("chesapeake", {"filter_motion": "none"}),  # a wrong model with one outcome per move
+    ("train", {"propagation": "stratified", "world_fix": "pattern"}),  # one draw per stratum
 ])
 def test_same_episodes_under_other_noise_models(map, noise):
     """The batched filter's other paths (moves drawn apart and conditioned together; a model

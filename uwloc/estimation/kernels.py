@@ -423,14 +423,19 @@ def _condition(weights: np.ndarray, collided: np.ndarray, reached: np.ndarray,
 def move_batch(rows: np.ndarray, positions: np.ndarray, weights: np.ndarray,
                disp: np.ndarray, n_out: np.ndarray, probs: np.ndarray, sweep_ints: np.ndarray,
                sweep_floats: np.ndarray, generators: np.ndarray, survive: np.ndarray,
-               threshold: float):
+               threshold: float, stratified: bool = False):
     """Predict E beliefs through their drawn outcomes and, where ``survive``, condition them.
 
     Belief e is row ``rows[e]`` of :func:`sweep_batch`'s inputs (``positions`` to ``probs``)
     and outputs (its buffers); ``generators[e]`` (:func:`generator_address`) and ``survive[e]``
     are its own. Particle i draws the outcome ``inverse CDF(u_i * cdf[-1])`` of the CDF of
     ``probs[r, :n_out[r]]``, with u its generator's ``random(N)`` (none drawn for a single
-    outcome), and moves by it; its collision and goal probes come from
+    outcome), and moves by it. ``stratified`` draws instead one uniform U per distinct start
+    point (a stratum: its particles share a position) and gives particle i the point
+    ``(a_i + U * w_i) / W`` of the stratum's cumulative weight (a_i before it, W in all):
+    each stratum's weighted outcome counts are then ``W * probs`` up to one particle's
+    weight, unbiased still, where independent draws scatter them binomially. Its collision
+    and goal probes come from
     :func:`sweep_batch`'s rows of its lineage ``inverse[e, i]``. Returns the ends (E, N, 2),
     new lineage ids (E, N: lineage * outcomes + outcome), collided and reached flags (E, N),
     the weights (E, N), a status per belief (0: not conditioned, else :func:`_condition`'s)
@@ -453,6 +458,10 @@ def move_batch(rows: np.ndarray, positions: np.ndarray, weights: np.ndarray,
     collided = flags[: n_env * n].reshape((n_env, n))
     reached = flags[n_env * n :].reshape((n_env, n))
     cdf = np.empty(disp.shape[1])
+    # per stratum (start point, < n): its weight, the weight before a particle, its uniform
+    group_w = np.empty(n if stratified else 0)
+    group_a = np.empty(n if stratified else 0)
+    group_u = np.empty(n if stratified else 0)
     for e in range(n_env):
         r = rows[e]
         m_e = n_out[r]
@@ -460,10 +469,28 @@ def move_batch(rows: np.ndarray, positions: np.ndarray, weights: np.ndarray,
         for m in range(m_e):
             acc += probs[r, m]
             cdf[m] = acc
+        if stratified and m_e > 1:
+            for i in range(n):  # each stratum's total weight, and no uniform drawn yet
+                group_w[inverse[r, i]] = 0.0
+                group_a[inverse[r, i]] = 0.0
+                group_u[inverse[r, i]] = -1.0
+            for i in range(n):
+                group_w[inverse[r, i]] += weights[r, i]
         for i in range(n):
             m = 0
             if m_e > 1:
-                v = next_double(generators[e]) * acc
+                if stratified:
+                    g = inverse[r, i]
+                    if group_u[g] < 0.0:
+                        group_u[g] = next_double(generators[e])
+                    w_i = weights[r, i]
+                    if group_w[g] > 0.0:
+                        v = (group_a[g] + group_u[g] * w_i) / group_w[g] * acc
+                    else:  # a stratum without weight: its outcomes matter to none
+                        v = group_u[g] * acc
+                    group_a[g] += w_i
+                else:
+                    v = next_double(generators[e]) * acc
                 while m < m_e - 1 and cdf[m] <= v:
                     m += 1
             u = inverse[r, i]

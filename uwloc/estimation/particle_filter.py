@@ -207,12 +207,19 @@ class OutcomeSweeps:
         return bool(self.batch.clear[self.row])
 
 
+PROPAGATIONS = ("independent", "stratified")
+
+
 @dataclass(frozen=True)
 class FilterConfig:
     """Particle filter settings (the noise models are passed separately, bound to the map)."""
 
     n_particles: int = 100
     resample_threshold: float = 0.5  # resample when ESS < threshold * N
+    # how a discrete motion model's outcomes are drawn: "independent" (each particle its own
+    # uniform) or "stratified" (one uniform per start point, counts within one particle of
+    # the model's: a less noisy p_hat; see kernels.move_batch)
+    propagation: str = "independent"
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_particles, int) or self.n_particles < 1:
@@ -220,6 +227,9 @@ class FilterConfig:
                              f"{self.n_particles!r}")
         if not 0.0 <= self.resample_threshold <= 1.0:
             raise UwlocError("FilterConfig.resample_threshold must lie in [0, 1]")
+        if self.propagation not in PROPAGATIONS:
+            raise UwlocError(f"FilterConfig.propagation must be one of {', '.join(PROPAGATIONS)}, "
+                             f"got {self.propagation!r}")
 
 
 # ---------------------------------------------------------------------- batched steps
@@ -337,7 +347,8 @@ def _advance_discrete(bs: Sequence[ParticleBelief], commands: Sequence[np.ndarra
     ends, cell, collided, reached, new_weights, status, mean = kernels.move_views(
         *kernels.move_batch(rows, batch.positions, batch.weights, batch.disp, batch.n_out,
                            batch.probs, batch.ints, batch.floats, generators,
-                           np.array(survive), bs[0].config.resample_threshold * n),
+                           np.array(survive), bs[0].config.resample_threshold * n,
+                           bs[0].config.propagation == "stratified"),
         len(bs), n)
     moved = _DrawnMove(batch, rows, ends, cell)
     resample: list[ParticleBelief] = []

@@ -74,6 +74,8 @@ class EnvConfig:
     goal_radius: float = 0.6  # cells
     min_path_steps: float = 50.0  # drawn tasks: start and goal at least this far apart
     resample_threshold: float = 0.5
+    # the filter's draw of motion outcomes: "independent" or "stratified" (FilterConfig)
+    propagation: str = "independent"
     start: Cell | None = None  # override the map's start cell (row, col)
     goal: Cell | None = None
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
@@ -93,7 +95,10 @@ class EnvConfig:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, (int(value[0]), int(value[1])))
-        FilterConfig(self.n_particles, self.resample_threshold)  # validates both
+        FilterConfig(self.n_particles, self.resample_threshold, self.propagation)  # validates
+        if self.propagation == "stratified" and self.assumed_motion.kind == "gaussian":
+            raise UwlocError("EnvConfig.propagation=stratified stratifies a discrete motion "
+                             "model's outcomes; the filter's motion model is gaussian")
 
     @property
     def assumed_motion(self) -> MotionNoise:
@@ -250,7 +255,7 @@ class LocalizeEnv(gym.Env):
                 assets.field,
                 assumed_motion,
                 FixModel(cfg.assumed_fix, cs),
-                FilterConfig(cfg.n_particles, cfg.resample_threshold),
+                FilterConfig(cfg.n_particles, cfg.resample_threshold, cfg.propagation),
             )
             binding = self._bindings[name] = _MapBinding(gmap, assets, world, belief,
                                                          Navigator(assets.planner))
