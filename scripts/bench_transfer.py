@@ -28,6 +28,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from uwloc.commands.common import env_kwargs
 from uwloc.seeds import family
 
 BUDGETS = (0.1, 0.2, 0.3, 0.4)
@@ -42,15 +43,16 @@ def budget_specs(template: str, budgets: tuple[float, ...]) -> list[tuple[str, f
 
 
 def run_cells(cells: list[tuple[str, str, float]], episodes: int, out: Path, workers: int,
-              particles: int, floor: bool = True) -> list[dict[str, Any]]:
-    """Evaluate (map, spec, c_hat) cells (and each map's floor); the aggregates."""
+              env: dict[str, Any], floor: bool = True) -> list[dict[str, Any]]:
+    """Evaluate (map, spec, c_hat) cells (and each map's floor) on envs configured by
+    ``env`` (``--particles``, ``--env``); the aggregates."""
     from uwloc.eval.evaluate import evaluate
     from uwloc.eval.plan import Cell, EvalPlan, Setting
 
     # shield=lm and split=map read info["floor_lm"], which the env computes only when asked
     lm = {"floor_lm": True} if any("shield=lm" in spec or "split=map" in spec
                                    for _, spec, _ in cells) else {}
-    settings = {m: Setting(m.replace(":", "_"), {"map": m, "n_particles": particles, **lm})
+    settings = {m: Setting(m.replace(":", "_"), {**env, "map": m, **lm})
                 for m, _, _ in cells}
     plan = EvalPlan(tuple(Cell(settings[m], spec, c) for m, spec, c in cells), episodes, 0)
     report = evaluate(plan, out, workers=workers, resume=(out / "plan.json").exists(),
@@ -159,7 +161,7 @@ def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
     maps = args.maps.split(",")
     cells = [(m, f"{spec},shield={mode}", c) for m in maps for mode in shields
              for spec, c in budget_specs(args.riskrl, budgets)]
-    aggs = run_cells(cells, args.episodes, args.out / "shields", args.workers, args.particles)
+    aggs = run_cells(cells, args.episodes, args.out / "shields", args.workers, env_kwargs(args))
     rows = shield_rows(aggs, args.riskrl, budgets, shields)
     table = shield_markdown(rows)
     print(table)
@@ -201,6 +203,10 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--particles", type=int, default=100)
+    p.add_argument("--max-steps", type=int, default=None)
+    p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                   help="env config override, repeatable (e.g. --env propagation=stratified); "
+                   "every planner plays on the same env")
     p.add_argument("--riskrl", default="riskrl:c={c}", help="the budget-aware policy's spec")
     p.add_argument("--maps", default=",".join(TEST_MAPS))
     p.add_argument("--budgets", default=",".join(f"{c:g}" for c in BUDGETS))
@@ -221,7 +227,7 @@ def main() -> None:
     tps = [f"tp:{t:g}" for t in THRESHOLDS]
 
     val = run_cells([(args.validation, s, 0.4) for s in tps], args.episodes,
-                    args.out / "validation", args.workers, args.particles)
+                    args.out / "validation", args.workers, env_kwargs(args))
     chosen = {c: choose_threshold(val, c) for c in budgets}
     print("thresholds chosen on the validation maps:", chosen)
 
@@ -231,12 +237,12 @@ def main() -> None:
         for spec, c in budget_specs(args.riskrl, budgets):
             cells += [(m, spec, c), (m, f"bp:2,c={c:g}", c)]
         cells += [(m, s, 0.4) for s in ("m2xl", "m3xl", *tps)]
-    test = run_cells(cells, args.episodes, args.out / "test", args.workers, args.particles)
+    test = run_cells(cells, args.episodes, args.out / "test", args.workers, env_kwargs(args))
     for mode in shields:  # one folder each, so a new mode does not void the runs before it
         shielded = [(m, f"{spec},shield={mode}", c) for m in maps
                     for spec, c in budget_specs(args.riskrl, budgets)]
         test += run_cells(shielded, args.episodes, args.out / f"shield_{mode}", args.workers,
-                          args.particles, floor=False)
+                          env_kwargs(args), floor=False)
     rows = verdicts(test, chosen, args.riskrl, budgets, shields)
     table = markdown(rows, shields)
     print(table)
