@@ -90,6 +90,33 @@ def test_directed_search_breaks_ties_as_scipys_undirected_one():
         assert np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1]), goal
 
 
+
+@pytest.mark.parametrize("name", ["train", "chesapeake", "st_thomas", "gen:0", "gen:1"])
+def test_bucketed_search_gives_scipys_tree_or_says_it_cannot(name):
+    """The compiled search's tree is scipy's wherever it claims so; where equal-cost routes
+    tie (gen:0 has them) it says so, and the planner's route is then scipy's all the same."""
+    from scipy.sparse.csgraph import dijkstra
+
+    planner = load_assets(name).planner
+    assert planner._bucketed
+    goals = np.flatnonzero(planner.traversable.ravel())
+    ties = 0
+    for goal in goals[:: max(1, len(goals) // 200)]:
+        _, pred = dijkstra(planner._graph, directed=True, indices=int(goal),
+                           return_predecessors=True)
+        want = np.where(pred < 0, -1, pred)
+        want[goal] = goal
+        hops, unique = navigation._bucket_tree(*planner._csr, int(goal))
+        if unique:
+            assert hops.dtype == want.dtype and np.array_equal(hops, want), goal
+        else:
+            ties += 1
+        route = planner._search(divmod(int(goal), planner._cols))
+        assert route.hops.dtype == want.dtype and np.array_equal(route.hops, want), goal
+    if name == "gen:0":  # ties do occur: the check must be able to fire
+        assert ties > 0
+
+
 def _lengths_by_numpy(next_hop: np.ndarray, cols: int, goal: int) -> np.ndarray:
     """The pointer doubling in numpy, as the routes were measured before it was compiled."""
     n = len(next_hop)

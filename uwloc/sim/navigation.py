@@ -73,6 +73,12 @@ class RoutePlanner:
         self.nearest.flags.writeable = False
         self._nearest_list = self.nearest.tolist()
         self._graph = _both_directions(self._build_graph())
+        # the bucketed search's arrays (its buckets are one unit of cost wide: every step
+        # costs at least 1, a clearance penalty only adds)
+        graph = self._graph
+        self._bucketed = graph.nnz > 0 and float(graph.data.min()) >= 1.0
+        self._csr = (graph.indptr.astype(np.int64), graph.indices.astype(np.int64),
+                     graph.data.astype(np.float64))
         self.centers = gmap.cell_centers(np.argwhere(np.ones(gmap.shape, dtype=bool)))
         self._center_list = self.centers.tolist()
         self._cached_search = lru_cache(maxsize=cache_size)(self._search)
@@ -85,9 +91,11 @@ class RoutePlanner:
         if not self.traversable[goal]:
             raise UwlocError(f"{self.map.source}: goal cell {goal} is not open water")
         g = goal[0] * self._cols + goal[1]
-        _, pred = dijkstra(self._graph, directed=True, indices=g, return_predecessors=True)
-        next_hop = np.where(pred < 0, -1, pred)
-        next_hop[g] = g
+        next_hop, unique = _bucket_tree(*self._csr, g) if self._bucketed else (None, False)
+        if not unique:  # equal-cost routes: scipy's heap order picks, as it always did
+            _, pred = dijkstra(self._graph, directed=True, indices=g, return_predecessors=True)
+            next_hop = np.where(pred < 0, -1, pred)
+            next_hop[g] = g
         next_hop.flags.writeable = False  # shared by every episode towards this goal
         steps = self._path_lengths(next_hop, g)
         return Route(goal=goal, hops=next_hop, steps=steps.reshape(self.map.shape))
@@ -271,6 +279,72 @@ def _both_directions(graph: csr_matrix) -> csr_matrix:
     indices[fwd_at], data[fwd_at] = graph.indices, graph.data
     indices[back_at], data[back_at] = back.indices, back.data
     return csr_matrix((data, indices, indptr), shape=graph.shape)
+
+
+@njit(cache=True)
+def _bucket_tree(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray,
+                 source: int) -> tuple[np.ndarray, bool]:  # pragma: no cover - compiled
+    """The shortest-path tree towards ``source`` (each cell's next hop, int32 as scipy's
+    predecessors; -1 unreachable, the source its own) as scipy's ``dijkstra`` gives it on
+    this graph, and whether it is that tree for sure; twice as fast on a harbour.
+
+    scipy's distances are each cell's least ``dist[v] + cost`` over its neighbours, summed in
+    the same floats whatever the search order; its predecessor of a cell is the neighbour
+    popped first among those that reach that least distance: the one nearest the source,
+    unless two of them are exactly as near, where its Fibonacci heap's order decides. So the
+    tree here is scipy's wherever no such tie occurs, and ``False`` says one did (the caller
+    then runs scipy). The search itself is Dial's: cells in buckets one unit of cost wide,
+    which every edge (cost >= 1) crosses, so a bucket's cells are final in any order."""
+    n = indptr.shape[0] - 1
+    dist = np.full(n, np.inf)
+    done = np.zeros(n, dtype=np.bool_)
+    pred = np.full(n, -1, dtype=np.int32)
+    tied = np.zeros(n, dtype=np.bool_)
+    top = 0.0
+    for e in range(data.shape[0]):
+        top = max(top, data[e])
+    nb = math.ceil(top) + 2  # a ring of buckets: no edge reaches farther ahead
+    head = np.full(nb, -1, dtype=np.int64)
+    node = np.empty(indices.shape[0] + 1, dtype=np.int64)  # entries: one per improvement
+    after = np.empty(indices.shape[0] + 1, dtype=np.int64)
+    dist[source] = 0.0
+    pred[source] = source
+    node[0], after[0], head[0] = source, -1, 0
+    used, pending, b = 1, 1, 0
+    while pending:
+        at = head[b % nb]
+        head[b % nb] = -1
+        while at >= 0:
+            v = node[at]
+            at = after[at]
+            pending -= 1
+            d = dist[v]
+            if done[v] or math.floor(d) != b:  # an entry made stale by an improvement
+                continue
+            done[v] = True
+            for e in range(indptr[v], indptr[v + 1]):
+                w = indices[e]
+                if done[w]:
+                    continue
+                nd = d + data[e]
+                dw = dist[w]
+                if nd < dw:
+                    dist[w], pred[w], tied[w] = nd, v, False
+                    s = math.floor(nd) % nb
+                    node[used], after[used], head[s] = w, head[s], used
+                    used += 1
+                    pending += 1
+                elif nd == dw:  # another way to the same distance: the nearer one wins
+                    dp = dist[pred[w]]
+                    if d < dp:
+                        pred[w], tied[w] = v, False
+                    elif d == dp:
+                        tied[w] = True
+        b += 1
+    for w in range(n):
+        if tied[w]:
+            return pred, False
+    return pred, True
 
 
 @njit(cache=True)
