@@ -80,3 +80,61 @@ def test_queries_out_of_reach_of_rocks_find_nothing(name):
     assert fast == full
     skipped = 1.0 - ran / (len(queries) - ran)
     assert 0.2 < skipped < 0.95  # many queries skipped, many not
+
+
+def test_compiled_hypot_is_pythons():
+    """The compiled moves' lengths: CPython's ``math.hypot`` to the bit (libm's differs)."""
+    import math
+
+    from uwloc.sim.pyfloat import hypot
+
+    rng = np.random.default_rng(7)
+    n = 40_000
+    near = rng.uniform(0.0, 20.0, n)
+    pairs = [
+        (rng.uniform(-30.0, 30.0, n), rng.uniform(-30.0, 30.0, n)),
+        (np.round(rng.uniform(-20.0, 20.0, n), 2), np.round(rng.uniform(-20.0, 20.0, n), 1)),
+        (near, near * (1.0 + rng.normal(0.0, 1e-8, n))),
+        (rng.uniform(0.0, 20.0, n), rng.uniform(0.0, 1e-6, n)),
+        (np.exp(rng.uniform(-700.0, 700.0, n)), -np.exp(rng.uniform(-700.0, 700.0, n))),
+        tuple(rng.integers(0, 2**63, (2, n), dtype=np.uint64).view(np.float64)),
+        tuple(rng.integers(0, 2**52, (2, n), dtype=np.uint64).view(np.float64)),  # subnormal
+    ]
+    special = [0.0, -0.0, 1.0, -3.0, 4.0, 1.44, 0.6, 5e-324, 2.2250738585072014e-308,
+               1.7976931348623157e308, math.inf, -math.inf, math.nan]
+    pairs.append((np.repeat(special, len(special)), np.tile(special, len(special))))
+    for xs, ys in pairs:
+        for x, y in zip(xs.tolist(), ys.tolist(), strict=True):
+            want, got = math.hypot(x, y), hypot(x, y)
+            assert got == want or (math.isnan(got) and math.isnan(want)), (x, y, got, want)
+    xs, ys = pairs[0]
+    libm = np.hypot(xs, ys).tolist()
+    assert any(math.hypot(x, y) != v for x, y, v in zip(xs.tolist(), ys.tolist(), libm,
+                                                        strict=True))  # libm's is another
+
+
+@pytest.mark.parametrize("name", ["train", "chesapeake", "gen:1000"])
+def test_compiled_move_gives_the_python_moves(name):
+    """A move that the compiled call finishes (no rock in reach, inside the map) is the move
+    the Python steps make (``reach=None`` takes them all): every field, to the bit."""
+    fast, assets = _world(name)
+    slow, _ = _world(name)
+    slow.reach = None
+    rng = np.random.default_rng(5)
+    water = np.argwhere(assets.map.water)
+    starts = assets.map.cell_centers(water[rng.integers(len(water), size=1500)])
+    starts += rng.uniform(-3.0, 3.0, starts.shape)
+    angle = rng.uniform(-np.pi, np.pi, len(starts))
+    scale = assets.map.cell_size * rng.choice([0.0, 0.5, 1.0, np.sqrt(2), 3.0], len(starts))
+    commands = np.stack([np.cos(angle), np.sin(angle)], axis=1) * scale[:, None]
+    fields = ("dx", "dy", "first_hit", "collided", "out_of_bounds", "duration", "n_probes")
+    kinds = set()
+    for i, (xy, u) in enumerate(zip(starts, commands, strict=True)):
+        for world in (fast, slow):
+            world.reset(xy, 0.3, np.random.default_rng(i), np.random.default_rng(0))
+        a, b = fast.move(u), slow.move(u)
+        assert a.start.tobytes() == b.start.tobytes() and a.end.tobytes() == b.end.tobytes()
+        assert [getattr(a, f) for f in fields] == [getattr(b, f) for f in fields], i
+        assert (fast.heading, fast.time) == (slow.heading, slow.time), i
+        kinds.add((a.collided, a.first_hit == a.n_probes))
+    assert kinds >= {(False, True), (True, False)}  # free moves and collisions both seen

@@ -131,6 +131,8 @@ class RockReach:
         self.table.flags.writeable = False  # shared by every world on this scene
         self._ox, self._oy = self.origin.tolist()
         self._inv = 1.0 / self.res
+        # the leading arguments of _next_query, for compiled callers (World.move)
+        self.kernel_args = (self.table, ny, nx, self._ox, self._oy, self._inv, self.radius)
 
     def next_query(self, sx: float, sy: float, dx: float, dy: float, ux: float, uy: float,
                    n_inner: int, chunk: int) -> int:

@@ -14,9 +14,11 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from uwloc.sim.kinematics import MovingKinematics
-from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene
+from uwloc.sim.pyfloat import hypot
+from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene, _next_query
 
 
 class MotionSampler(Protocol):
@@ -125,11 +127,26 @@ class World:
         start = self.position
         cx, cy = u.tolist()
         dx, dy = self.motion.draw(cx, cy, self._rng_motion)
-        length = math.hypot(dx, dy)
-        if length > 0:
-            self.heading = math.atan2(dy, dx)
-        k = max(math.ceil(length / self.spacing) - 1, 0) + 1  # probes: inner ones, the end
         sx, sy = start.tolist()
+        reach = self.reach
+        if reach is not None and not reach.seabed_reachable:
+            # most moves: no rock within reach, inside the map; one compiled call says so
+            # and places the end as the steps below would
+            w, h = self._size
+            length, heading, k, chunk, inside, ex, ey, duration = _free_move(
+                *reach.kernel_args, self.spacing, w, h, self._speed, sx, sy, dx, dy)
+            if length > 0:
+                self.heading = heading
+            if chunk < 0 and inside:
+                self.position = end = np.array([ex, ey])
+                self.time += duration
+                return MoveResult(start, end, dx, dy, k, False, False, duration, k,
+                                  self.spacing)
+        else:
+            length = math.hypot(dx, dy)
+            if length > 0:
+                self.heading = math.atan2(dy, dx)
+        k = max(math.ceil(length / self.spacing) - 1, 0) + 1  # probes: inner ones, the end
         first = self._first_contact(sx, sy, dx, dy, length, k - 1)
         # the map is a rectangle, so a straight move leaves it only if its end point does
         first_out = k
@@ -256,3 +273,27 @@ class World:
         if q is not None:
             self._qpos[q : q + 3] = (0.0, 0.0, 1000.0)
             self._sweep_out = None
+
+
+@njit(cache=True)
+def _free_move(table: np.ndarray, ny: int, nx: int, ox: float, oy: float, inv: float,
+               radius: float, spacing: float, w: float, h: float, speed: float, sx: float,
+               sy: float, dx: float, dy: float,
+               ) -> tuple[float, float, int, int, bool, float, float, float]:  # pragma: no cover
+    """:meth:`World.move`'s floats for the move (dx, dy) from (sx, sy), in one compiled call:
+    its length and heading (Python's ``math.hypot``, :func:`~uwloc.sim.pyfloat.hypot`, and
+    ``atan2``), its probe count, the first chunk whose spheres may touch a rock
+    (:func:`~uwloc.sim.scene._next_query` from the start; -1: none), whether it ends inside
+    the map, and, for a free move inside it, its end and duration, as the move's Python
+    steps compute them."""
+    length = hypot(dx, dy)
+    heading = math.atan2(dy, dx) if length > 0 else 0.0
+    k = max(math.ceil(length / spacing) - 1, 0) + 1
+    ux, uy = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
+    chunk = _next_query(table, ny, nx, ox, oy, inv, radius, sx, sy, dx, dy, ux, uy, k - 1, 0)
+    inside = 0.0 <= sx + dx <= w and 0.0 <= sy + dy <= h
+    if length == 0:
+        ex, ey = sx, sy
+    else:
+        ex, ey = sx + 1.0 * dx, sy + 1.0 * dy
+    return length, heading, k, chunk, inside, ex, ey, hypot(ex - sx, ey - sy) / speed
