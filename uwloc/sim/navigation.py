@@ -102,7 +102,7 @@ class RoutePlanner:
 
     def steps_to_goal(self, route: Route, xy: np.ndarray) -> float:
         """Steps from ``xy`` to the route's goal along the route."""
-        x, y = _floats(xy)
+        x, y = xy.tolist()[:2] if isinstance(xy, np.ndarray) else _floats(xy)  # (hot)
         node = self._node(x, y)
         cx, cy = self._center_list[node]
         to_center = math.hypot(cx - x, cy - y) / self.step

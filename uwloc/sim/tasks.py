@@ -30,8 +30,8 @@ def draw_task(gmap: GridMap, planner: RoutePlanner, rng: np.random.Generator,
     for _ in range(MAX_TRIES):
         # the fixed end, or a random one; the other end among cells far enough from it
         anchor = fixed or _cell(cells[rng.integers(len(cells))])
-        steps = planner.route_to(anchor).steps
-        lengths = steps[cells[:, 0], cells[:, 1]]
+        # the candidates' lengths by flat index (one take, not a two-axis fancy index)
+        lengths = planner.route_to(anchor).steps.ravel().take(_flat_cells(planner, open_clearance))
         far = cells[(lengths >= min_steps) & np.isfinite(lengths)]  # inf: no route at all
         if len(far):
             other = _cell(far[rng.integers(len(far))])
@@ -68,3 +68,12 @@ def _candidate_cells(planner: RoutePlanner, open_clearance: float) -> np.ndarray
     cells = np.argwhere(pool)
     cells.flags.writeable = False  # shared by every episode
     return cells
+
+
+@lru_cache(maxsize=32)
+def _flat_cells(planner: RoutePlanner, open_clearance: float) -> np.ndarray:
+    """:func:`_candidate_cells` as flat indices into the map's grid."""
+    cells = _candidate_cells(planner, open_clearance)
+    flat = cells[:, 0] * planner.map.shape[1] + cells[:, 1]
+    flat.flags.writeable = False
+    return flat

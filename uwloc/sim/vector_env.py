@@ -129,6 +129,7 @@ _INFO_ORDER = ("cost", "collided", "success", "failure", "timeout", "localizatio
                "risk_spent", "steps", "max_steps", "true_pose", "belief_mean",
                "belief_recovered", "command", "final_approach", "p_hat", "d_hat", "floor_ahead",
                "start", "goal", "sim_time")
+_MASK_KEYS = tuple(f"_{key}" for key in _INFO_ORDER)
 # a light info key this module does not know (added to the env since): the per-env dicts
 DIRECT_INFO = set(_INFO_ORDER) == set(LIGHT_INFO)
 
@@ -150,7 +151,7 @@ def light_info_columns(envs: Sequence[LocalizeEnv], steps: Sequence[PendingStep 
             st.failure, st.success, st.truncated)
         world = env.world
         scalars += (1.0 if failure else 0.0, env.risk_spent, env.floor_ahead, world.time,
-                    world.depth, world.heading)
+                    world.scene.map.cruise_depth, world.heading)  # (world.depth, inlined)
         bools += (failure in ("collision", "out_of_bounds"), success, timeout,
                   env.belief.recovered, env._command[1])
         ints += (env.localizations, env.steps, env.max_steps)
@@ -177,12 +178,13 @@ def light_info_columns(envs: Sequence[LocalizeEnv], steps: Sequence[PendingStep 
                                           obs[:, 1].astype(np.float64))
     out: dict[str, Any] = {}
     masks = np.ones((len(_INFO_ORDER), n), dtype=np.bool_)  # a mask of its own per key
-    for key, mask in zip(_INFO_ORDER, masks, strict=True):
-        out[key], out[f"_{key}"] = columns[key], mask
+    for key, mask_key, mask in zip(_INFO_ORDER, _MASK_KEYS, masks, strict=True):
+        out[key], out[mask_key] = columns[key], mask
     extra: dict[str, list[int]] = {}  # the step's own fields ("fix"), in order of appearance
     for i, st in enumerate(steps):
-        for key in () if st is None else st.extra:
-            extra.setdefault(key, []).append(i)
+        if st is not None and st.extra:
+            for key in st.extra:
+                extra.setdefault(key, []).append(i)
     for key, present in extra.items():
         values = [steps[i].extra[key] for i in present]  # type: ignore[union-attr]
         out[key], out[f"_{key}"] = _column(key, values, None if len(present) == n else present,
