@@ -86,7 +86,10 @@ def test_compiled_hypot_is_pythons():
     """The compiled moves' lengths: CPython's ``math.hypot`` to the bit (libm's differs)."""
     import math
 
-    from uwloc.sim.pyfloat import hypot
+    from uwloc.sim.pyfloat import MATCHES_PYTHON, hypot
+
+    if not MATCHES_PYTHON:
+        pytest.skip("another interpreter's math.hypot: the moves take the Python path")
 
     rng = np.random.default_rng(7)
     n = 40_000

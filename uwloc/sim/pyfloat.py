@@ -1,28 +1,33 @@
-"""CPython 3.11's ``math.hypot`` of two floats, compiled, to the bit.
+"""CPython 3.10/3.11's ``math.hypot`` of two floats, compiled, to the bit.
 
 The world's moves measure lengths with Python's ``math.hypot``, which is not libm's ``hypot``
-(numpy's and numba's): since 3.10 it is correctly rounded in nearly every case, libm's is not,
-and the two differ in the last bit on a few inputs in a thousand. A compiled move must give
-the episode's floats exactly, so it takes this one: CPython 3.11's algorithm for ``vector_norm``
-with two values (scale by a power of two, square each half of a Veltkamp split, sum in
-compensated parts, one differential correction of the square root), in the same IEEE
-operations in the same order. ``tests/test_world.py`` checks it against ``math.hypot`` on
-millions of random, near-tie, tiny, huge, subnormal and special inputs.
+(numpy's and numba's): since 3.10 it is correctly rounded in nearly every case, libm's need
+not be, and the two differ in the last bit on a few inputs in a thousand. A compiled move must
+give the episode's floats exactly, so it takes this one: the algorithm of CPython 3.10 and
+3.11's ``vector_norm`` with two values (scale by a power of two, square each half of a
+Veltkamp split, sum in compensated parts, one differential correction of the square root), in
+the same IEEE operations in the same order. CPython 3.12 changed that algorithm, so
+:data:`MATCHES_PYTHON` says whether this interpreter's ``math.hypot`` is this one; callers
+take the Python path where it is not. ``tests/test_world.py`` checks it against ``math.hypot``
+on random, near-tie, tiny, huge, subnormal and special inputs.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 
 from numba import njit
 
 _SPLIT = 134217729.0  # 2**27 + 1: Veltkamp's constant, halves a double's 53 bits
-_DBL_MIN = 2.2250738585072014e-308
+# CPython 3.10 and 3.11 share this vector_norm; 3.12 squares with fma and sums in two parts
+MATCHES_PYTHON = sys.implementation.name == "cpython" and sys.version_info[:2] in ((3, 10),
+                                                                                 (3, 11))
 
 
 @njit(cache=True)
 def hypot(a: float, b: float) -> float:  # pragma: no cover - compiled
-    """``math.hypot(a, b)`` of CPython 3.11, bit for bit."""
+    """``math.hypot(a, b)`` of CPython 3.10/3.11, bit for bit."""
     x, y = abs(a), abs(b)
     top = 0.0  # the larger magnitude, NaNs passed over, as CPython finds it
     if x > top:

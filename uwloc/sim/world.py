@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from uwloc.sim.kinematics import MovingKinematics
-from uwloc.sim.pyfloat import hypot
+from uwloc.sim.pyfloat import MATCHES_PYTHON, hypot
 from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene, _next_query
 
 
@@ -129,9 +129,9 @@ class World:
         dx, dy = self.motion.draw(cx, cy, self._rng_motion)
         sx, sy = start.tolist()
         reach = self.reach
-        if reach is not None and not reach.seabed_reachable:
+        if reach is not None and not reach.seabed_reachable and MATCHES_PYTHON:
             # most moves: no rock within reach, inside the map; one compiled call says so
-            # and places the end as the steps below would
+            # and places the end as the steps below would (its hypot is this Python's)
             w, h = self._size
             length, heading, k, chunk, inside, ex, ey, duration = _free_move(
                 *reach.kernel_args, self.spacing, w, h, self._speed, sx, sy, dx, dy)
