@@ -1,14 +1,15 @@
 """Two checkouts' native vector envs in one process, stepped in alternating blocks (A/B).
 
     python scripts/bench_ab.py BEFORE AFTER [--map chesapeake] [--mix rand|tp] [--blocks 60]
-                               [--phases sim.world:World.move,...]
+                               [--single] [--phases sim.world:World.move,...]
 
 On a shared, noisy machine, separate processes of the same code swing 20-40 % between runs
 (BENCHMARKS.md, issue 13, eighth round), so before/after speed is measured here in one
 process: each checkout's ``uwloc`` package is copied under its own name (imports rewritten),
 each gets its own vector env (16 envs, 100 particles, seed 0: the same episodes, asserted
 after every block), and the two are stepped in blocks of 25 rounds, the order flipped every
-block; CPU time is summed per package. Prints steps per CPU second of both, their ratio and
+block; CPU time is summed per package. ``--single``: one single env per checkout instead,
+in blocks of 200 steps (resets included). Prints steps per CPU second of both, their ratio and
 the median (and quartiles) of the per-block ratios; ``--phases`` adds wall microseconds per
 env step spent in the named functions (``module:function`` or ``module:Class.method``,
 relative to the package). The copies live in the temporary folder's ``uwloc_ab``; numba
@@ -35,6 +36,7 @@ from typing import Any
 import numpy as np
 
 ROUNDS = 25  # rounds per block: 400 env steps with 16 envs
+SINGLE_STEPS = 200  # steps per block of a single env
 NAMES = ("uwloc_before", "uwloc_after")
 
 
@@ -85,6 +87,7 @@ def main() -> None:
                         help="P(localize) = 0.1 random play, or the tp:0.02 rule")
     parser.add_argument("--blocks", type=int, default=60)
     parser.add_argument("--envs", type=int, default=16)
+    parser.add_argument("--single", action="store_true", help="single envs, not vector envs")
     parser.add_argument("--phases", default="", help="comma-separated functions to time")
     args = parser.parse_args()
     folder = Path(tempfile.gettempdir()) / "uwloc_ab"  # kept: numba's caches of the copies
@@ -96,16 +99,24 @@ def main() -> None:
 
 
 def run(args: argparse.Namespace, spent: dict[str, dict[str, float]]) -> None:
-    n = args.envs
+    n = 1 if args.single else args.envs
     state: dict[str, dict[str, Any]] = {}
     for name in NAMES:
-        vector_env = importlib.import_module(f"{name}.sim.vector_env")
-        venv = vector_env.LocalizeVectorEnv(n, map=args.map, n_particles=100)
-        obs, _ = venv.reset(seed=0)
-        state[name] = {"env": venv, "obs": obs, "last": np.zeros(n, dtype=np.int64),
-                       "rng": np.random.default_rng(0), "times": []}
+        if args.single:
+            env = importlib.import_module(f"{name}.sim.env").LocalizeEnv(map=args.map,
+                                                                         n_particles=100)
+            obs, _ = env.reset(seed=0)
+            state[name] = {"env": env, "obs": obs, "last": 0, "episode": 0}
+        else:
+            vector_env = importlib.import_module(f"{name}.sim.vector_env")
+            venv = vector_env.LocalizeVectorEnv(n, map=args.map, n_particles=100)
+            obs, _ = venv.reset(seed=0)
+            state[name] = {"env": venv, "obs": obs, "last": np.zeros(n, dtype=np.int64)}
+        state[name].update(rng=np.random.default_rng(0), times=[])
 
     def block(s: dict[str, Any]) -> None:
+        if args.single:
+            return single_block(s)
         tic = time.process_time()
         obs, last, venv, rng = s["obs"], s["last"], s["env"], s["rng"]
         for _ in range(ROUNDS):
@@ -118,6 +129,23 @@ def run(args: argparse.Namespace, spent: dict[str, dict[str, float]]) -> None:
         s["times"].append(time.process_time() - tic)
         s["obs"], s["last"] = obs, last
 
+    def single_block(s: dict[str, Any]) -> None:
+        tic = time.process_time()
+        obs, last, env, rng = s["obs"], s["last"], s["env"], s["rng"]
+        for _ in range(SINGLE_STEPS):
+            if args.mix == "tp":
+                action = int(obs[0] > 0.02 and last != 1)
+            else:
+                action = int(rng.random() < 0.1)
+            obs, _, terminated, truncated, _ = env.step(action)
+            last = action
+            if terminated or truncated:
+                s["episode"] += 1
+                obs, _ = env.reset(seed=s["episode"])
+                last = 0
+        s["times"].append(time.process_time() - tic)
+        s["obs"], s["last"] = obs, last
+
     for name in NAMES:  # warm-up: compiles, caches
         block(state[name])
         state[name]["times"].clear()
@@ -127,13 +155,15 @@ def run(args: argparse.Namespace, spent: dict[str, dict[str, float]]) -> None:
             block(state[name])
         if not np.array_equal(state[NAMES[0]]["obs"], state[NAMES[1]]["obs"]):
             raise SystemExit(f"block {b}: the two checkouts' episodes differ")
-    steps = args.blocks * ROUNDS * n
+    steps = args.blocks * (SINGLE_STEPS if args.single else ROUNDS * n)
     rate = {name: steps / sum(state[name]["times"]) for name in NAMES}
     ratios = sorted(a / b for a, b in zip(*(state[name]["times"] for name in NAMES),
                                           strict=True))
     k = len(ratios)
-    print(f"{args.map} {args.mix}: before {rate[NAMES[0]]:,.0f} -> after {rate[NAMES[1]]:,.0f} "
-          f"steps/CPU s, ratio {rate[NAMES[1]] / rate[NAMES[0]]:.3f}, block median "
+    kind = "single env" if args.single else f"vector env ({n})"
+    print(f"{args.map} {args.mix} {kind}: before {rate[NAMES[0]]:,.0f} -> after "
+          f"{rate[NAMES[1]]:,.0f} steps/CPU s, ratio {rate[NAMES[1]] / rate[NAMES[0]]:.3f}, "
+          f"block median "
           f"{ratios[k // 2]:.3f} [{ratios[k // 4]:.3f}-{ratios[3 * k // 4]:.3f}] "
           f"({time.strftime('%H:%M:%S', time.gmtime())} UTC, load {os.getloadavg()[0]:.2f})")
     for spec in spent[NAMES[0]]:
