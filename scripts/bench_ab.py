@@ -2,11 +2,12 @@
 
     python scripts/bench_ab.py BEFORE AFTER [--map chesapeake] [--mix rand|tp] [--blocks 60]
                                [--single] [--phases sim.world:World.move,...]
+                               [--env-after KEY=VALUE ...]
 
 On a shared, noisy machine, separate processes of the same code swing 20-40 % between runs
 (BENCHMARKS.md, issue 13, eighth round), so before/after speed is measured here in one
 process: each checkout's ``uwloc`` package is copied under its own name (imports rewritten),
-each gets its own vector env (16 envs, 100 particles, seed 0: the same episodes, asserted
+each gets its own vector env (16 envs, 100 particles by default, seed 0: the same episodes, asserted
 after every block), and the two are stepped in blocks of 25 rounds, the order flipped every
 block; CPU time is summed per package. ``--single``: one single env per checkout instead,
 in blocks of 200 steps (resets included). Prints steps per CPU second of both, their ratio and
@@ -14,7 +15,9 @@ the median (and quartiles) of the per-block ratios; ``--phases`` adds wall micro
 env step spent in the named functions (``module:function`` or ``module:Class.method``,
 relative to the package). The copies live in the temporary folder's ``uwloc_ab``; numba
 compiles a changed copy's kernels on its first run (run it twice after a change), cached on
-disk as usual after that.
+disk as usual after that. ``--env-after KEY=VALUE`` (repeatable) gives the after env config
+overrides, to price an option against the default (``. . --env-after propagation=stratified``);
+the episodes then differ by design, so they are not compared.
 """
 
 from __future__ import annotations
@@ -34,6 +37,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from uwloc.config import parse_override
 
 ROUNDS = 25  # rounds per block: 400 env steps with 16 envs
 SINGLE_STEPS = 200  # steps per block of a single env
@@ -87,8 +92,11 @@ def main() -> None:
                         help="P(localize) = 0.1 random play, or the tp:0.02 rule")
     parser.add_argument("--blocks", type=int, default=60)
     parser.add_argument("--envs", type=int, default=16)
+    parser.add_argument("--particles", type=int, default=100)
     parser.add_argument("--single", action="store_true", help="single envs, not vector envs")
     parser.add_argument("--phases", default="", help="comma-separated functions to time")
+    parser.add_argument("--env-after", action="append", default=[], metavar="KEY=VALUE",
+                        help="env config override of the after env only, repeatable")
     args = parser.parse_args()
     folder = Path(tempfile.gettempdir()) / "uwloc_ab"  # kept: numba's caches of the copies
     for checkout, name in zip((args.before, args.after), NAMES, strict=True):
@@ -100,16 +108,18 @@ def main() -> None:
 
 def run(args: argparse.Namespace, spent: dict[str, dict[str, float]]) -> None:
     n = 1 if args.single else args.envs
+    overrides = dict(parse_override(text) for text in args.env_after)
     state: dict[str, dict[str, Any]] = {}
     for name in NAMES:
+        kwargs = {"map": args.map, "n_particles": args.particles,
+                  **(overrides if name == NAMES[1] else {})}
         if args.single:
-            env = importlib.import_module(f"{name}.sim.env").LocalizeEnv(map=args.map,
-                                                                         n_particles=100)
+            env = importlib.import_module(f"{name}.sim.env").LocalizeEnv(**kwargs)
             obs, _ = env.reset(seed=0)
             state[name] = {"env": env, "obs": obs, "last": 0, "episode": 0}
         else:
             vector_env = importlib.import_module(f"{name}.sim.vector_env")
-            venv = vector_env.LocalizeVectorEnv(n, map=args.map, n_particles=100)
+            venv = vector_env.LocalizeVectorEnv(n, **kwargs)
             obs, _ = venv.reset(seed=0)
             state[name] = {"env": venv, "obs": obs, "last": np.zeros(n, dtype=np.int64)}
         state[name].update(rng=np.random.default_rng(0), times=[])
@@ -153,7 +163,7 @@ def run(args: argparse.Namespace, spent: dict[str, dict[str, float]]) -> None:
     for b in range(args.blocks):
         for name in NAMES if b % 2 == 0 else NAMES[::-1]:
             block(state[name])
-        if not np.array_equal(state[NAMES[0]]["obs"], state[NAMES[1]]["obs"]):
+        if not overrides and not np.array_equal(state[NAMES[0]]["obs"], state[NAMES[1]]["obs"]):
             raise SystemExit(f"block {b}: the two checkouts' episodes differ")
     steps = args.blocks * (SINGLE_STEPS if args.single else ROUNDS * n)
     rate = {name: steps / sum(state[name]["times"]) for name in NAMES}
