@@ -36,6 +36,13 @@ TEST_MAPS = ("chesapeake", "st_thomas", "gen:2000", "gen:2001", "gen:2002", "gen
              "gen:2004")
 THRESHOLDS = (0.002, 0.004, 0.008, 0.012, 0.02, 0.03, 0.05)
 FLOOR_MARGIN = 0.03  # the issue's bar: failure <= max(c_hat, floor + 0.03)
+UCB_SLACK = 0.05  # ... and its 95 % upper bound at most this above that
+
+
+def budget_kept(agg: dict[str, Any], bound: float) -> bool:
+    """The issue's bar on one cell: failure within ``bound``, its 95 % upper bound within
+    ``UCB_SLACK`` of it."""
+    return bool(agg["failure_rate"] <= bound and agg["failure_ucb95"] <= bound + UCB_SLACK)
 
 
 def budget_specs(template: str, budgets: tuple[float, ...]) -> list[tuple[str, float]]:
@@ -95,8 +102,7 @@ def verdicts(test: list[dict[str, Any]], chosen: dict[float, str], rl: str,
                    for mode in shields},
                 **{f"shield_{mode}_localizations":
                    by[m, f"{spec},shield={mode}"]["mean_localizations"] for mode in shields},
-                "budget_kept": bool(a["failure_rate"] <= bound
-                                    and a["failure_ucb95"] <= bound + 0.05),
+                "budget_kept": budget_kept(a, bound),
                 "fewer_than_baselines": not beaten, "beaten_by": beaten,
                 "oracle": best["spec"] if best else None,
                 "oracle_localizations": best["mean_localizations"] if best else None,
@@ -142,7 +148,8 @@ def shield_rows(aggs: list[dict[str, Any]], rl: str, budgets: tuple[float, ...],
                              "failure_ucb95": a["failure_ucb95"],
                              "localizations": a["mean_localizations"],
                              "ledger": a["predicted_failure_rate"],
-                             "within_bound": bool(a["failure_rate"] <= bound)})
+                             "within_bound": bool(a["failure_rate"] <= bound),
+                             "budget_kept": budget_kept(a, bound)})
     return rows
 
 
@@ -171,7 +178,8 @@ def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
     for mode in shields:
         mine = [r for r in rows if r["shield"] == mode]
         print(f"shield={mode}: within the bound in {sum(r['within_bound'] for r in mine)} of "
-              f"{len(mine)} (map, c_hat)")
+              f"{len(mine)} (map, c_hat), {sum(r['budget_kept'] for r in mine)} with the 95 % "
+              f"upper bound within {UCB_SLACK:g} of it")
 
 
 def plot(rows: list[dict[str, Any]], out: Path) -> None:
