@@ -150,6 +150,7 @@ class CtrlC:
 
 def test_ctrl_c_finishes_the_round_saves_and_resumes(tmp_path: Path) -> None:
     sink = CtrlC(after=10)
+    before = signal.getsignal(signal.SIGINT)  # not always Python's own: nohup'd jobs ignore it
     trainer = Trainer(toy_config(**{"train.steps": 10**6}), Corridor, tmp_path, sinks=[sink],
                       progress=False)
     result = trainer.train()
@@ -157,7 +158,7 @@ def test_ctrl_c_finishes_the_round_saves_and_resumes(tmp_path: Path) -> None:
     assert result.counters.episodes == 12  # the round of 4 in which Ctrl-C came was finished
     saved = checkpoint.load(tmp_path / "last.pt", "trainer")
     assert saved["counters"]["episodes"] == 12
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before  # the trainer's handler is gone again
     resumed = train(tmp_path, resume=True, **{"train.steps": result.counters.env_steps + 50})
     assert resumed.counters.episodes > 12
 
