@@ -7,9 +7,9 @@
 On a shared, noisy machine, separate processes of the same code swing 20-40 % between runs
 (BENCHMARKS.md, issue 13, eighth round), so before/after speed is measured here in one
 process: each checkout's ``uwloc`` package is copied under its own name (imports rewritten),
-each gets its own vector env (16 envs, 100 particles by default, seed 0: the same episodes, asserted
-after every block), and the two are stepped in blocks of 25 rounds, the order flipped every
-block; CPU time is summed per package. ``--single``: one single env per checkout instead,
+each gets its own vector env (16 envs, 100 particles by default, seed 0: the same episodes,
+asserted after every block), and the two are stepped in blocks of 25 rounds, the order flipped
+every block; CPU time is summed per package. ``--single``: one single env per checkout instead,
 in blocks of 200 steps (resets included). Prints steps per CPU second of both, their ratio and
 the median (and quartiles) of the per-block ratios; ``--phases`` adds wall microseconds per
 env step spent in the named functions (``module:function`` or ``module:Class.method``,
@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from uwloc.config import parse_override
+from uwloc.commands.common import env_kwargs
 
 ROUNDS = 25  # rounds per block: 400 env steps with 16 envs
 SINGLE_STEPS = 200  # steps per block of a single env
@@ -108,11 +108,11 @@ def main() -> None:
 
 def run(args: argparse.Namespace, spent: dict[str, dict[str, float]]) -> None:
     n = 1 if args.single else args.envs
-    overrides = dict(parse_override(text) for text in args.env_after)
     state: dict[str, dict[str, Any]] = {}
     for name in NAMES:
-        kwargs = {"map": args.map, "n_particles": args.particles,
-                  **(overrides if name == NAMES[1] else {})}
+        kwargs = env_kwargs(argparse.Namespace(  # dotted overrides nested, as `uwloc --env`
+            map=args.map, particles=args.particles, max_steps=None,
+            env=args.env_after if name == NAMES[1] else []))
         if args.single:
             env = importlib.import_module(f"{name}.sim.env").LocalizeEnv(**kwargs)
             obs, _ = env.reset(seed=0)
@@ -163,7 +163,8 @@ def run(args: argparse.Namespace, spent: dict[str, dict[str, float]]) -> None:
     for b in range(args.blocks):
         for name in NAMES if b % 2 == 0 else NAMES[::-1]:
             block(state[name])
-        if not overrides and not np.array_equal(state[NAMES[0]]["obs"], state[NAMES[1]]["obs"]):
+        same = np.array_equal(state[NAMES[0]]["obs"], state[NAMES[1]]["obs"])
+        if not args.env_after and not same:
             raise SystemExit(f"block {b}: the two checkouts' episodes differ")
     steps = args.blocks * (SINGLE_STEPS if args.single else ROUNDS * n)
     rate = {name: steps / sum(state[name]["times"]) for name in NAMES}
