@@ -72,42 +72,11 @@ def test_ledger_and_failure_signals_and_the_state_round_trip() -> None:
     assert again.lams.tolist() == dual.lams.tolist() and again.window == dual.window
 
 
-def test_a_calibrated_ledger_answers_failures_the_ledger_does_not_see() -> None:
-    """Episodes at c = 0.3 whose ledger reads 0.28 while they fail 0.42 of the time (a policy
-    that moves where p_hat under-reads): the plain ledger calls the budget kept and lambda
-    falls; calibrated by measured failures over ledger (kappa 1.5), the budget is overspent
-    and lambda rises. Calibration leaves honest ledgers alone, and the state round-trips."""
-    rng = np.random.default_rng(0)
-    outcomes = rng.random(600) < 0.42
-    lams = {}
-    for window in (0, 200):
-        cc = ConstraintConfig(c_range=(0.1, 0.5), margin=0.0, cost="overspend",
-                              dual_signal="ledger", overspend_tolerance=0.02,
-                              calibration_window=window)
-        dual = DualVariable(cc, 0.9)
-        for failed in outcomes:
-            dual.observe(failed=bool(failed), length=20, c=0.3, ledger=0.28)
-        lams[window] = dual.lams[2]
-        if window:
-            assert dual.kappa == pytest.approx(outcomes[-200:].mean() / 0.28)
-            again = DualVariable(cc, 0.9)
-            again.load_state_dict(dual.state_dict())
-            assert again.kappa == dual.kappa and again.violations() == pytest.approx(
-                dual.violations())
-    assert lams[0] < RANGE.lambda_init < lams[200]
-    honest = DualVariable(ConstraintConfig(c_range=(0.1, 0.5), margin=0.0,
-                                           dual_signal="ledger", calibration_window=50), 0.9)
-    for failed in rng.random(200) < 0.3:
-        honest.observe(failed=bool(failed), length=20, c=0.3, ledger=0.3)
-    assert 0.75 < honest.kappa < 1.33
-
-
 def test_config_checks() -> None:
     for bad in ({"c_range": (0.5, 0.1)}, {"c_range": (0.0, 0.5)},
                 {"c_range": (0.1, 0.5), "margin": 0.2},
                 {"c_range": (0.1, 0.5), "mode": "shaped"}, {"dual_signal": "truth"},
-                {"bins": 0}, {"floor_margin": -0.1}, {"calibration_window": -1},
-                {"calibration_window": 100}):  # the failure signal needs no calibration
+                {"bins": 0}, {"floor_margin": -0.1}):
         with pytest.raises(UwlocError, match="constraint"):
             ConstraintConfig(**bad)  # type: ignore[arg-type]
 

@@ -179,14 +179,10 @@ class ConstraintConfig:
     dual_signal: DualSignal = "failure"
     cost: CostKind = "failure"
     overspend_tolerance: float = 0.01
-    # > 0: the dual reads the ledger scaled by measured failures over ledger in this many
-    # recent episodes (the ledger under-reads a policy that picks where p_hat reads low)
-    calibration_window: int = 0
 
     def __post_init__(self) -> None:
         _check_fields(self, "constraint", {
             "c_hat": OPEN_UNIT, "bins": COUNT, "overspend_tolerance": POSITIVE,
-            "calibration_window": COUNT0,
             "lambda_init": NON_NEGATIVE, "lambda_lr": NON_NEGATIVE, "window": COUNT,
             "floor_margin": (lambda v: v is None or v >= 0, ">= 0 or null"),
             "dual_signal": (lambda v: v in ("failure", "ledger"), "failure or ledger"),
@@ -207,15 +203,6 @@ class ConstraintConfig:
                self.cost, "failure in shaped mode")
         _check(self.lambda_max >= self.lambda_init, "constraint.lambda_max", self.lambda_max,
                ">= lambda_init")
-        _check(self.calibration_window == 0 or self.reads_ledger,
-               "constraint.calibration_window", self.calibration_window,
-               "0 unless the dual reads the ledger (dual_signal ledger or cost overspend)")
-
-    @property
-    def reads_ledger(self) -> bool:
-        """Does the dual step follow the ledger (rather than the failure indicator)?"""
-        return self.mode == "cost_critic" and (self.dual_signal == "ledger"
-                                               or self.cost == "overspend")
 
     @property
     def target(self) -> float:

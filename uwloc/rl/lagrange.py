@@ -16,14 +16,6 @@ One policy for a range of budgets (``constraint.c_range``) gets one multiplier p
 lambda(c) interpolates linearly between the bins' centres, and each bin's step follows the
 window's episodes weighted by the same interpolation weights (an episode at c counts for the
 two bins around c, in proportion to how near it is to each).
-
-The ledger is calibrated for a planner that moves whatever ``p_hat`` reads, not for one that
-moves where it reads low: 100 particles' noise then flatters the risk of the moves chosen, and
-the learner's late policies, which go long between fixes, fail 0.05-0.14 above their ledger
-(BENCHMARKS.md, issue 16). With ``calibration_window`` the ledger signal is scaled by
-``kappa``, the measured failures over the ledger summed over that many recent episodes
-(clipped to [1/2, 2]), before the overspend or the gap to the target is taken: the multipliers
-then answer measured failure, with the ledger's low variance per episode.
 """
 
 from __future__ import annotations
@@ -33,8 +25,6 @@ from collections import deque
 import numpy as np
 
 from uwloc.rl.config import ConstraintConfig
-
-KAPPA_MAX = 2.0  # the calibration's bound either way: a short window's ratio is noisy
 
 
 class DualVariable:
@@ -48,10 +38,6 @@ class DualVariable:
         # per episode: its c_hat, signal and target, and the step at which it failed or -1
         # (the shaped mode's horizon)
         self.window: deque[tuple[float, float, float, float]] = deque(maxlen=config.window)
-        # per episode: failed (0/1) and its ledger, for kappa (calibration_window > 0 only);
-        # the window then holds raw ledgers, turned into signals at each step's current kappa
-        self.calibration: deque[tuple[float, float]] | None = (
-            deque(maxlen=config.calibration_window) if config.calibration_window else None)
 
     @property
     def lam(self) -> float:
@@ -76,37 +62,13 @@ class DualVariable:
         if not cfg.enabled:
             return
         c = cfg.c_hat if c is None or np.isnan(c) else float(c)
-        raw = float(failed) if not cfg.reads_ledger else float(ledger or 0.0)
-        if self.calibration is not None:
-            self.calibration.append((float(failed), raw))
-            signal = raw  # made a signal in violations(), at the kappa of that step
-        else:
-            signal = float(self._signals(np.array([c]), np.array([raw]), 1.0)[0])
+        signal = float(failed) if cfg.dual_signal == "failure" else float(ledger or 0.0)
+        if cfg.cost == "overspend":  # the risk spent beyond the episode's budget
+            signal = max(0.0, float(ledger or 0.0) - c)
         self.window.append((c, signal, cfg.episode_target(c, floor0),
                             float(length - 1) if failed else -1.0))
         self.lams = np.clip(self.lams + cfg.lambda_lr * self.violations(), 0.0,
                             cfg.lambda_max)
-
-    def _signals(self, c: np.ndarray, raw: np.ndarray, kappa: float) -> np.ndarray:
-        """Dual signals of episodes of budgets ``c`` from their raw values (the failure
-        indicator, or the ledger scaled by ``kappa``): for the overspend cost the risk spent
-        beyond the budget, ``max(0, kappa ledger - c)``."""
-        if not self.config.reads_ledger:
-            return raw
-        if self.config.cost == "overspend":
-            return np.maximum(0.0, kappa * raw - c)
-        return kappa * raw
-
-    @property
-    def kappa(self) -> float:
-        """Measured failures over the ledger in the calibration window (1 without one, or
-        before any risk was spent), clipped to [1 / KAPPA_MAX, KAPPA_MAX]."""
-        if not self.calibration:
-            return 1.0
-        failures, ledgers = np.asarray(self.calibration, dtype=float).sum(0)
-        if ledgers <= 0.0:
-            return 1.0
-        return float(np.clip(failures / ledgers, 1.0 / KAPPA_MAX, KAPPA_MAX))
 
     def _fail_steps(self) -> np.ndarray:
         steps = np.asarray([r[3] for r in self.window], dtype=float)
@@ -134,25 +96,15 @@ class DualVariable:
             weighted = self.gamma ** (self._fail_steps() - self.horizon)
             return np.array([float(weighted.sum()) / len(self.window) - self.config.target])
         c, signal, target, _ = np.asarray(self.window, dtype=float).T  # (n,) each
-        if self.calibration is not None:  # the window holds raw ledgers
-            signal = self._signals(c, signal, self.kappa)
         w = self.weights(c)  # (n, K)
         mass = w.sum(0)  # (K,)
         gap = (w * (signal - target)[:, None]).sum(0)  # (K,)
         return np.where(mass > 0, gap / np.maximum(mass, 1e-12), 0.0)
 
     def state_dict(self) -> dict[str, object]:
-        state: dict[str, object] = {"lam": self.lams.tolist(),
-                                    "window": [list(r) for r in self.window]}
-        if self.calibration is not None:
-            state["calibration"] = [list(r) for r in self.calibration]
-        return state
+        return {"lam": self.lams.tolist(), "window": [list(r) for r in self.window]}
 
     def load_state_dict(self, state: dict[str, object]) -> None:
         self.lams = np.asarray(state["lam"], dtype=float).reshape(self.centres.shape)
         self.window = deque((tuple(r) for r in state["window"]),  # type: ignore[attr-defined]
                             maxlen=self.config.window)
-        if self.calibration is not None:
-            rows = state.get("calibration", [])
-            self.calibration = deque((tuple(r) for r in rows),  # type: ignore[attr-defined]
-                                     maxlen=self.config.calibration_window)
