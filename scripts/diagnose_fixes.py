@@ -9,8 +9,8 @@ The route profile splits each episode by progress (1 - d_hat / d_hat at the star
 belief) into ``--bins`` parts and prints, per part, the risk spent (``p_hat`` summed over the
 moves made there) and the fixes taken. A fixed threshold spends and fixes about evenly along a
 route; a planner that spends early and then pays with many late fixes buys the same failure
-with more localizations (BENCHMARKS.md, "The discount"). Run it on validation maps, not on the
-test maps.
+with more localizations (BENCHMARKS.md, "Where the policy spends its risk"). Run it on
+validation maps, not on the test maps.
 
     python scripts/diagnose_fixes.py --planner "riskrl:c=0.4" --planner tp:0.02 \\
         --map gen:1001 --episodes 60
