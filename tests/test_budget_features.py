@@ -85,36 +85,3 @@ def test_the_trackers_ledger_is_the_envs_risk_spent_on_train() -> None:
         assert tracker.spent[0] == pytest.approx(info["risk_spent"], rel=1e-5, abs=1e-7)
         if terminated or truncated:
             break
-
-
-def test_the_pace_is_budget_pacings_statistic_bounded_and_one_once_spent() -> None:
-    from uwloc.planners.heuristics import BudgetPacing
-
-    config = FeatureConfig(budget=True, d_periods=(), pace_half=2.0)
-    assert config.dim == len(BUDGET_INPUTS) + 1
-    rng = np.random.default_rng(4)
-    n = 400
-    tracker = FeatureTracker(config, n)
-    c = rng.uniform(0.05, 0.5, n)
-    tracker.set_budget(slice(None), c)
-    tracker.spent = (c * rng.uniform(0.0, 1.3, n)).astype(np.float32)  # some spent already
-    p, d = rng.uniform(0, 0.05, n), rng.uniform(0, 300, n)
-    obs = np.stack([p, d, np.zeros(n)], axis=1).astype(np.float32)
-    x = tracker.features(obs)[:, -1]
-    assert ((0.0 <= x) & (x <= 1.0)).all()
-    left = c.astype(np.float32) - tracker.spent
-    assert (x[left <= 0] == 1.0).all() and (left <= 0).sum() > 20
-    # bp:2 localizes exactly where the pace passes 2 / (2 + 2), up to float32 rounding
-    bp = BudgetPacing(2.0)
-    for i in np.flatnonzero(left > 0)[:100]:
-        bp.c_hat, bp.spent = float(c[i]), float(tracker.spent[i])
-        threshold = bp.threshold(float(obs[i, 1]))
-        if abs(float(obs[i, 0]) - threshold) > 1e-5:
-            assert (float(obs[i, 0]) > threshold) == (x[i] > 0.5), i
-
-
-def test_the_pace_needs_the_budget_inputs() -> None:
-    with pytest.raises(UwlocError, match=r"features\.pace_half .*without features\.budget"):
-        FeatureConfig(pace_half=2.0)
-    with pytest.raises(UwlocError, match=r"features\.pace_half .*>= 0"):
-        FeatureConfig(budget=True, d_periods=(), pace_half=-1.0)

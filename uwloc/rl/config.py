@@ -80,16 +80,10 @@ class FeatureConfig:
     # replaces the inputs above (p_scale and since_scale still apply, d_hat is squashed)
     budget: bool = False
     d_half: float = 50.0  # budget inputs: d_hat / (d_hat + d_half), in [0, 1) on any route
-    # budget inputs: add the pace q / (q + pace_half), q = p_hat * d_hat / budget left (the
-    # statistic budget pacing `bp:K` thresholds at K; 1 once the budget is spent); 0: off
-    pace_half: float = 0.0
 
     def __post_init__(self) -> None:
         _check_fields(self, "features", dict.fromkeys(
             ("p_scale", "d_scale", "since_scale", "d_half"), POSITIVE))
-        _check(self.pace_half >= 0, "features.pace_half", self.pace_half, ">= 0 (0: no pace)")
-        _check(self.budget or not self.pace_half, "features.pace_half", self.pace_half,
-               "0 without features.budget (the pace reads the budget left)")
         _check(all(float(x) > 0 for x in self.d_periods), "features.d_periods",
                self.d_periods, "positive periods")
         if self.budget:
@@ -101,7 +95,7 @@ class FeatureConfig:
     @property
     def dim(self) -> int:
         if self.budget:
-            return len(BUDGET_INPUTS) + (1 if self.pace_half else 0)
+            return len(BUDGET_INPUTS)
         return (4 if self.history else 2) + 2 * len(self.d_periods)
 
     @property

@@ -16,9 +16,7 @@ With ``budget`` on the inputs are :data:`~uwloc.rl.config.BUDGET_INPUTS`, each b
 map however long its route: the episode's c_hat, what is left of it (c_hat minus the tracker's
 own ledger, ``p_hat`` summed over every move so far, which is the env's ``risk_spent``), the
 least risk still unavoidable ahead and the slack between the two (Saute RL's remaining budget,
-CCPO's threshold input; ``docs/rl.md``). ``pace_half`` adds the pace, ``p_hat`` times the
-steps to go over the budget left: the one number budget pacing (``bp:K``) thresholds, so that
-a policy can express that rule with one input instead of learning a quotient.
+CCPO's threshold input; ``docs/rl.md``).
 """
 
 from __future__ import annotations
@@ -56,15 +54,6 @@ def observation(obs: np.ndarray, info: Mapping[str, Any], config: FeatureConfig)
     if FLOOR_KEY not in info:
         raise KeyError(f"features.budget needs info[{FLOOR_KEY!r}] from the env")
     return np.append(obs, np.float32(info[FLOOR_KEY]))
-
-
-def pace(p_hat: np.ndarray, d_hat: np.ndarray, left: np.ndarray, half: float) -> np.ndarray:
-    """``q / (q + half)`` in [0, 1], ``q = p_hat * max(d_hat, 1) / left``: the next move's
-    risk over the budget left per step to go (``bp:K`` localizes where q > K); 1 where
-    nothing is left, 0 where the move is safe."""
-    spent = left <= 0.0
-    q = p_hat * np.maximum(d_hat, 1.0) / np.where(spent, 1.0, left)  # bp reads d_hat >= 1
-    return np.where(spent, 1.0, q / (q + half)).astype(np.float32)
 
 
 class FeatureTracker:
@@ -122,8 +111,6 @@ class FeatureTracker:
                 np.clip(left * k, -5.0, 5.0),
                 np.clip(floor * k, 0.0, 10.0),
                 np.clip((left - floor) * k, -5.0, 5.0)]
-        if cfg.pace_half:
-            cols.append(pace(p, d, left, cfg.pace_half))
         return np.stack(cols, axis=1).astype(np.float32, copy=False)
 
     def observe_action(self, obs: np.ndarray, actions: np.ndarray) -> None:
