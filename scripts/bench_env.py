@@ -17,7 +17,10 @@ as it is, without the out-of-reach skip, and without any shortcut: ``mj_kinemati
 every geom and the 24-probe sweep for every move), as CPU microseconds per ``World.move``.
 ``--phases``: where a vector env step goes (16 envs, 100 particles, P(localize) = 0.1), wall
 microseconds per env step of each phase of ``LocalizeVectorEnv._step_batched``, timing
-wrappers' own cost included (best of three runs).
+wrappers' own cost included (best of three runs). ``--compiled``: the part of a vector env
+step spent in compiled code (every numba kernel called from Python, MuJoCo's collision and
+kinematics passes), against the whole: what a rewrite of the per-env Python as
+arrays across envs would keep, its floor.
 Targets (issue 13): >= 6,000 steps/s (100 particles), >= 1,500 (10,000), >= 25,000 (16 envs).
 """
 
@@ -201,6 +204,59 @@ def phases(name: str, num_envs: int, steps: int) -> tuple[float, dict[str, float
     return best[0] * per_step, {k: v * per_step for k, v in best[1].items()}
 
 
+def compiled_share(name: str, num_envs: int, steps: int) -> tuple[float, float, dict[str, float]]:
+    """Wall us per env step of the whole vector env step, of the compiled calls in it, and
+    per compiled function (best of three runs). Every numba dispatcher that a ``uwloc``
+    module calls from Python is wrapped after a warm-up run has compiled them all (compiled
+    callers keep their compiled callees), and so are ``mujoco.mj_collision`` and
+    ``mj_kinematics``: the wrappers' own cost (well under a microsecond a call) is
+    counted as compiled time, so the Python share is if anything under-stated."""
+    import sys
+
+    import mujoco
+    from numba.core.registry import CPUDispatcher
+
+    vector_steps_per_second(name, 100, num_envs, 1000, "P(loc)=0.1")  # compile, warm caches
+    spent: dict[str, float] = {}
+    wrapped: dict[int, Callable] = {}
+    patches: list[tuple[object, str, object]] = []
+
+    def wrap(label: str, fn: Callable) -> Callable:
+        if id(fn) not in wrapped:
+            def run(*args, **kwargs):  # type: ignore[no-untyped-def]
+                tic = time.perf_counter()
+                out = fn(*args, **kwargs)
+                spent[label] = spent.get(label, 0.0) + time.perf_counter() - tic
+                return out
+            wrapped[id(fn)] = run
+        return wrapped[id(fn)]
+
+    for module in [m for n, m in sys.modules.items() if n.startswith("uwloc.")]:
+        for attr, value in list(vars(module).items()):
+            if isinstance(value, CPUDispatcher):
+                patches.append((module, attr, value))
+    patches += [(mujoco, fn, getattr(mujoco, fn)) for fn in ("mj_collision", "mj_kinematics")]
+    for owner, attr, fn in patches:
+        label = attr
+        setattr(owner, attr, wrap(label, fn))  # type: ignore[arg-type]
+    try:
+        best: tuple[float, dict[str, float]] | None = None
+        for _ in range(3):
+            spent.clear()
+            tic = time.perf_counter()
+            vector_steps_per_second(name, 100, num_envs, steps, "P(loc)=0.1")
+            total = time.perf_counter() - tic
+            if best is None or total < best[0]:
+                best = (total, dict(spent))
+    finally:
+        for owner, attr, fn in patches:
+            setattr(owner, attr, fn)
+    assert best is not None
+    per_step = 1e6 / (max(1, steps // num_envs) * num_envs)
+    parts = {k: v * per_step for k, v in sorted(best[1].items(), key=lambda kv: -kv[1])}
+    return best[0] * per_step, sum(parts.values()), parts
+
+
 def profile(steps: int, num_envs: int) -> None:
     env = gym.make(uwloc.ENV_ID, map="chesapeake", n_particles=100)
     choose = MIXES["P(loc)=0.1"](env)
@@ -238,7 +294,21 @@ def main() -> None:
                         help="the particle counts of the tables (default: 100 10000)")
     parser.add_argument("--phases", action="store_true",
                         help="only the vector env's phases (wall us per env step)")
+    parser.add_argument("--compiled", action="store_true",
+                        help="only the vector env's time in compiled code (wall us per env "
+                        "step): the floor of a struct-of-arrays rewrite")
     args = parser.parse_args()
+    if args.compiled:
+        print(f"vector env, {args.vector_envs} envs, 100 particles, P(loc)=0.1: wall us per "
+              "env step in compiled code (best of 3)")
+        for name in ("train", "chesapeake"):
+            total, inside, parts = compiled_share(name, args.vector_envs, args.steps)
+            print(f"{name:<12} whole step {total:6.1f}, compiled {inside:5.1f} "
+                  f"({100 * inside / total:.0f} %), Python {total - inside:5.1f}")
+            for label, us in parts.items():
+                if us >= 0.2:
+                    print(f"{'':<12}{label:>34}: {us:6.2f}", flush=True)
+        return
     if args.phases:
         print(f"vector env, {args.vector_envs} envs, 100 particles, P(loc)=0.1: wall us per "
               "env step (timing wrappers included, best of 3)")
