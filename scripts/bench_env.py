@@ -158,6 +158,44 @@ def world_cuts(name: str, num_envs: int, steps: int) -> dict[str, tuple[float, f
             for k in labels}
 
 
+def timed_runs(name: str, num_envs: int, steps: int,
+               patches: list[tuple[object, str, str]]) -> tuple[float, dict[str, float]]:
+    """Wall us per env step of the whole vector env step and of each patched function
+    (``(owner, attribute, label)``; one wrapper per function object, so a function bound
+    under two names counts once a call), best of three runs; the originals are restored."""
+    spent: dict[str, float] = {}
+    wrappers: dict[int, Callable] = {}
+
+    def wrap(label: str, fn: Callable) -> Callable:
+        if id(fn) not in wrappers:
+            def run(*args, **kwargs):  # type: ignore[no-untyped-def]
+                tic = time.perf_counter()
+                out = fn(*args, **kwargs)
+                spent[label] = spent.get(label, 0.0) + time.perf_counter() - tic
+                return out
+            wrappers[id(fn)] = run
+        return wrappers[id(fn)]
+
+    originals = [(owner, attr, getattr(owner, attr)) for owner, attr, _ in patches]
+    for (owner, attr, fn), (_, _, label) in zip(originals, patches, strict=True):
+        setattr(owner, attr, wrap(label, fn))
+    try:
+        best: tuple[float, dict[str, float]] | None = None
+        for _ in range(3):
+            spent.clear()
+            tic = time.perf_counter()
+            vector_steps_per_second(name, 100, num_envs, steps, "P(loc)=0.1")
+            total = time.perf_counter() - tic
+            if best is None or total < best[0]:
+                best = (total, dict(spent))
+    finally:
+        for owner, attr, fn in originals:
+            setattr(owner, attr, fn)
+    assert best is not None
+    per_step = 1e6 / (max(1, steps // num_envs) * num_envs)
+    return best[0] * per_step, {k: v * per_step for k, v in best[1].items()}
+
+
 def phases(name: str, num_envs: int, steps: int) -> tuple[float, dict[str, float]]:
     """Wall us per env step of the whole step and of each timed phase (best of three runs):
     the batched phases once per step, the per-env ones (resets, the world's moves, route
@@ -172,36 +210,12 @@ def phases(name: str, num_envs: int, steps: int) -> tuple[float, dict[str, float
              (navigation.RoutePlanner, "_search"), (world_module.World, "move"),
              (env_module, "route_fix_risk")]
     # (the route searches are part of the resets, the floors part of observe_next)
-    spent = {f"{owner.__name__}.{attr}" if isinstance(owner, type) else attr: 0.0
-             for owner, attr in timed}
-    originals = [(owner, attr, getattr(owner, attr)) for owner, attr in timed]
-
-    def wrap(label: str, fn: Callable) -> Callable:
-        def run(*args, **kwargs):  # type: ignore[no-untyped-def]
-            tic = time.perf_counter()
-            out = fn(*args, **kwargs)
-            spent[label] += time.perf_counter() - tic
-            return out
-        return run
-
-    for (owner, attr, fn), label in zip(originals, spent, strict=True):
-        setattr(owner, attr, wrap(label, fn))
-    try:
-        vector_steps_per_second(name, 100, num_envs, 1000, "P(loc)=0.1")  # warm caches
-        best: tuple[float, dict[str, float]] | None = None
-        for _ in range(3):
-            spent.update(dict.fromkeys(spent, 0.0))
-            tic = time.perf_counter()
-            vector_steps_per_second(name, 100, num_envs, steps, "P(loc)=0.1")
-            total = time.perf_counter() - tic
-            if best is None or total < best[0]:
-                best = (total, dict(spent))
-    finally:
-        for owner, attr, fn in originals:
-            setattr(owner, attr, fn)
-    assert best is not None
-    per_step = 1e6 / (max(1, steps // num_envs) * num_envs)
-    return best[0] * per_step, {k: v * per_step for k, v in best[1].items()}
+    labels = [f"{owner.__name__}.{attr}" if isinstance(owner, type) else attr
+              for owner, attr in timed]
+    vector_steps_per_second(name, 100, num_envs, 1000, "P(loc)=0.1")  # warm caches
+    total, parts = timed_runs(name, num_envs, steps, [(owner, attr, label) for (owner, attr),
+                                                      label in zip(timed, labels, strict=True)])
+    return total, {label: parts.get(label, 0.0) for label in labels}
 
 
 def compiled_share(name: str, num_envs: int, steps: int) -> tuple[float, float, dict[str, float]]:
@@ -217,44 +231,13 @@ def compiled_share(name: str, num_envs: int, steps: int) -> tuple[float, float, 
     from numba.core.registry import CPUDispatcher
 
     vector_steps_per_second(name, 100, num_envs, 1000, "P(loc)=0.1")  # compile, warm caches
-    spent: dict[str, float] = {}
-    wrapped: dict[int, Callable] = {}
-    patches: list[tuple[object, str, object]] = []
-
-    def wrap(label: str, fn: Callable) -> Callable:
-        if id(fn) not in wrapped:
-            def run(*args, **kwargs):  # type: ignore[no-untyped-def]
-                tic = time.perf_counter()
-                out = fn(*args, **kwargs)
-                spent[label] = spent.get(label, 0.0) + time.perf_counter() - tic
-                return out
-            wrapped[id(fn)] = run
-        return wrapped[id(fn)]
-
-    for module in [m for n, m in sys.modules.items() if n.startswith("uwloc.")]:
-        for attr, value in list(vars(module).items()):
-            if isinstance(value, CPUDispatcher):
-                patches.append((module, attr, value))
-    patches += [(mujoco, fn, getattr(mujoco, fn)) for fn in ("mj_collision", "mj_kinematics")]
-    for owner, attr, fn in patches:
-        label = attr
-        setattr(owner, attr, wrap(label, fn))  # type: ignore[arg-type]
-    try:
-        best: tuple[float, dict[str, float]] | None = None
-        for _ in range(3):
-            spent.clear()
-            tic = time.perf_counter()
-            vector_steps_per_second(name, 100, num_envs, steps, "P(loc)=0.1")
-            total = time.perf_counter() - tic
-            if best is None or total < best[0]:
-                best = (total, dict(spent))
-    finally:
-        for owner, attr, fn in patches:
-            setattr(owner, attr, fn)
-    assert best is not None
-    per_step = 1e6 / (max(1, steps // num_envs) * num_envs)
-    parts = {k: v * per_step for k, v in sorted(best[1].items(), key=lambda kv: -kv[1])}
-    return best[0] * per_step, sum(parts.values()), parts
+    patches: list[tuple[object, str, str]] = [
+        (module, attr, attr) for n, module in list(sys.modules.items()) if n.startswith("uwloc.")
+        for attr, value in list(vars(module).items()) if isinstance(value, CPUDispatcher)]
+    patches += [(mujoco, fn, fn) for fn in ("mj_collision", "mj_kinematics")]
+    total, parts = timed_runs(name, num_envs, steps, patches)
+    parts = dict(sorted(parts.items(), key=lambda kv: -kv[1]))
+    return total, sum(parts.values()), parts
 
 
 def profile(steps: int, num_envs: int) -> None:
