@@ -103,12 +103,3 @@ def test_training_draws_a_budget_per_episode_reproducibly(tmp_path: Path) -> Non
     c = np.array(runs[0])
     assert ((c >= 0.1) & (c <= 0.5)).all() and c.std() > 0.05
     assert runs[0] == runs[1]
-
-
-def test_an_overspend_share_grows_the_target_with_the_budget() -> None:
-    flat = ConstraintConfig(c_range=(0.05, 0.5), cost="overspend", overspend_tolerance=0.02)
-    grown = ConstraintConfig(c_range=(0.05, 0.5), cost="overspend", overspend_tolerance=0.001,
-                             overspend_share=0.1)
-    assert flat.episode_target(0.1) == flat.episode_target(0.4) == pytest.approx(0.02)
-    assert grown.episode_target(0.1) == pytest.approx(0.011)
-    assert grown.episode_target(0.4, floor0=0.5) == pytest.approx(0.1 + 0.001 + 0.04)

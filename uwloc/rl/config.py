@@ -179,13 +179,10 @@ class ConstraintConfig:
     dual_signal: DualSignal = "failure"
     cost: CostKind = "failure"
     overspend_tolerance: float = 0.01
-    # and this much more per unit of budget: tolerance + share * c (0: the same for every c)
-    overspend_share: float = 0.0
 
     def __post_init__(self) -> None:
         _check_fields(self, "constraint", {
             "c_hat": OPEN_UNIT, "bins": COUNT, "overspend_tolerance": POSITIVE,
-            "overspend_share": NON_NEGATIVE,
             "lambda_init": NON_NEGATIVE, "lambda_lr": NON_NEGATIVE, "window": COUNT,
             "floor_margin": (lambda v: v is None or v >= 0, ">= 0 or null"),
             "dual_signal": (lambda v: v in ("failure", "ledger"), "failure or ledger"),
@@ -216,7 +213,7 @@ class ConstraintConfig:
         """The failure rate (or overspend) the dual drives an episode of budget ``c``
         towards, on a route whose floor at the start is ``floor0``."""
         if self.cost == "overspend":
-            return max(0.0, floor0 - c) + self.overspend_tolerance + self.overspend_share * c
+            return max(0.0, floor0 - c) + self.overspend_tolerance
         target = c - self.margin
         if self.floor_margin is not None:
             target = max(target, floor0 + self.floor_margin)
