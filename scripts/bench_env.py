@@ -210,12 +210,11 @@ def phases(name: str, num_envs: int, steps: int) -> tuple[float, dict[str, float
              (navigation.RoutePlanner, "_search"), (world_module.World, "move"),
              (env_module, "route_fix_risk")]
     # (the route searches are part of the resets, the floors part of observe_next)
-    labels = [f"{owner.__name__}.{attr}" if isinstance(owner, type) else attr
-              for owner, attr in timed]
+    patches = [(owner, attr, f"{owner.__name__}.{attr}" if isinstance(owner, type) else attr)
+               for owner, attr in timed]
     vector_steps_per_second(name, 100, num_envs, 1000, "P(loc)=0.1")  # warm caches
-    total, parts = timed_runs(name, num_envs, steps, [(owner, attr, label) for (owner, attr),
-                                                      label in zip(timed, labels, strict=True)])
-    return total, {label: parts.get(label, 0.0) for label in labels}
+    total, parts = timed_runs(name, num_envs, steps, patches)
+    return total, {label: parts.get(label, 0.0) for _, _, label in patches}
 
 
 def compiled_share(name: str, num_envs: int, steps: int) -> tuple[float, float, dict[str, float]]:
