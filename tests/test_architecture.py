@@ -9,9 +9,10 @@ import pytest
 
 PKG = Path(__file__).resolve().parent.parent / "uwloc"
 # top-level leaves every room may use; they import no room (uwloc.seeds: the map seed
-# ranges, which uwloc.rl guards its configs with and uwloc.sim.maps reads names with)
+# ranges, which uwloc.rl guards its configs with and uwloc.sim.maps reads names with;
+# uwloc.bitgen: generators drawn in compiled code, by the filter's kernels and the world's)
 SHARED = {"uwloc.errors", "uwloc.config", "uwloc.cache", "uwloc.atomic", "uwloc.stats",
-          "uwloc.seeds"}
+          "uwloc.seeds", "uwloc.bitgen"}
 
 
 def _imports(path: Path) -> set[str]:

@@ -257,15 +257,16 @@ def test_a_copied_or_unpickled_belief_draws_from_its_own_generator():
 
 def test_compiled_draws_are_the_generators_own():
     """The filter's kernels draw each belief's uniforms through its generator's C entry point
-    (``kernels.generator_address``): the same numbers as ``rng.random`` and the generator left
-    where ``rng.random`` would leave it, for every bit generator numpy ships."""
+    (``uwloc.bitgen.generator_address``): the same numbers as ``rng.random`` and the
+    generator left where ``rng.random`` would leave it, for every bit generator numpy ships."""
+    from uwloc.bitgen import generator_address
     from uwloc.estimation import kernels
 
     for kind in (np.random.PCG64, np.random.PCG64DXSM, np.random.Philox, np.random.SFC64,
                  np.random.MT19937):
         drawn = [np.random.Generator(kind(seed)) for seed in range(3)]
         reference = [np.random.Generator(kind(seed)) for seed in range(3)]
-        generators = np.array([kernels.generator_address(r) for r in drawn], dtype=np.intp)
+        generators = np.array([generator_address(r) for r in drawn], dtype=np.intp)
         out = kernels.draw_uniforms(generators, 257)
         for rng, ref, row in zip(drawn, reference, out, strict=True):
             assert row.tolist() == ref.random(257).tolist()

@@ -141,3 +141,56 @@ def test_compiled_move_gives_the_python_moves(name):
         assert (fast.heading, fast.time) == (slow.heading, slow.time), i
         kinds.add((a.collided, a.first_hit == a.n_probes))
     assert kinds >= {(False, True), (True, False)}  # free moves and collisions both seen
+
+
+def test_batched_moves_are_the_worlds_own_moves():
+    """``move_worlds`` (the vector env's moves: draws and free moves of many worlds in one
+    compiled call) gives every world the moves ``World.move`` gives it alone: every field to
+    the bit, the generators left in step, over consecutive moves free and colliding, on two
+    scenes in one call, with the paper's noise, none, a current, and Gaussian noise (drawn in
+    Python)."""
+    from uwloc.sim.world import move_worlds
+
+    noises = [MotionNoise(), MotionNoise(kind="none"), MotionNoise(current=(0.3, -0.2)),
+              MotionNoise(kind="gaussian")]
+    pairs, assets_of = [], {}
+    for name in ("chesapeake", "gen:1000"):
+        assets_of[name] = assets = load_assets(name)
+        cs = assets.map.cell_size
+        for noise in noises:
+            for _ in range(3):
+                pairs.append(tuple(World(assets.scene, MotionModel(noise, cs, cs),
+                                         FixModel(FixNoise(), cs)) for _ in range(2)))
+    assert pairs[0][0].compiled_moves and not pairs[3 * 3][0].compiled_moves
+    rng = np.random.default_rng(8)
+    for e, (alone, batched) in enumerate(pairs):
+        gmap = alone.scene.map
+        water = np.argwhere(gmap.water)
+        xy = gmap.cell_centers(water[rng.integers(len(water), size=1)])[0]
+        for world in (alone, batched):
+            world.reset(xy, 0.1, np.random.default_rng(e), np.random.default_rng(0))
+    fields = ("dx", "dy", "first_hit", "collided", "out_of_bounds", "duration", "n_probes")
+    kinds = set()
+    for _ in range(60):
+        commands = []
+        for alone, _ in pairs:
+            angle = rng.uniform(-np.pi, np.pi)
+            length = alone.scene.map.cell_size * rng.choice([0.0, 1.0, np.sqrt(2), 2.0])
+            commands.append(np.array([np.cos(angle), np.sin(angle)]) * length)
+        moved = move_worlds([b for _, b in pairs], commands)
+        for (alone, batched), u, b in zip(pairs, commands, moved, strict=True):
+            a = alone.move(u)
+            assert a.start.tobytes() == b.start.tobytes() and a.end.tobytes() == b.end.tobytes()
+            assert [getattr(a, f) for f in fields] == [getattr(b, f) for f in fields]
+            assert (alone.heading, alone.time) == (batched.heading, batched.time)
+            assert alone.position.tobytes() == batched.position.tobytes()
+            kinds.add((a.collided, a.first_hit == a.n_probes))
+            if a.collided or a.out_of_bounds:  # start again from water, both alike
+                gmap = alone.scene.map
+                water = np.argwhere(gmap.water)
+                xy = gmap.cell_centers(water[rng.integers(len(water), size=1)])[0]
+                for world in (alone, batched):
+                    world.position = xy.copy()
+    for alone, batched in pairs:  # the generators in step afterwards
+        assert alone._rng_motion.random() == batched._rng_motion.random()
+    assert kinds >= {(False, True), (True, False)}

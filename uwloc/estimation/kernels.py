@@ -11,12 +11,10 @@ first use and cached on disk (``cache=True``); the first-call compile time is in
 
 from __future__ import annotations
 
-import ctypes
-
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.extending import intrinsic
+from numba import njit
+
+from uwloc.bitgen import next_double
 
 # Bound on the gradient of the bilinear interpolant of 1-Lipschitz distance samples (sqrt 2),
 # with room for rounding: a point within (d - radius) / LIPSCHITZ of a point at distance d
@@ -119,46 +117,12 @@ def move_first_hits(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float,
 
 
 # ---------------------------------------------------------------------- motion draws
-_capsule_pointer = ctypes.pythonapi.PyCapsule_GetPointer
-_capsule_pointer.restype = ctypes.c_void_p
-_capsule_pointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
-
-
-def generator_address(rng: np.random.Generator) -> int:
-    """The address of ``rng``'s ``bitgen_t`` (numpy's C interface to a bit generator, from its
-    ``capsule``: the state and the ``next_double`` that draws from it), for compiled code.
-    ``rng.random(n)`` is ``next_double(state)`` n times, so a kernel that calls it
-    (:func:`next_double`) draws the same numbers and leaves ``rng`` where ``rng.random``
-    would, without a Python call per generator. Valid while ``rng`` lives; 1.5 us a call
-    (the ``ctypes`` interface costs 16)."""
-    address = _capsule_pointer(rng.bit_generator.capsule, b"BitGenerator")
-    assert address is not None
-    return address
-
-
-@intrinsic
-def next_double(typingctx, bitgen):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """One uniform in [0, 1) from the generator at :func:`generator_address`: numpy's
-    ``bitgen_t`` is ``{state, next_uint64, next_uint32, next_double, next_raw}``, five
-    pointers; this calls ``next_double(state)``."""
-    if not isinstance(bitgen, types.Integer):
-        return None
-
-    def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
-        pointer = ir.IntType(8).as_pointer()
-        call = ir.FunctionType(ir.DoubleType(), [pointer])
-        struct = builder.inttoptr(args[0], ir.LiteralStructType([pointer] * 5).as_pointer())
-        zero = ir.Constant(ir.IntType(32), 0)
-        state = builder.load(builder.gep(struct, [zero, ir.Constant(ir.IntType(32), 0)]))
-        fn = builder.load(builder.gep(struct, [zero, ir.Constant(ir.IntType(32), 3)]))
-        return builder.call(builder.bitcast(fn, call.as_pointer()), [state])
-
-    return types.float64(types.intp), codegen
+# (the generators' addresses and ``next_double``: :mod:`uwloc.bitgen`)
 
 
 @njit(cache=True)
 def draw_uniforms(generators: np.ndarray, n: int) -> np.ndarray:  # pragma: no cover
-    """(E, n): ``n`` uniforms from each generator (E,) of :func:`generator_address`, in
+    """(E, n): ``n`` uniforms from each generator (E,) of :func:`uwloc.bitgen.generator_address`, in
     order: row e is ``rng_e.random(n)`` (tested)."""
     out = np.empty((generators.shape[0], n))
     for e in range(generators.shape[0]):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -200,6 +201,22 @@ class MotionModel:
             i = self._draw_one(probs, rng)
             return disp[i : i + 1]
         return disp[self.sample_outcomes(probs, n, rng)]
+
+    @cached_property
+    def draw_constants(self) -> np.ndarray | None:
+        """:meth:`draw`'s constants, for the world's compiled draw of many envs at once
+        (:func:`uwloc.sim.world.move_worlds`): kind (0 none, 1 paper), the current (x, y), the
+        step, drift * cell, the inverse CDF's total and its first two running sums. None for
+        Gaussian noise, which is drawn in Python."""
+        kind = self.noise.kind
+        if kind == "gaussian":
+            return None
+        cx, cy = self.noise.current
+        forward, left = self._paper_sums[:2]
+        out = np.array([1.0 if kind == "paper" else 0.0, cx, cy, self.step,
+                        self.noise.drift * self.cell, self._paper_total, forward, left])
+        out.flags.writeable = False
+        return out
 
     def draw(self, ux: float, uy: float, rng: np.random.Generator) -> tuple[float, float]:
         """One executed displacement for command (ux, uy): ``sample(u, 1, rng)[0]``, the same

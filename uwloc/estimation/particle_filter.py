@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from uwloc.bitgen import generator_address
 from uwloc.errors import UwlocError
 from uwloc.estimation import kernels
 from uwloc.estimation.field import CollisionField
@@ -428,7 +429,7 @@ class ParticleBelief:
         self.ids = self._zeros
         self._collapsed = True
         self._rng = np.random.default_rng(0)
-        self._generator = kernels.generator_address(self._rng)  # _rng's draws, compiled
+        self._generator = generator_address(self._rng)  # _rng's draws, compiled
         self._sweeps: OutcomeSweeps | None = None
         self._mean: np.ndarray | None = None
         self._last_move: tuple[_DrawnMove, int] | tuple[np.ndarray, MoveDraw] | None = None
@@ -443,7 +444,7 @@ class ParticleBelief:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._generator = kernels.generator_address(self._rng)
+        self._generator = generator_address(self._rng)
 
     @property
     def n(self) -> int:
@@ -453,7 +454,7 @@ class ParticleBelief:
     def reset(self, position: np.ndarray, rng: np.random.Generator) -> None:
         """All particles at the known start position (the paper's initial belief)."""
         self._rng = rng
-        self._generator = kernels.generator_address(rng)
+        self._generator = generator_address(rng)
         self.positions = np.repeat(np.asarray(position, dtype=float)[None, :2], self.n, axis=0)
         self.weights = np.full(self.n, 1.0 / self.n)
         self.collided = np.zeros(self.n, dtype=bool)

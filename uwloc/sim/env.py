@@ -320,19 +320,25 @@ class LocalizeEnv(gym.Env):
 
     # The phases of a step: the vector env runs each for all of its envs, the filter's
     # (``advance``, ``assess``) in one batched call, so its episodes are the single env's.
-    def _begin_step(self, action: Any) -> PendingStep:
-        """Validate ``action``; for a MOVE, move the world (the belief is advanced next, by
-        the caller); for a LOCALIZE, surface, condition the belief on the fix and replan."""
+    def _check_action(self, action: Any) -> None:
         if self._done:
             raise UwlocError("step() called on a finished episode; call reset() first")
         if action not in (MOVE, LOCALIZE) or isinstance(action, bool):
             raise UwlocError(f"action must be 0 (move) or 1 (localize), got {action!r}")
+
+    def _begin_step(self, action: Any, moved: MoveResult | None = None) -> PendingStep:
+        """Validate ``action``; for a MOVE, move the world (the belief is advanced next, by
+        the caller); for a LOCALIZE, surface, condition the belief on the fix and replan.
+        ``moved``: this MOVE's world move, made already (the vector env moves its worlds
+        together, :func:`~uwloc.sim.world.move_worlds`, once it has checked the actions)."""
+        if moved is None:
+            self._check_action(action)
         cfg = self.config
         step = PendingStep()
         if int(action) == MOVE:
             self.risk_spent += float(self._obs[0])  # the p_hat the agent saw choosing MOVE
             u, final = self._command
-            move = self.world.move(u)
+            move = self.world.move(u) if moved is None else moved
             step.move, step.command = move, u
             if self.heavy_info:
                 step.extra["sweep"] = move.probes.tolist()

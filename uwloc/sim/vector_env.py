@@ -5,15 +5,17 @@ after an episode ends resets that env and returns its first observation with rew
 vector-env ``info`` layout (one array per key plus a ``_key`` mask). The sub-envs share one
 map's scene, collision field and route cache, so N envs cost little more memory than one.
 
-A step runs each phase of :meth:`LocalizeEnv.step` for all envs in turn: the world's moves and
-the navigators one env at a time (MuJoCo takes one query per env), the particle filters' in
-one compiled call over (envs, particles) per map (predict, condition on survival, resample,
+A step runs each phase of :meth:`LocalizeEnv.step` for all envs in turn: the worlds' motion
+draws and free moves in one compiled call (:func:`~uwloc.sim.world.move_worlds`; MuJoCo's
+queries near a rock, and the navigators, one env at a time), the particle filters' in one
+compiled call over (envs, particles) per map (predict, condition on survival, resample,
 then ``p_hat`` of every next command: ``uwloc.estimation.particle_filter.advance`` and
 ``assess``); a family (``gen:0-3``) groups the sub-envs by the member map each has bound.
-The single env runs the same calls with one env, so the episodes are those of N single envs
-seeded ``seed + i``, bit for bit, exactly as ``SyncVectorEnv`` gives them (tested). The
-autoreset ``step`` reads its ``info`` columns straight from the envs' fields
-(:func:`light_info_columns`), not from per-env dicts. Speed in ``BENCHMARKS.md`` (issue 13).
+The single env runs the same calls with one env (its world's move in Python, the same draw
+and floats: tested), so the episodes are those of N single envs seeded ``seed + i``, bit for
+bit, exactly as ``SyncVectorEnv`` gives them (tested). The autoreset ``step`` reads its
+``info`` columns straight from the envs' fields (:func:`light_info_columns`), not from per-env
+dicts. Speed in ``BENCHMARKS.md`` (issue 13).
 
 Callers that schedule episodes themselves (training's collection, evaluation's chunks) use the
 explicit interface instead of the autoreset: :meth:`LocalizeVectorEnv.reset_envs` and
@@ -31,7 +33,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from uwloc.errors import UwlocError
-from uwloc.sim.env import LIGHT_INFO, LocalizeEnv, PendingStep, advance_beliefs, observe_next
+from uwloc.sim.env import (
+    LIGHT_INFO,
+    MOVE,
+    LocalizeEnv,
+    PendingStep,
+    advance_beliefs,
+    observe_next,
+)
+from uwloc.sim.world import move_worlds
 
 
 def batch_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
@@ -367,13 +377,22 @@ class LocalizeVectorEnv(VectorEnv):
     def _step_batched(self, index: list[int], actions: list[int], resets: list[bool],
                       columns: bool = False) -> list[dict[str, Any]] | dict[str, Any]:
         envs = [self.envs[i] for i in index]
+        movers = []  # the worlds move together, once every action has been checked
+        for env, action, reset in zip(envs, actions, resets, strict=True):
+            if not reset:
+                env._check_action(action)
+                if action == MOVE:
+                    movers.append(env)
+        moved = iter(move_worlds([env.world for env in movers],
+                                 [env._command[0] for env in movers]))
         steps: list[PendingStep | None] = []
         for env, action, reset in zip(envs, actions, resets, strict=True):
             if reset:
                 env._begin_reset(None, None)
                 steps.append(None)
             else:
-                steps.append(env._begin_step(int(action)))
+                steps.append(env._begin_step(int(action),
+                                             next(moved) if action == MOVE else None))
         stepped = [(env, st) for env, st in zip(envs, steps, strict=True) if st is not None]
         advance_beliefs([env for env, _ in stepped], [st for _, st in stepped])
         for env, st in stepped:

@@ -8,14 +8,16 @@ serve the truth and the filter's assumption without this module depending on the
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
 from numba import njit
 
+from uwloc.bitgen import generator_address, next_double
 from uwloc.sim.kinematics import MovingKinematics
 from uwloc.sim.pyfloat import MATCHES_PYTHON, hypot
 from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene, _next_query
@@ -23,6 +25,10 @@ from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene, _next_query
 
 class MotionSampler(Protocol):
     def draw(self, ux: float, uy: float, rng: np.random.Generator) -> tuple[float, float]: ...
+
+    @property
+    def draw_constants(self) -> np.ndarray | None:
+        """:meth:`draw` as constants for :func:`_draw` (None: it is drawn in Python only)."""
 
 
 class FixSampler(Protocol):
@@ -100,7 +106,27 @@ class World:
         self.heading = 0.0
         self.time = 0.0
         self._rng_motion = np.random.default_rng(0)
+        self._motion_generator = generator_address(self._rng_motion)
+        self._compiled_draw = MATCHES_PYTHON and motion.draw_constants is not None
         self._rng_fix = np.random.default_rng(0)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_motion_generator"]  # an address: the copy's own generator has another
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._motion_generator = generator_address(self._rng_motion)
+
+    @property
+    def compiled_moves(self) -> bool:
+        """Can :func:`move_worlds` draw and place this world's free moves in compiled code?
+        Where a collision query may be needed anywhere (no reach map, or one that reaches the
+        seabed), where the compiled ``hypot`` is not this Python's, or for noise drawn in
+        Python (Gaussian), :meth:`move` does each move."""
+        reach = self.reach
+        return reach is not None and not reach.seabed_reachable and self._compiled_draw
 
     @property
     def depth(self) -> float:
@@ -118,6 +144,7 @@ class World:
         self.heading = float(heading)
         self.time = 0.0
         self._rng_motion = rng_motion
+        self._motion_generator = generator_address(rng_motion)  # its draws, compiled
         self._rng_fix = rng_fix
         self._place_vehicle(self.position, self.heading)
 
@@ -146,6 +173,12 @@ class World:
             length = math.hypot(dx, dy)
             if length > 0:
                 self.heading = math.atan2(dy, dx)
+        return self._move_near_rocks(start, sx, sy, dx, dy, length)
+
+    def _move_near_rocks(self, start: np.ndarray, sx: float, sy: float, dx: float, dy: float,
+                         length: float) -> MoveResult:
+        """The rest of :meth:`move` (the heading set) for a move that may touch a rock or
+        leave the map: MuJoCo's queries along it, and its end at the last free probe."""
         k = max(math.ceil(length / self.spacing) - 1, 0) + 1  # probes: inner ones, the end
         first = self._first_contact(sx, sy, dx, dy, length, k - 1)
         # the map is a rectangle, so a straight move leaves it only if its end point does
@@ -297,3 +330,99 @@ def _free_move(table: np.ndarray, ny: int, nx: int, ox: float, oy: float, inv: f
     else:
         ex, ey = sx + 1.0 * dx, sy + 1.0 * dy
     return length, heading, k, chunk, inside, ex, ey, hypot(ex - sx, ey - sy) / speed
+
+
+def move_worlds(worlds: Sequence[World], commands: Sequence[np.ndarray]) -> list[MoveResult]:
+    """:meth:`World.move` of each world with its command (the vector env's moves). The draws
+    and free moves of the worlds on one scene whose moves compile
+    (:attr:`World.compiled_moves`) run in one compiled call (:func:`_free_moves`): the same
+    draws from each world's generator and the same floats as :meth:`World.move` (tested), for
+    a fraction of a Python call per world. Moves near a rock or off the map, and the other
+    worlds, take :meth:`World.move`'s Python steps."""
+    out: list[MoveResult | None] = [None] * len(worlds)
+    groups: dict[int, list[int]] = {}
+    for i, world in enumerate(worlds):
+        if world.compiled_moves:
+            groups.setdefault(id(world.reach), []).append(i)
+        else:
+            out[i] = world.move(commands[i])
+    for group in groups.values():
+        ws = [worlds[i] for i in group]
+        first = ws[0]
+        reach = first.reach
+        assert reach is not None
+        w, h = first._size
+        floats, ends, ints = _free_moves(
+            np.array([world._motion_generator for world in ws], dtype=np.intp),
+            np.array([world.motion.draw_constants for world in ws]),
+            np.array([commands[i] for i in group], dtype=float).reshape(len(ws), 2),
+            np.array([world.position for world in ws]), *reach.kernel_args, first.spacing,
+            w, h, first._speed)
+        for i, world, end, (dx, dy, length, heading, duration), (k, chunk, inside) in zip(
+                group, ws, ends, floats.tolist(), ints.tolist(), strict=True):
+            start = world.position
+            if length > 0:
+                world.heading = heading
+            if chunk < 0 and inside:  # a row of one fresh array: replaced, never written
+                world.position = end
+                world.time += duration
+                out[i] = MoveResult(start, end, dx, dy, k, False, False, duration, k,
+                                    world.spacing)
+            else:
+                sx, sy = start.tolist()
+                out[i] = world._move_near_rocks(start, sx, sy, dx, dy, length)
+    return out  # type: ignore[return-value]
+
+
+@njit(cache=True)
+def _draw(generator: int, c: np.ndarray, ux: float, uy: float,
+          ) -> tuple[float, float]:  # pragma: no cover - compiled
+    """``MotionModel.draw`` of the command (ux, uy) from the generator at ``generator``
+    (:func:`uwloc.bitgen.generator_address`), with its ``draw_constants`` ``c``: the same
+    IEEE operations in the same order, one uniform for the paper's noise, none without."""
+    length = hypot(ux, uy)
+    scale = length / c[3] if c[3] > 0 else 0.0
+    bx = ux + c[1] * scale
+    by = uy + c[2] * scale
+    if c[0] == 0.0 or length == 0.0:  # one outcome: nothing drawn
+        return bx, by
+    r = next_double(generator) * c[5]
+    if r < c[6]:
+        return bx, by
+    lateral = c[4] * scale
+    lx = lateral * (-uy / length)
+    ly = lateral * (ux / length)
+    if r < c[7]:
+        return bx + lx, by + ly
+    return bx - lx, by - ly
+
+
+@njit(cache=True)
+def _free_moves(generators: np.ndarray, draws: np.ndarray, commands: np.ndarray,
+                starts: np.ndarray, table: np.ndarray, ny: int, nx: int, ox: float, oy: float,
+                inv: float, radius: float, spacing: float, w: float, h: float, speed: float,
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """:func:`_draw` then :func:`_free_move` for each world (E,) on one scene: its draw
+    (``dx``, ``dy``), length, heading and duration (E, 5), its end (E, 2; a free move's,
+    inside the map) and its probe count, first chunk within reach of a rock (-1: none) and
+    whether it ends inside the map (E, 3)."""
+    n = generators.shape[0]
+    floats = np.empty((n, 5))
+    ends = np.empty((n, 2))
+    ints = np.empty((n, 3), dtype=np.int64)
+    for e in range(n):
+        dx, dy = _draw(generators[e], draws[e], commands[e, 0], commands[e, 1])
+        length, heading, k, chunk, inside, ex, ey, duration = _free_move(
+            table, ny, nx, ox, oy, inv, radius, spacing, w, h, speed, starts[e, 0],
+            starts[e, 1], dx, dy)
+        floats[e, 0] = dx
+        floats[e, 1] = dy
+        floats[e, 2] = length
+        floats[e, 3] = heading
+        floats[e, 4] = duration
+        ends[e, 0] = ex
+        ends[e, 1] = ey
+        ints[e, 0] = k
+        ints[e, 1] = chunk
+        ints[e, 2] = 1 if inside else 0
+    return floats, ends, ints
