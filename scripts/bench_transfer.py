@@ -19,6 +19,11 @@ where the whole benchmark takes about 13):
 
     python scripts/bench_transfer.py --shields-only --episodes 200 --workers 2 \
         --out results/transfer_shields
+
+``--against DIR`` (with ``--shields-only``) also scores those cells by the issue's other bars,
+against the baselines and the threshold grid of a whole run in ``DIR`` on the same maps and
+seeds, so variants of the policy's spec are compared without rerunning the baselines (on the
+validation maps: a whole run there with ``--maps gen:1000,...`` first).
 """
 
 from __future__ import annotations
@@ -180,6 +185,44 @@ def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
         print(f"shield={mode}: within the bound in {sum(r['within_bound'] for r in mine)} of "
               f"{len(mine)} (map, c_hat), {sum(r['budget_kept'] for r in mine)} with the 95 % "
               f"upper bound within {UCB_SLACK:g} of it")
+        if args.against is not None:
+            print(bar_counts(against(aggs, mode, args.against, args.riskrl, budgets,
+                                     args.episodes)))
+
+
+def against(aggs: list[dict[str, Any]], mode: str, full: Path, rl: str,
+            budgets: tuple[float, ...], episodes: int) -> list[dict[str, Any]]:
+    """The verdicts of this run's ``shield=mode`` cells against the baselines, the threshold
+    grid (the oracle) and the chosen thresholds of a whole benchmark run ``full`` on the same
+    maps, seeds and episodes: a variant scored by the issue's bars without rerunning them."""
+    summary = json.loads((full / "summary.json").read_text())
+    if summary["episodes"] != episodes:
+        raise SystemExit(f"--against {full}: {summary['episodes']} episodes per cell, not "
+                         f"{episodes}")
+    theirs = json.loads((full / "test" / "results.json").read_text())["aggregates"]
+    maps = {a["map"] for a in aggs}
+    missing = maps - {a["map"] for a in theirs}
+    if missing:
+        raise SystemExit(f"--against {full}: no baselines on {', '.join(sorted(missing))}")
+    test = [a for a in theirs if a["map"] in maps
+            and not a["spec"].startswith(("riskrl", "baserl", "rl:"))]
+    test += [{**a, "spec": a["spec"].removesuffix(f",shield={mode}")}  # as verdicts reads it
+             for a in aggs if a["spec"].endswith(f",shield={mode}")]
+    chosen = {float(c): spec for c, spec in summary["chosen_thresholds"].items()}
+    return verdicts(test, chosen, rl, budgets, ())
+
+
+def bar_counts(rows: list[dict[str, Any]]) -> str:
+    """How many cells meet the bars: the budget kept, and with it fewer localizations than
+    every baseline that keeps it, within 10 % of the oracle, and both."""
+    kept = [r for r in rows if r["budget_kept"]]
+    fewer = sum(r["fewer_than_baselines"] for r in kept)
+    oracle = sum(r["within_10pct_of_oracle"] for r in kept)
+    both = sum(r["fewer_than_baselines"] and r["within_10pct_of_oracle"] for r in kept)
+    mean = sum(r["localizations"] for r in rows) / len(rows)
+    return (f"  against the whole run: budget kept in {len(kept)} of {len(rows)}; with it fewer "
+            f"localizations than every baseline that keeps it in {fewer}, within 10 % of the "
+            f"oracle in {oracle}, both in {both}; mean localizations {mean:.1f}")
 
 
 def plot(rows: list[dict[str, Any]], out: Path) -> None:
@@ -224,6 +267,9 @@ def main() -> None:
                    help="only the shielded policy (every c_hat and --shields mode) and each "
                    "map's floor, against the issue's bound")
     p.add_argument("--validation", default=family("validation", 16))
+    p.add_argument("--against", type=Path, default=None, metavar="DIR",
+                   help="with --shields-only: score the cells against the baselines and the "
+                   "oracle of the whole benchmark run in DIR (same maps, seeds, episodes)")
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
     p.add_argument("--plot", type=Path, default=Path("docs/images/transfer_failure_vs_budget.png"))
     args = p.parse_args()
