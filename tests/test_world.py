@@ -194,3 +194,25 @@ def test_batched_moves_are_the_worlds_own_moves():
     for alone, batched in pairs:  # the generators in step afterwards
         assert alone._rng_motion.random() == batched._rng_motion.random()
     assert kinds >= {(False, True), (True, False)}
+
+
+def test_a_copied_world_draws_from_its_own_generator():
+    """A copy (or an unpickled world) takes its own generator's address for the compiled
+    draws: it moves as the original would, and moving it leaves the original's generator
+    alone (an address copied over would draw from the original's)."""
+    import copy
+
+    from uwloc.sim.world import move_worlds
+
+    original, assets = _world("gen:1000")
+    replica, _ = _world("gen:1000")
+    xy = assets.map.cell_centers(np.argwhere(assets.map.water)[:1])[0]
+    for world in (original, replica):
+        world.reset(xy, 0.0, np.random.default_rng(3), np.random.default_rng(0))
+    clone = copy.deepcopy(original)
+    u = np.array([0.01, 0.0])  # a short move in open water: drawn in the compiled call
+    assert clone.compiled_moves
+    for _ in range(20):
+        a, b = move_worlds([clone, replica], [u, u])
+        assert (a.dx, a.dy) == (b.dx, b.dy)
+    assert original._rng_motion.random() == np.random.default_rng(3).random()

@@ -10,6 +10,7 @@ exactly what ``rng.random()`` would and leave the generator where it would. Belo
 from __future__ import annotations
 
 import ctypes
+from typing import Any, ClassVar
 
 import numpy as np
 from llvmlite import ir
@@ -51,3 +52,23 @@ def next_double(typingctx, bitgen):  # type: ignore[no-untyped-def]  # pragma: n
         return builder.call(builder.bitcast(fn, call.as_pointer()), [state])
 
     return types.float64(types.intp), codegen
+
+
+class CompiledDraws:
+    """Pickling and copying for objects that keep their generators' addresses (for their
+    kernels) beside the generators: ``ADDRESSES`` maps each address attribute to its
+    generator's. An address belongs to this object in this process, so a copy or an unpickled
+    object takes its own generator's, and never draws from, or outlives, the original's."""
+
+    ADDRESSES: ClassVar[dict[str, str]] = {}
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        for address in self.ADDRESSES:
+            del state[address]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        for address, rng in self.ADDRESSES.items():
+            setattr(self, address, generator_address(getattr(self, rng)))

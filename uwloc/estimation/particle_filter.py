@@ -22,11 +22,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import ClassVar
 
 import numpy as np
 
-from uwloc.bitgen import generator_address
+from uwloc.bitgen import CompiledDraws, generator_address
 from uwloc.errors import UwlocError
 from uwloc.estimation import kernels
 from uwloc.estimation.field import CollisionField
@@ -403,8 +403,10 @@ def _resample(bs: list[ParticleBelief]) -> None:
         b._mean = mean[e]
 
 
-class ParticleBelief:
+class ParticleBelief(CompiledDraws):
     """Weighted particles; arrays are replaced, never mutated, so callers may keep references."""
+
+    ADDRESSES: ClassVar[dict[str, str]] = {"_generator": "_rng"}  # its kernels draw from it
 
     def __init__(
         self,
@@ -433,18 +435,6 @@ class ParticleBelief:
         self._sweeps: OutcomeSweeps | None = None
         self._mean: np.ndarray | None = None
         self._last_move: tuple[_DrawnMove, int] | tuple[np.ndarray, MoveDraw] | None = None
-
-    def __getstate__(self) -> dict[str, Any]:
-        """Without the address of ``_rng``'s C state: it is this object's, in this process. A
-        copy or an unpickled belief takes its own generator's (``__setstate__``), so it never
-        draws from, or outlives, the original's."""
-        state = self.__dict__.copy()
-        del state["_generator"]
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._generator = generator_address(self._rng)
 
     @property
     def n(self) -> int:

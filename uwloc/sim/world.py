@@ -11,13 +11,13 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, Protocol
+from typing import ClassVar, Protocol
 
 import mujoco
 import numpy as np
 from numba import njit
 
-from uwloc.bitgen import generator_address, next_double
+from uwloc.bitgen import CompiledDraws, generator_address, next_double
 from uwloc.sim.kinematics import MovingKinematics
 from uwloc.sim.pyfloat import MATCHES_PYTHON, hypot
 from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene, _next_query
@@ -80,8 +80,10 @@ class SurfaceResult:
     duration: float  # simulated seconds
 
 
-class World:
+class World(CompiledDraws):
     """Ground truth of one episode on a :class:`Scene`."""
+
+    ADDRESSES: ClassVar[dict[str, str]] = {"_motion_generator": "_rng_motion"}
 
     def __init__(self, scene: Scene, motion: MotionSampler, fix: FixSampler) -> None:
         self.scene = scene
@@ -109,15 +111,6 @@ class World:
         self._motion_generator = generator_address(self._rng_motion)
         self._compiled_draw = MATCHES_PYTHON and motion.draw_constants is not None
         self._rng_fix = np.random.default_rng(0)
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        del state["_motion_generator"]  # an address: the copy's own generator has another
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._motion_generator = generator_address(self._rng_motion)
 
     @property
     def compiled_moves(self) -> bool:
