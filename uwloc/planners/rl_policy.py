@@ -23,7 +23,6 @@ capture compare rows of both paths and find them equal.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
@@ -114,15 +113,10 @@ class RLPlanner:
         if self._fresh:
             self.episode_c, self._strict = self.share(info)
             if self.episode_c is not None:
-                self._state.tracker.set_budget(0, _boosted(self.episode_c))
+                self._state.tracker.set_budget(0, self.episode_c)
             if self._strict:
                 self._last = LOCALIZE  # the start is known exactly: move first
             self._fresh = False
-        if _HORIZON and self.episode_c is not None:
-            tr = self._state.tracker
-            spent = float(tr.spent[0])
-            tr.set_budget(0, spent + (self.episode_c - spent)
-                          * min(1.0, _HORIZON / max(float(obs[1]), 1.0)))
         x = observation(obs, info, self.policy.features)[None]  # (1, obs_dim)
         p, state = self.policy.probabilities(x, self._state)
         action = int(choose(p, np.ones(1, dtype=bool), None, self.policy.threshold)[0])
@@ -155,14 +149,6 @@ class RLPlanner:
             return action
         assert c is not None
         spent = float(info.get("risk_spent", tracked))
-        if _PACE and action == LOCALIZE:  # EXPERIMENT: a paced veto of the policy's fixes
-            free = c - spent - reserve(self.shield, info)
-            if p_hat * max(float(info["d_hat"]), 1.0) <= _PACE * free:
-                return MOVE
-        if _PSHIELD and action == MOVE and last != LOCALIZE:  # EXPERIMENT: a paced shield
-            free = max(c - spent - reserve(self.shield, info), 0.0)
-            if p_hat * max(float(info["d_hat"]), 1.0) > _PSHIELD * free:
-                return LOCALIZE
         return shielded(action, p_hat, spent, c, last, reserve(self.shield, info))
 
     def batch(self, n: int) -> RLBatch:
@@ -201,15 +187,10 @@ class RLBatch:
         for k, o, info in zip(slots, obs, infos, strict=True):
             if self._fresh[k] and planner.split is not None:
                 self._c[k], self._strict[k] = planner.share(info)
-                self._state.tracker.set_budget(k, _boosted(self._c[k]))
+                self._state.tracker.set_budget(k, self._c[k])
                 if self._strict[k]:
                     self._last[k] = LOCALIZE  # the start is known exactly: move first
             self._fresh[k] = False
-            if _HORIZON:
-                tr = self._state.tracker
-                spent = float(tr.spent[k])
-                tr.set_budget(k, spent + (float(self._c[k]) - spent)
-                              * min(1.0, _HORIZON / max(float(o[1]), 1.0)))
             x[k] = observation(o, info, features)
         p, state = planner.policy.probabilities(x, self._state)
         actions = choose(p, np.ones(self.n, dtype=bool), None, planner.policy.threshold)
@@ -312,21 +293,6 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
             raise UwlocError(f"{where}: skip must lie in [0, 1), got {skip:g}")
     return Spec(kwargs.get("name") or None, c, SHIELDS[shield], split == "map", margin,
                 threshold, skip)
-
-
-# EXPERIMENT (reverted in the next commit): use-time levers read from the environment, so
-# that evaluation's worker processes see them. UWLOC_BOOST: added to the policy's budget
-# input under split=map (the shield keeps the real share); UWLOC_PACE=K: a policy LOCALIZE
-# becomes a MOVE where p_hat * max(d_hat, 1) <= K * (share - spent - reserve);
-# UWLOC_PSHIELD=K: a MOVE becomes a LOCALIZE where that exceeds K * (share - spent - reserve).
-_BOOST = float(os.environ.get("UWLOC_BOOST", "0"))
-_PACE = float(os.environ.get("UWLOC_PACE", "0"))
-_PSHIELD = float(os.environ.get("UWLOC_PSHIELD", "0"))
-_HORIZON = float(os.environ.get("UWLOC_HORIZON", "0"))
-
-
-def _boosted(c: float) -> float:
-    return min(0.5, c + _BOOST)  # the top of the training range
 
 
 def _number(kwargs: dict[str, str], key: str, where: str) -> float:
