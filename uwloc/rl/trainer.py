@@ -185,7 +185,8 @@ class Trainer:
         budgets = self._draw_budgets(tc.n_envs)
         torch.set_num_threads(1)  # batch-of-8 forward passes: threads only add overhead
         episodes = collect(self.envs, seeds, self.policy, greedy, self.rng,
-                           max_steps=tc.max_episode_steps, budgets=budgets)
+                           max_steps=tc.max_episode_steps, budgets=budgets,
+                           shield=self.config.constraint.train_shield)
         torch.set_num_threads(tc.torch_threads)
         for ep in episodes:
             c.episodes += 1
@@ -291,7 +292,7 @@ class Trainer:
             return evaluate(self.select_envs, policy, seeds, cfg.train.max_episode_steps)
         budgets = budgets_for(cfg.selection.budgets or (cfg.constraint.c_hat,), len(seeds))
         result = evaluate(self.select_envs, policy, seeds, cfg.train.max_episode_steps,
-                          budgets)
+                          budgets, shield=cfg.constraint.train_shield)
         return result if cfg.selection.budgets else replace(result, by_budget=())
 
     def _choose(self) -> None:
