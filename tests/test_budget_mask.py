@@ -59,28 +59,3 @@ def test_a_masked_run_trains(tmp_path) -> None:
     trainer.train()
     assert trainer.counters.updates > 0 and trainer.agent.all_finite()
     assert trainer.policy.mask_repeat_localize
-
-
-def test_a_shielded_collection_keeps_the_budget() -> None:
-    """``constraint.train_shield``: collection with the budget shield in the loop. A policy
-    that nearly always moves overspends a small budget on its own; shielded, no MOVE spends
-    more than is left of c_hat (in the corridor a move right after a fix risks nothing, so
-    the ledger ends within c_hat), and the shield never localizes twice in a row."""
-    cfg = toy_config(**{"features.budget": True, "features.d_periods": []})
-    net = NetConfig(obs_embed=8, action_embed=4, lstm_hidden=8, actor_layers=(8,),
-                    critic_layers=(8,))
-    agent = DiscreteSAC(cfg.features.dim, net, SACConfig(init_localize_prob=0.02),
-                        ConstraintConfig(mode="none"))
-    policy = agent.policy(cfg.features)
-    ledgers = {}
-    for shield in (False, True):
-        eps = collect([Corridor(drift=0.2) for _ in range(4)], range(12), policy,
-                      np.ones(12, dtype=bool), max_steps=40, budgets=np.full(12, 0.1),
-                      shield=shield)
-        ledgers[shield] = np.array([ep.ledger for ep in eps])
-        if shield:
-            for ep in eps:
-                assert not ((ep.actions[1:] == 1) & (ep.actions[:-1] == 1)).any()
-            assert sum(int(ep.actions.sum()) for ep in eps) > 0  # the shield did localize
-    assert (ledgers[False] > 0.1 + 1e-6).any()
-    assert (ledgers[True] <= 0.1 + 1e-6).all()

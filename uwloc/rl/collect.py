@@ -88,8 +88,7 @@ class _Slot:
 def collect(envs: BatchEnv | Sequence[EnvLike], seeds: Sequence[int], policy: RecurrentPolicy,
             greedy: Sequence[bool] | np.ndarray, rng: np.random.Generator | None = None,
             max_steps: int | None = None,
-            budgets: Sequence[float] | np.ndarray | None = None,
-            shield: bool = False) -> list[Episode]:
+            budgets: Sequence[float] | np.ndarray | None = None) -> list[Episode]:
     """One episode per seed (in seed order), at most ``num_envs`` running at a time (a
     finished env takes the next seed); ``greedy[i]`` says whether episode i takes the
     policy's most likely action (at its decision threshold) or samples from it; ``budgets[i]``
@@ -136,11 +135,6 @@ def collect(envs: BatchEnv | Sequence[EnvLike], seeds: Sequence[int], policy: Re
         feats = state.tracker.features(obs)
         p, state = policy.probabilities(obs, state)
         actions = choose(p, flags, rng, policy.threshold)
-        if shield:  # a MOVE that would overspend what is left of c_hat: LOCALIZE instead
-            tr = state.tracker
-            last = state.prev_actions[:, 1].numpy() > 0
-            over = (actions == 0) & ~last & (obs[:, 0] > tr.c_hat - tr.spent)
-            actions = np.where(over, 1, actions)
         state = RecurrentPolicy.commit(obs, actions, state)
         active = [i for i, s in enumerate(slots) if s is not None]
         obs_a, rewards, terminated, truncated, infos = batch.step_envs(active, actions[active])

@@ -179,9 +179,6 @@ class ConstraintConfig:
     dual_signal: DualSignal = "failure"
     cost: CostKind = "failure"
     overspend_tolerance: float = 0.01
-    # collect and screen with the budget shield in the loop (a MOVE whose p_hat exceeds
-    # c_hat - ledger becomes a LOCALIZE, not twice in a row), as the policy is used
-    train_shield: bool = False
 
     def __post_init__(self) -> None:
         _check_fields(self, "constraint", {

@@ -85,12 +85,10 @@ def budgets_for(budgets: Sequence[float], n: int) -> np.ndarray | None:
 
 def evaluate(envs: BatchEnv | Sequence[EnvLike], policy: RecurrentPolicy, seeds: Sequence[int],
              max_steps: int | None = None,
-             budgets: Sequence[float] | np.ndarray | None = None,
-             shield: bool = False) -> Score:
-    """The deterministic (greedy) policy on every seed, episode i at c_hat ``budgets[i]``
-    (``shield``: with the budget shield, :func:`uwloc.rl.collect.collect`)."""
+             budgets: Sequence[float] | np.ndarray | None = None) -> Score:
+    """The deterministic (greedy) policy on every seed, episode i at c_hat ``budgets[i]``."""
     eps = collect(envs, seeds, policy, np.ones(len(seeds), dtype=bool), max_steps=max_steps,
-                  budgets=budgets, shield=shield)
+                  budgets=budgets)
     by_budget = []
     if budgets is not None:
         c = np.array([e.budget for e in eps])

@@ -185,8 +185,7 @@ class Trainer:
         budgets = self._draw_budgets(tc.n_envs)
         torch.set_num_threads(1)  # batch-of-8 forward passes: threads only add overhead
         episodes = collect(self.envs, seeds, self.policy, greedy, self.rng,
-                           max_steps=tc.max_episode_steps, budgets=budgets,
-                           shield=self.config.constraint.train_shield)
+                           max_steps=tc.max_episode_steps, budgets=budgets)
         torch.set_num_threads(tc.torch_threads)
         for ep in episodes:
             c.episodes += 1
@@ -292,7 +291,7 @@ class Trainer:
             return evaluate(self.select_envs, policy, seeds, cfg.train.max_episode_steps)
         budgets = budgets_for(cfg.selection.budgets or (cfg.constraint.c_hat,), len(seeds))
         result = evaluate(self.select_envs, policy, seeds, cfg.train.max_episode_steps,
-                          budgets, shield=cfg.constraint.train_shield)
+                          budgets)
         return result if cfg.selection.budgets else replace(result, by_budget=())
 
     def _choose(self) -> None:
