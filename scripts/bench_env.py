@@ -198,8 +198,8 @@ def timed_runs(name: str, num_envs: int, steps: int,
 
 def phases(name: str, num_envs: int, steps: int) -> tuple[float, dict[str, float]]:
     """Wall us per env step of the whole step and of each timed phase (best of three runs):
-    the batched phases once per step, the per-env ones (resets, the world's moves, route
-    searches, the new routes' floors) once per call."""
+    the batched phases once per step (the worlds' moves among them), the per-env ones
+    (resets, route searches, moves near rocks, the new routes' floors) once per call."""
     import uwloc.sim.env as env_module
     import uwloc.sim.navigation as navigation
     import uwloc.sim.vector_env as vector_env
@@ -207,9 +207,10 @@ def phases(name: str, num_envs: int, steps: int) -> tuple[float, dict[str, float
 
     timed = [(vector_env, "observe_next"), (vector_env, "advance_beliefs"),
              (vector_env, "light_info_columns"), (env_module.LocalizeEnv, "_begin_reset"),
-             (navigation.RoutePlanner, "_search"), (world_module.World, "move"),
-             (env_module, "route_fix_risk")]
-    # (the route searches are part of the resets, the floors part of observe_next)
+             (navigation.RoutePlanner, "_search"), (vector_env, "move_worlds"),
+             (world_module.World, "_move_near_rocks"), (env_module, "route_fix_risk")]
+    # (the route searches are part of the resets, the floors part of observe_next, the
+    # moves near rocks part of the worlds' moves)
     patches = [(owner, attr, f"{owner.__name__}.{attr}" if isinstance(owner, type) else attr)
                for owner, attr in timed]
     vector_steps_per_second(name, 100, num_envs, 1000, "P(loc)=0.1")  # warm caches
