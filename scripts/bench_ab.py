@@ -48,15 +48,19 @@ NAMES = ("uwloc_before", "uwloc_after")
 def copy_package(checkout: Path, name: str, into: Path) -> None:
     """``checkout``'s ``uwloc`` package as ``into/name``, its absolute imports renamed. Each
     copy keeps its source's modification times, so numba's disk cache of an earlier run's
-    copy stays valid while the checkout does not change."""
+    copy stays valid while the checkout does not change; modules an earlier run's checkout
+    had and this one lacks are removed."""
     target = into / name
     shutil.copytree(checkout / "uwloc", target, dirs_exist_ok=True,
                     ignore=shutil.ignore_patterns("__pycache__"))
     for path in target.rglob("*.py"):
+        source = checkout / "uwloc" / path.relative_to(target)
+        if not source.exists():  # left by an earlier run's checkout: not this one's
+            path.unlink()
+            continue
         text = re.sub(r"\buwloc\.", f"{name}.", path.read_text())  # imports, entry points
         text = re.sub(r"\b(from|import) uwloc\b", rf"\1 {name}", text)
         path.write_text(text)
-        source = checkout / "uwloc" / path.relative_to(target)
         stamp = source.stat()
         os.utime(path, ns=(stamp.st_atime_ns, stamp.st_mtime_ns))
 
