@@ -216,3 +216,22 @@ def test_a_copied_world_draws_from_its_own_generator():
         a, b = move_worlds([clone, replica], [u, u])
         assert (a.dx, a.dy) == (b.dx, b.dy)
     assert original._rng_motion.random() == np.random.default_rng(3).random()
+
+
+def test_a_sampler_without_compiled_constants_is_drawn_in_python():
+    """A user's own motion sampler needs only ``draw``: without ``draw_constants`` the world
+    takes ``World.move`` in ``move_worlds`` too, and draws through the sampler."""
+    from uwloc.sim.world import move_worlds
+
+    class Nudge:
+        def draw(self, ux: float, uy: float, rng: np.random.Generator) -> tuple[float, float]:
+            return ux + 0.01 * rng.random(), uy
+
+    assets = load_assets("gen:1000")
+    cs = assets.map.cell_size
+    world = World(assets.scene, Nudge(), FixModel(FixNoise(), cs))
+    xy = assets.map.cell_centers(np.argwhere(assets.map.water)[:1])[0]
+    world.reset(xy, 0.0, np.random.default_rng(1), np.random.default_rng(0))
+    assert not world.compiled_moves
+    (move,) = move_worlds([world], [np.array([0.05, 0.0])])
+    assert move.dx == 0.05 + 0.01 * np.random.default_rng(1).random()

@@ -24,11 +24,10 @@ from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene, _next_query
 
 
 class MotionSampler(Protocol):
-    def draw(self, ux: float, uy: float, rng: np.random.Generator) -> tuple[float, float]: ...
+    """The world's motion noise. ``draw_constants`` (optional: a sampler without it, or with
+    None, is drawn in Python) are :meth:`draw`'s constants for the compiled :func:`_draw`."""
 
-    @property
-    def draw_constants(self) -> np.ndarray | None:
-        """:meth:`draw` as constants for :func:`_draw` (None: it is drawn in Python only)."""
+    def draw(self, ux: float, uy: float, rng: np.random.Generator) -> tuple[float, float]: ...
 
 
 class FixSampler(Protocol):
@@ -109,7 +108,8 @@ class World(CompiledDraws):
         self.time = 0.0
         self._rng_motion = np.random.default_rng(0)
         self._motion_generator = generator_address(self._rng_motion)
-        self._compiled_draw = MATCHES_PYTHON and motion.draw_constants is not None
+        self._compiled_draw = (MATCHES_PYTHON
+                               and getattr(motion, "draw_constants", None) is not None)
         self._rng_fix = np.random.default_rng(0)
 
     @property
