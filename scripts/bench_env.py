@@ -14,7 +14,7 @@ the P(localize) = 0.1 mix on chesapeake, 100 particles, for the single env and t
 vector env. ``--world-cuts``: what the world's collision shortcuts save, in one process (the
 vector env at P(localize) = 0.1, 100 particles, blocks of steps alternating between the world
 as it is, without the out-of-reach skip, and without any shortcut: ``mj_kinematics`` over
-every geom and the 24-probe sweep for every move), as CPU microseconds per ``World.move``.
+every geom and the 24-probe sweep for every move), as CPU microseconds per world move.
 ``--phases``: where a vector env step goes (16 envs, 100 particles, P(localize) = 0.1), wall
 microseconds per env step of each phase of ``LocalizeVectorEnv._step_batched``, timing
 wrappers' own cost included (best of three runs). ``--compiled``: the part of a vector env
@@ -109,9 +109,10 @@ def vector_steps_per_second(name: str, n_particles: int, num_envs: int, steps: i
 
 
 def world_cuts(name: str, num_envs: int, steps: int) -> dict[str, tuple[float, float]]:
-    """Per setting: CPU us per ``World.move`` and the vector env's steps per CPU second,
-    the settings interleaved in blocks of 50 steps (the machine's load hits all alike)."""
-    import uwloc.sim.world as world_module
+    """Per setting: CPU us per world move (the vector env's ``move_worlds``, its time over
+    the moves it made) and the vector env's steps per CPU second, the settings interleaved
+    in blocks of 50 steps (the machine's load hits all alike)."""
+    import uwloc.sim.vector_env as vector_env
 
     vec = gym.make_vec(uwloc.ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
                        map=name, n_particles=100)
@@ -130,16 +131,16 @@ def world_cuts(name: str, num_envs: int, steps: int) -> dict[str, tuple[float, f
     moves = dict.fromkeys(labels, 0)
     step_time = dict.fromkeys(labels, 0.0)
     current = [labels[0]]
-    move = world_module.World.move
+    move = vector_env.move_worlds
 
-    def timed(self, u):  # type: ignore[no-untyped-def]
+    def timed(worlds, commands):  # type: ignore[no-untyped-def]
         tic = time.process_time()
-        out = move(self, u)
+        out = move(worlds, commands)
         move_time[current[0]] += time.process_time() - tic
-        moves[current[0]] += 1
+        moves[current[0]] += len(worlds)
         return out
 
-    world_module.World.move = timed  # type: ignore[method-assign]
+    vector_env.move_worlds = timed
     try:
         rng = np.random.default_rng(0)
         vec.reset(seed=0)
@@ -152,7 +153,7 @@ def world_cuts(name: str, num_envs: int, steps: int) -> dict[str, tuple[float, f
                 vec.step((rng.random(num_envs) < 0.1).astype(np.int64))
             step_time[current[0]] += time.process_time() - tic
     finally:
-        world_module.World.move = move  # type: ignore[method-assign]
+        vector_env.move_worlds = move
         vec.close()
     return {k: (1e6 * move_time[k] / max(moves[k], 1), per_setting * 50 * num_envs / step_time[k])
             for k in labels}
@@ -310,7 +311,7 @@ def main() -> None:
             lambda field, motion, waypoints, spacing, goal=None:
             np.zeros(max(len(waypoints) - 1, 0)))
     if args.world_cuts:
-        print("World.move, CPU us per call / vector env steps per CPU second "
+        print("world moves, CPU us per move / vector env steps per CPU second "
               f"({args.vector_envs} envs, 100 particles, P(loc)=0.1)")
         for name in ("train", "chesapeake"):
             cuts = world_cuts(name, args.vector_envs, args.steps)
