@@ -273,6 +273,8 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
     p.add_argument("--plot", type=Path, default=Path("docs/images/transfer_failure_vs_budget.png"))
     args = p.parse_args()
+    if args.against is not None and not args.shields_only:
+        p.error("--against scores a --shields-only run; add --shields-only")
     budgets = tuple(float(c) for c in args.budgets.split(","))
     shields = tuple(m for m in args.shields.split(",") if m)
     if args.shields_only:
