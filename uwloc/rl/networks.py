@@ -4,14 +4,21 @@ Inputs at step t are the features of ``o_t`` and the previous action ``a_{t-1}``
 the first action), each embedded by a one-layer MLP (Ni et al. 2022). The head sees the LSTM
 output and, as a shortcut, the current observation embedding, so what ``p_hat`` says now need
 not travel through the recurrence. Heads output one value per action (discrete SAC).
+
+:class:`ThresholdActor` is an actor whose P(LOCALIZE) rises with the current ``p_hat`` by
+construction: the network sees everything but the current ``p_hat`` and says where the
+threshold lies and how sharp it is. A fixed threshold on ``p_hat`` is one of its policies.
 """
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
-from uwloc.rl.config import NetConfig
+from uwloc.errors import UwlocError
+from uwloc.rl.config import FeatureConfig, NetConfig
 
 N_ACTIONS = 2
 Hidden = tuple[torch.Tensor, torch.Tensor]
@@ -49,3 +56,60 @@ class RecurrentNet(nn.Module):
         out, hidden = self.lstm(x, hidden)
         z = torch.cat([out, e], dim=-1)
         return torch.stack([head(z) for head in self.heads]), hidden
+
+
+# log(p_hat + P_FLOOR): a p_hat of 0 reads as this much, so no finite threshold below it
+P_FLOOR = 1e-3
+INIT_THRESHOLD = 0.02  # tp:0.02, the fixed threshold the free actor is measured against
+RISK_SINCE_FIX = 3  # the column of the p_hat summed since the last fix (current one included)
+
+
+class ThresholdActor(RecurrentNet):
+    """An actor monotone in the current ``p_hat``: LOCALIZE's logit over MOVE's is
+    ``softplus(s) * (log(p_hat + P_FLOOR) - m)`` with ``m`` (a log threshold) and ``s`` (its
+    sharpness) from a :class:`RecurrentNet` that is blind to the current ``p_hat``.
+
+    Why: the free actor spends its fixes where a fixed threshold would not (54 % of them at
+    ``p_hat`` 0 on a validation map, BENCHMARKS.md issue 16); here the greedy policy
+    localizes exactly when ``p_hat`` passes a threshold that the budget, the route and the
+    history may move. The blind inputs: the current ``p_hat`` (column 0) zeroed, and with the
+    history or budget inputs the risk since the last fix (column 3) without it.
+    """
+
+    def __init__(self, features: FeatureConfig, net: NetConfig) -> None:
+        super().__init__(features.dim, net, net.actor_layers, heads=1)
+        self.p_scale = float(features.p_scale)
+        self.has_history = bool(features.history or features.budget)
+
+    def forward(self, features: torch.Tensor, prev_actions: torch.Tensor,
+                hidden: Hidden | None = None) -> tuple[torch.Tensor, Hidden]:
+        p_col = features[..., 0]
+        blind = features.clone()
+        blind[..., 0] = 0.0
+        if self.has_history:
+            blind[..., RISK_SINCE_FIX] = (features[..., RISK_SINCE_FIX] - p_col).clamp_min(0.0)
+        out, hidden = super().forward(blind, prev_actions, hidden)  # (1, B, T, 2)
+        log_threshold, sharpness = out[0].unbind(-1)
+        log_p = torch.log(p_col / self.p_scale + P_FLOOR)
+        delta = nn.functional.softplus(sharpness) * (log_p - log_threshold)
+        return torch.stack([torch.zeros_like(delta), delta], dim=-1)[None], hidden
+
+    def init_threshold(self, threshold: float = INIT_THRESHOLD) -> None:
+        """Start near the fixed threshold ``threshold`` on ``p_hat`` with sharpness 1:
+        P(LOCALIZE) = (p_hat + P_FLOOR) / (p_hat + P_FLOOR + threshold)."""
+        last = self.heads[0][-1]
+        assert isinstance(last, nn.Linear)
+        with torch.no_grad():
+            last.weight.mul_(0.01)
+            last.bias.copy_(torch.tensor([math.log(threshold), math.log(math.e - 1.0)]))
+
+
+def make_actor(feature_dim: int, net: NetConfig,
+               features: FeatureConfig | None = None) -> RecurrentNet:
+    """The actor ``net.actor`` names on ``feature_dim`` inputs (``features``: their config,
+    which the threshold actor needs to find ``p_hat`` among them)."""
+    if net.actor == "free":
+        return RecurrentNet(feature_dim, net, net.actor_layers, heads=1)
+    if features is None or features.dim != feature_dim:
+        raise UwlocError('net.actor = "threshold" needs the feature config of its inputs')
+    return ThresholdActor(features, net)
