@@ -15,7 +15,7 @@ import torch
 
 from uwloc.rl.config import FeatureConfig, NetConfig
 from uwloc.rl.features import FeatureTracker
-from uwloc.rl.networks import N_ACTIONS, RecurrentNet, ThresholdActor
+from uwloc.rl.networks import N_ACTIONS, RecurrentNet
 
 
 @dataclass
@@ -28,11 +28,7 @@ class PolicyState:
 
 
 def init_actor_bias(actor: RecurrentNet, localize_prob: float) -> None:
-    """Start near a constant policy that localizes with ``localize_prob`` (docs/rl.md); a
-    :class:`ThresholdActor` near a fixed threshold on ``p_hat`` instead."""
-    if isinstance(actor, ThresholdActor):
-        actor.init_threshold()
-        return
+    """Start near a constant policy that localizes with ``localize_prob`` (docs/rl.md)."""
     last = actor.heads[0][-1]
     assert isinstance(last, torch.nn.Linear)
     with torch.no_grad():
