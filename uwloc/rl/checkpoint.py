@@ -21,7 +21,7 @@ import torch
 from uwloc.atomic import atomic_path
 from uwloc.errors import UwlocError
 from uwloc.rl.config import RunConfig, run_config_from_dict
-from uwloc.rl.networks import RecurrentNet
+from uwloc.rl.networks import make_actor
 from uwloc.rl.policy import RecurrentPolicy
 
 FORMAT = "uwloc-rl/1"
@@ -90,7 +90,7 @@ def load_policy(path: str | Path) -> tuple[RecurrentPolicy, RunConfig, dict[str,
     path = resolve(path)
     part = policy_payload(load(path), path)
     config = run_config_from_dict(part["config"], f"{path}: config")
-    actor = RecurrentNet(config.features.dim, config.net, config.net.actor_layers, heads=1)
+    actor = make_actor(config.features.dim, config.net, config.features)
     try:
         actor.load_state_dict(part["actor"])
     except (RuntimeError, TypeError, AttributeError) as exc:

@@ -22,6 +22,7 @@ RESUMABLE = ("train.steps", "train.minutes", "selection.final_episodes",
              "selection.final_thresholds", "selection.shortlist", "selection.confirm_episodes",
              "selection.margin", "selection.max_timeout_rate")
 ConstraintMode = Literal["cost_critic", "shaped", "none"]
+ActorKind = Literal["free", "threshold", "paced"]
 DualSource = Literal["greedy", "all"]
 DualSignal = Literal["failure", "ledger"]
 CostKind = Literal["failure", "overspend"]
@@ -114,11 +115,17 @@ class NetConfig:
     lstm_hidden: int = 64
     actor_layers: tuple[int, ...] = (128, 128)
     critic_layers: tuple[int, ...] = (128, 128)
+    # "threshold": the actor localizes the more likely the higher the current p_hat, by
+    # construction (a learned threshold on p_hat; uwloc.rl.networks.ThresholdActor);
+    # "paced": that threshold relative to budget pacing's, budget left per step to go
+    actor: ActorKind = "free"
 
     def __post_init__(self) -> None:
         _check_fields(self, "net", {"obs_embed": COUNT, "action_embed": COUNT,
                                     "lstm_hidden": COUNT, "actor_layers": LAYERS,
                                     "critic_layers": LAYERS})
+        _check(self.actor in ("free", "threshold", "paced"), "net.actor", self.actor,
+               '"free", "threshold" or "paced"')
 
 
 @dataclass(frozen=True)

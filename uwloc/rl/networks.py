@@ -4,14 +4,21 @@ Inputs at step t are the features of ``o_t`` and the previous action ``a_{t-1}``
 the first action), each embedded by a one-layer MLP (Ni et al. 2022). The head sees the LSTM
 output and, as a shortcut, the current observation embedding, so what ``p_hat`` says now need
 not travel through the recurrence. Heads output one value per action (discrete SAC).
+
+:class:`ThresholdActor` is an actor whose P(LOCALIZE) rises with the current ``p_hat`` by
+construction: the network sees everything but the current ``p_hat`` and says where the
+threshold lies and how sharp it is. A fixed threshold on ``p_hat`` is one of its policies.
 """
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
-from uwloc.rl.config import NetConfig
+from uwloc.errors import UwlocError
+from uwloc.rl.config import BUDGET_INPUTS, FeatureConfig, NetConfig
 
 N_ACTIONS = 2
 Hidden = tuple[torch.Tensor, torch.Tensor]
@@ -49,3 +56,83 @@ class RecurrentNet(nn.Module):
         out, hidden = self.lstm(x, hidden)
         z = torch.cat([out, e], dim=-1)
         return torch.stack([head(z) for head in self.heads]), hidden
+
+
+# log(p_hat + P_FLOOR): a p_hat of 0 reads as this much, so no finite threshold below it
+P_FLOOR = 1e-3
+INIT_THRESHOLD = 0.02  # tp:0.02, the fixed threshold the free actor is measured against
+PACE_FACTOR = 2.0  # the paced actor starts at bp:2: LOCALIZE where p_hat > 2 left / d_hat
+# the columns the paced actor's network does not see: it cannot undo pacing's budget term
+PACED_BLIND = [BUDGET_INPUTS.index(k) for k in ("c_hat", "budget_left", "slack")]
+RISK_SINCE_FIX = 3  # the column of the p_hat summed since the last fix (current one included)
+
+
+class ThresholdActor(RecurrentNet):
+    """An actor monotone in the current ``p_hat``: LOCALIZE's logit over MOVE's is
+    ``softplus(s) * (log(p_hat + P_FLOOR) - m)`` with ``m`` (a log threshold) and ``s`` (its
+    sharpness) from a :class:`RecurrentNet` that is blind to the current ``p_hat``.
+
+    Why: the free actor spends its fixes where a fixed threshold would not (54 % of them at
+    ``p_hat`` 0 on a validation map, BENCHMARKS.md issue 16); here the greedy policy
+    localizes exactly when ``p_hat`` passes a threshold that the budget, the route and the
+    history may move. The blind inputs: the current ``p_hat`` (column 0) zeroed, and with the
+    history or budget inputs the risk since the last fix (column 3) without it.
+    """
+
+    def __init__(self, features: FeatureConfig, net: NetConfig, paced: bool = False) -> None:
+        super().__init__(features.dim, net, net.actor_layers, heads=1)
+        self.p_scale = float(features.p_scale)
+        self.d_half = float(features.d_half)
+        self.has_history = bool(features.history or features.budget)
+        self.paced = paced
+
+    def forward(self, features: torch.Tensor, prev_actions: torch.Tensor,
+                hidden: Hidden | None = None) -> tuple[torch.Tensor, Hidden]:
+        p_col = features[..., 0]
+        blind = features.clone()
+        blind[..., 0] = 0.0
+        if self.has_history:
+            blind[..., RISK_SINCE_FIX] = (features[..., RISK_SINCE_FIX] - p_col).clamp_min(0.0)
+        if self.paced:  # the budget reaches the threshold through pacing's term alone
+            blind[..., PACED_BLIND] = 0.0
+        out, hidden = super().forward(blind, prev_actions, hidden)  # (1, B, T, 2)
+        log_threshold, sharpness = out[0].unbind(-1)
+        if self.paced:  # the network's threshold is relative to budget pacing's
+            log_threshold = log_threshold + self._log_pace(features)
+        log_p = torch.log(p_col / self.p_scale + P_FLOOR)
+        delta = nn.functional.softplus(sharpness) * (log_p - log_threshold)
+        return torch.stack([torch.zeros_like(delta), delta], dim=-1)[None], hidden
+
+    def _log_pace(self, features: torch.Tensor) -> torch.Tensor:
+        """log(budget left / steps to go): budget pacing's threshold on ``p_hat``, less its
+        factor (``bp:2`` localizes where ``p_hat`` exceeds twice this), from the budget
+        inputs (neither reads the current ``p_hat``)."""
+        left = features[..., BUDGET_INPUTS.index("budget_left")] / self.p_scale
+        x = features[..., BUDGET_INPUTS.index("d_hat")]  # d / (d + d_half)
+        d_hat = self.d_half * x / (1.0 - x).clamp_min(1e-6)
+        return torch.log(left.clamp_min(P_FLOOR)) - torch.log(d_hat.clamp_min(1.0))
+
+    def init_threshold(self, threshold: float | None = None) -> None:
+        """Start near a fixed threshold on ``p_hat`` (``INIT_THRESHOLD``), or with pacing
+        near ``bp:2``'s rule (twice the budget left per step to go), with sharpness 1:
+        P(LOCALIZE) = (p_hat + P_FLOOR) / (p_hat + P_FLOOR + threshold)."""
+        if threshold is None:
+            threshold = PACE_FACTOR if self.paced else INIT_THRESHOLD
+        last = self.heads[0][-1]
+        assert isinstance(last, nn.Linear)
+        with torch.no_grad():
+            last.weight.mul_(0.01)
+            last.bias.copy_(torch.tensor([math.log(threshold), math.log(math.e - 1.0)]))
+
+
+def make_actor(feature_dim: int, net: NetConfig,
+               features: FeatureConfig | None = None) -> RecurrentNet:
+    """The actor ``net.actor`` names on ``feature_dim`` inputs (``features``: their config,
+    which the threshold actor needs to find ``p_hat`` among them)."""
+    if net.actor == "free":
+        return RecurrentNet(feature_dim, net, net.actor_layers, heads=1)
+    if features is None or features.dim != feature_dim:
+        raise UwlocError(f"net.actor = {net.actor!r} needs the feature config of its inputs")
+    if net.actor == "paced" and not features.budget:
+        raise UwlocError('net.actor = "paced" needs the budget inputs (features.budget)')
+    return ThresholdActor(features, net, paced=net.actor == "paced")

@@ -15,7 +15,7 @@ import torch
 
 from uwloc.rl.config import FeatureConfig, NetConfig
 from uwloc.rl.features import FeatureTracker
-from uwloc.rl.networks import N_ACTIONS, RecurrentNet
+from uwloc.rl.networks import N_ACTIONS, RecurrentNet, ThresholdActor
 
 
 @dataclass
@@ -28,7 +28,11 @@ class PolicyState:
 
 
 def init_actor_bias(actor: RecurrentNet, localize_prob: float) -> None:
-    """Start near a constant policy that localizes with ``localize_prob`` (docs/rl.md)."""
+    """Start near a constant policy that localizes with ``localize_prob`` (docs/rl.md); a
+    :class:`ThresholdActor` near a fixed threshold on ``p_hat`` instead."""
+    if isinstance(actor, ThresholdActor):
+        actor.init_threshold()
+        return
     last = actor.heads[0][-1]
     assert isinstance(last, torch.nn.Linear)
     with torch.no_grad():

@@ -25,7 +25,7 @@ from torch import nn
 
 from uwloc.rl.config import ConstraintConfig, FeatureConfig, NetConfig, SACConfig
 from uwloc.rl.features import overspend
-from uwloc.rl.networks import RecurrentNet
+from uwloc.rl.networks import RecurrentNet, make_actor
 from uwloc.rl.policy import RecurrentPolicy, init_actor_bias
 from uwloc.rl.replay import Batch
 
@@ -127,7 +127,7 @@ class DiscreteSAC:
                  constraint: ConstraintConfig, features: FeatureConfig | None = None) -> None:
         self.net, self.sac, self.constraint = net, sac, constraint
         self.features = features  # the overspend cost reads the budget inputs
-        self.actor = RecurrentNet(feature_dim, net, net.actor_layers, heads=1)
+        self.actor = make_actor(feature_dim, net, features)
         init_actor_bias(self.actor, sac.init_localize_prob)
         self.critic = RecurrentNet(feature_dim, net, net.critic_layers, heads=2)
         self.critic_target = _frozen_copy(self.critic)

@@ -39,7 +39,7 @@ from uwloc.rl.config import RESUMABLE, RunConfig
 from uwloc.rl.evaluate import Score, budgets_for, evaluate
 from uwloc.rl.lagrange import DualVariable
 from uwloc.rl.metrics import CsvSink, MetricsSink
-from uwloc.rl.networks import RecurrentNet
+from uwloc.rl.networks import make_actor
 from uwloc.rl.policy import RecurrentPolicy
 from uwloc.rl.replay import Batch, Episode, EpisodeReplay
 from uwloc.rl.sac import DiscreteSAC, Multiplier, NonFiniteError
@@ -297,7 +297,7 @@ class Trainer:
     def _choose(self) -> None:
         """The final selection; ``best.pt`` and ``selection.csv`` become its choice."""
         cfg = self.config
-        scratch = RecurrentNet(self.features.dim, cfg.net, cfg.net.actor_layers, heads=1)
+        scratch = make_actor(self.features.dim, cfg.net, self.features)
 
         def score(actor: dict[str, torch.Tensor], threshold: float,
                   seeds: Sequence[int]) -> Score:
