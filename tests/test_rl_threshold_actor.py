@@ -1,5 +1,6 @@
-"""The threshold actor (``net.actor="threshold"``): monotone in the current p_hat, blind to it
-otherwise, saved and loaded like the free actor."""
+"""The threshold actors (``net.actor="threshold"`` and ``"paced"``): monotone in the current
+p_hat, blind to it otherwise, saved and loaded like the free actor; the paced one follows the
+budget through pacing's term alone."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from toy import Corridor, toy_config  # tests/toy.py
 from uwloc.errors import UwlocError
 from uwloc.rl.checkpoint import load_policy
 from uwloc.rl.config import FeatureConfig, NetConfig
+from uwloc.rl.features import FeatureTracker
 from uwloc.rl.networks import P_FLOOR, ThresholdActor, make_actor
 from uwloc.rl.policy import init_actor_bias
 from uwloc.rl.trainer import Trainer
@@ -57,7 +59,7 @@ def test_localizing_rises_with_the_current_p_hat_and_nothing_else_reads_it(layou
     assert (probs[1:] >= probs[:-1]).all()
     assert (probs[-1] - probs[0]).min() > 0  # strictly: no input can switch p_hat off
     # the recurrence never sees the current p_hat: the state after a step is the same for
-    # any p_hat (up to float rounding), so what comes later cannot depend on it except through the tracker's sums
+    # any p_hat (up to float rounding), so later steps read it only through the tracker
     _, h_low = actor(with_p_hat(x, 0.0, features.p_scale)[:, :1], prev[:, :1])
     _, h_high = actor(with_p_hat(x, 0.4, features.p_scale)[:, :1], prev[:, :1])
     for low, high in zip(h_low, h_high, strict=True):  # (equal up to the rounding of col 3)
@@ -94,8 +96,31 @@ def test_a_trained_threshold_actor_saves_and_loads_as_itself(tmp_path: Path) -> 
         s2 = loaded.commit(o[None], np.array([0]), s2)
 
 
+def test_the_paced_threshold_follows_the_budget_and_its_network_never_sees_it() -> None:
+    """More budget left per step to go: a higher threshold (LOCALIZE less likely), by the
+    pacing term alone; the recurrence's state is the same whatever the budget inputs say."""
+    features = LAYOUTS["budget"]
+    torch.manual_seed(0)
+    actor = make_actor(features.dim, replace(NET, actor="paced"), features)
+    init_actor_bias(actor, 0.15)  # bp:2: LOCALIZE where p_hat > 2 * left / d_hat
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    tracker = FeatureTracker(features, 3)
+    tracker.set_budget(slice(None), np.array([0.1, 0.2, 0.4]))
+    obs = np.array([[0.004, 80.0, 0.05]] * 3, dtype=np.float32)
+    x = torch.from_numpy(tracker.features(obs))[:, None]
+    logits, hidden = actor(x, torch.zeros(3, 1, 2))
+    localize = torch.softmax(logits[0, :, 0], -1)[:, 1]
+    assert localize[0] > localize[1] > localize[2]
+    assert torch.allclose(hidden[0][:, 0], hidden[0][:, 2]) and torch.allclose(hidden[1][:, 0],
+                                                                               hidden[1][:, 2])
+    with pytest.raises(UwlocError, match="budget inputs"):
+        make_actor(LAYOUTS["history"].dim, replace(NET, actor="paced"), LAYOUTS["history"])
+
+
 def test_bad_actor_settings_are_refused() -> None:
-    with pytest.raises(UwlocError, match="net.actor"):
+    with pytest.raises(UwlocError, match=r"net\.actor"):
         NetConfig(actor="monotone")  # type: ignore[arg-type]
     with pytest.raises(UwlocError, match="feature config"):
         make_actor(6, NET)

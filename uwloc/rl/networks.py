@@ -77,6 +77,12 @@ class ThresholdActor(RecurrentNet):
     localizes exactly when ``p_hat`` passes a threshold that the budget, the route and the
     history may move. The blind inputs: the current ``p_hat`` (column 0) zeroed, and with the
     history or budget inputs the risk since the last fix (column 3) without it.
+
+    ``paced``: the threshold is ``m`` plus budget pacing's, ``log(budget left / d_hat)``, and
+    the network does not see the budget (c_hat, budget left, slack), so the threshold follows
+    the budget by construction and the network learns where along a route to deviate.
+    Measured on validation maps in BENCHMARKS.md (issue 16, "An actor that is a threshold on
+    ``p_hat``"); opt-in, not the shipped policy's.
     """
 
     def __init__(self, features: FeatureConfig, net: NetConfig, paced: bool = False) -> None:
