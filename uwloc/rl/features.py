@@ -33,15 +33,26 @@ MOVE, LOCALIZE = 0, 1
 FLOOR_KEY = "floor_ahead"  # the info key of the route's floor from here
 
 
+def budget_input(features: torch.Tensor, config: FeatureConfig, name: str) -> torch.Tensor:
+    """Column ``name`` of the budget inputs ``features`` (..., F) read back in its own units:
+    ``p_hat`` and the budget left as probabilities, ``d_hat`` in steps (the inverse of
+    :meth:`FeatureTracker._budget_features`' transforms, exact where they do not clip)."""
+    column = features[..., BUDGET_INPUTS.index(name)]
+    if name == "d_hat":  # d / (d + d_half)
+        return config.d_half * column / (1.0 - column).clamp_min(1e-6)
+    if name in ("p_hat", "budget_left"):
+        return column / config.p_scale
+    raise ValueError(f"budget_input: no read-back for {name!r}")
+
+
 def overspend(features: torch.Tensor, actions: torch.Tensor, config: FeatureConfig
               ) -> torch.Tensor:
     """Per decision (B, T): the part of each MOVE's ``p_hat`` beyond what was left of the
     budget, read back from the budget inputs ``features`` (B, T, F) (exact: ``p_hat`` <= 1
     and the budget left is clipped only below -0.5 or above 0.5 >= c_hat). Summed over an
     episode it is ``max(0, ledger - c_hat)``."""
-    k = config.p_scale
-    p = features[..., BUDGET_INPUTS.index("p_hat")] / k
-    left = features[..., BUDGET_INPUTS.index("budget_left")].clamp_min(0.0) / k
+    p = budget_input(features, config, "p_hat")
+    left = budget_input(features, config, "budget_left").clamp_min(0.0)
     return (p - left).clamp_min(0.0) * (actions == MOVE).float()
 
 

@@ -19,6 +19,7 @@ from torch import nn
 
 from uwloc.errors import UwlocError
 from uwloc.rl.config import BUDGET_INPUTS, FeatureConfig, NetConfig
+from uwloc.rl.features import budget_input
 
 N_ACTIONS = 2
 Hidden = tuple[torch.Tensor, torch.Tensor]
@@ -64,7 +65,9 @@ INIT_THRESHOLD = 0.02  # tp:0.02, the fixed threshold the free actor is measured
 PACE_FACTOR = 2.0  # the paced actor starts at bp:2: LOCALIZE where p_hat > 2 left / d_hat
 # the columns the paced actor's network does not see: it cannot undo pacing's budget term
 PACED_BLIND = [BUDGET_INPUTS.index(k) for k in ("c_hat", "budget_left", "slack")]
-RISK_SINCE_FIX = 3  # the column of the p_hat summed since the last fix (current one included)
+# the column of the p_hat summed since the last fix, current one included (the history inputs
+# have it at the same place: p_hat, d_hat, moves since the fix, risk since the fix)
+RISK_SINCE_FIX = BUDGET_INPUTS.index("risk_since_fix")
 
 
 class ThresholdActor(RecurrentNet):
@@ -87,8 +90,8 @@ class ThresholdActor(RecurrentNet):
 
     def __init__(self, features: FeatureConfig, net: NetConfig, paced: bool = False) -> None:
         super().__init__(features.dim, net, net.actor_layers, heads=1)
+        self.feature_config = features
         self.p_scale = float(features.p_scale)
-        self.d_half = float(features.d_half)
         self.has_history = bool(features.history or features.budget)
         self.paced = paced
 
@@ -113,9 +116,8 @@ class ThresholdActor(RecurrentNet):
         """log(budget left / steps to go): budget pacing's threshold on ``p_hat``, less its
         factor (``bp:2`` localizes where ``p_hat`` exceeds twice this), from the budget
         inputs (neither reads the current ``p_hat``)."""
-        left = features[..., BUDGET_INPUTS.index("budget_left")] / self.p_scale
-        x = features[..., BUDGET_INPUTS.index("d_hat")]  # d / (d + d_half)
-        d_hat = self.d_half * x / (1.0 - x).clamp_min(1e-6)
+        left = budget_input(features, self.feature_config, "budget_left")
+        d_hat = budget_input(features, self.feature_config, "d_hat")
         return torch.log(left.clamp_min(P_FLOOR)) - torch.log(d_hat.clamp_min(1.0))
 
     def init_threshold(self, threshold: float | None = None) -> None:
