@@ -49,14 +49,65 @@ class RecurrentNet(nn.Module):
         )
 
     def forward(self, features: torch.Tensor, prev_actions: torch.Tensor,
-                hidden: Hidden | None = None) -> tuple[torch.Tensor, Hidden]:
+                hidden: Hidden | None = None, lengths: torch.Tensor | None = None,
+                ) -> tuple[torch.Tensor, Hidden | None]:
         """``features`` (B, T, F), ``prev_actions`` (B, T, 2) one-hot -> values
-        (heads, B, T, 2) and the final hidden state."""
+        (heads, B, T, 2) and the final hidden state.
+
+        ``lengths`` (B,): the real steps of each sequence (an update's padded batch, started
+        from a zero state; no hidden state comes back). The sequences then run in groups of
+        similar length (:func:`length_groups`), each cut to its own longest: the same values
+        on the real steps for a fraction of the work (padding every episode to the longest
+        of 16 tripled it, BENCHMARKS.md); past a sequence's end they mean nothing (0 past
+        its group's longest), and the update masks them."""
+        if lengths is None:
+            return self._run(features, prev_actions, hidden)
+        if hidden is not None:
+            raise ValueError("RecurrentNet: lengths run from a zero state; pass no hidden")
+        groups = length_groups(lengths)
+        if len(groups) == 1 and groups[0][1] == features.shape[1]:
+            return self._run(features, prev_actions, None)[0], None
+        out = features.new_zeros((len(self.heads), *features.shape[:2], N_ACTIONS))
+        for rows, t in groups:
+            values, _ = self._run(features[rows, :t], prev_actions[rows, :t], None)
+            out[:, rows, :t] = values
+        return out, None
+
+    def _run(self, features: torch.Tensor, prev_actions: torch.Tensor,
+             hidden: Hidden | None) -> tuple[torch.Tensor, Hidden]:
         e = self.obs_embed(features)
         x = torch.cat([e, self.action_embed(prev_actions)], dim=-1)
         out, hidden = self.lstm(x, hidden)
         z = torch.cat([out, e], dim=-1)
         return torch.stack([head(z) for head in self.heads]), hidden
+
+
+# A group's fixed cost in padded steps: one more pass of every layer costs about this many
+# steps of work (measured on an update's shapes, BENCHMARKS.md issue 16)
+GROUP_COST = 192
+
+
+def length_groups(lengths: torch.Tensor, group_cost: int = GROUP_COST
+                  ) -> list[tuple[torch.Tensor, int]]:
+    """The sequences split into groups of similar length, each as (rows, its longest), so
+    that the padded steps summed over the groups plus ``group_cost`` per group is least:
+    contiguous runs of the sequences sorted by length, by dynamic programming (B**2 / 2
+    steps for a batch of B)."""
+    order = torch.argsort(lengths, descending=True, stable=True)
+    sorted_lengths = lengths[order].tolist()
+    b = len(sorted_lengths)
+    best = [0.0] * (b + 1)  # best[j]: the least cost of the first j sequences
+    cut = [0] * (b + 1)
+    for j in range(1, b + 1):
+        best[j], cut[j] = min((best[i] + (j - i) * sorted_lengths[i] + group_cost, i)
+                              for i in range(j))
+    groups = []
+    j = b
+    while j > 0:
+        i = cut[j]
+        groups.append((order[i:j], int(sorted_lengths[i])))
+        j = i
+    return groups[::-1]
 
 
 # log(p_hat + P_FLOOR): a p_hat of 0 reads as this much, so no finite threshold below it
@@ -96,7 +147,8 @@ class ThresholdActor(RecurrentNet):
         self.paced = paced
 
     def forward(self, features: torch.Tensor, prev_actions: torch.Tensor,
-                hidden: Hidden | None = None) -> tuple[torch.Tensor, Hidden]:
+                hidden: Hidden | None = None, lengths: torch.Tensor | None = None,
+                ) -> tuple[torch.Tensor, Hidden | None]:
         p_col = features[..., 0]
         blind = features.clone()
         blind[..., 0] = 0.0
@@ -104,7 +156,7 @@ class ThresholdActor(RecurrentNet):
             blind[..., RISK_SINCE_FIX] = (features[..., RISK_SINCE_FIX] - p_col).clamp_min(0.0)
         if self.paced:  # the budget reaches the threshold through pacing's term alone
             blind[..., PACED_BLIND] = 0.0
-        out, hidden = super().forward(blind, prev_actions, hidden)  # (1, B, T, 2)
+        out, hidden = super().forward(blind, prev_actions, hidden, lengths)  # (1, B, T, 2)
         log_threshold, sharpness = out[0].unbind(-1)
         if self.paced:  # the network's threshold is relative to budget pacing's
             log_threshold = log_threshold + self._log_pace(features)

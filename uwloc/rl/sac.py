@@ -165,10 +165,11 @@ class DiscreteSAC:
         """
         sac, mask = self.sac, batch.mask  # mask (B, T)
         lengths = mask.sum(1).long()  # (B,)
+        seen = lengths + 1  # the histories h_0..h_L of each episode (features' real steps)
         terminated = batch.terminal.sum(1) > 0  # (B,) ended in success or failure
         feats, prev = batch.features, batch.prev_actions  # (B, T + 1, F), (B, T + 1, 2)
         alpha = self.log_alpha.exp().detach()
-        logits = self.actor(feats, prev)[0][0]  # (B, T + 1, 2)
+        logits = self.actor(feats, prev, lengths=seen)[0][0]  # (B, T + 1, 2)
         # pi, log pi (B, T + 1, 2) over the allowed actions only (sac.mask_repeat_localize)
         pi, logp, allowed = policy_terms(logits, prev, sac.mask_repeat_localize)
         lam = mult.per_episode(feats.shape[0])  # (B, 1)
@@ -177,11 +178,11 @@ class DiscreteSAC:
 
         # 1. reward critic: twin Q, one-step soft targets from the Polyak target (clipped double Q)
         with torch.no_grad():
-            q_next = self.critic_target(feats, prev)[0].min(0).values  # (B, T + 1, 2)
+            q_next = self.critic_target(feats, prev, lengths=seen)[0].min(0).values  # (B, T + 1, 2)
             v_next = (pi * (q_next - alpha * logp)).sum(-1)  # (B, T + 1)
             rewards, v_end = self._reward_terms(batch, mult)  # (B, T), (B,)
             y = n_step_targets(rewards, v_next, v_end, lengths, terminated, sac.gamma, 1)
-        q = self.critic(feats[:, :-1], prev[:, :-1])[0]  # (2, B, T, 2)
+        q = self.critic(feats[:, :-1], prev[:, :-1], lengths=lengths)[0]  # (2, B, T, 2)
         taken = batch.actions[None, :, :, None].expand(2, -1, -1, 1)  # (2, B, T, 1)
         q_taken = q.gather(-1, taken).squeeze(-1)  # (2, B, T)
         critic_loss = masked_mean(((q_taken - y[None]) ** 2).sum(0), mask)
@@ -195,11 +196,11 @@ class DiscreteSAC:
             with torch.no_grad():
                 greedy = pi.argmax(-1)  # (B, T + 1): the actions of the shipped policy
                 deviates = (batch.actions != greedy[:, :-1]) & (mask > 0)  # (B, T)
-                qc_next = self.cost_target(feats, prev)[0][0]  # (B, T + 1, 2)
+                qc_next = self.cost_target(feats, prev, lengths=seen)[0][0]  # (B, T + 1, 2)
                 costs = self._costs(batch)  # (B, T)
                 yc = mixed_targets(costs, qc_next, pi, greedy, steps_to_deviation(deviates),
                                    lengths, terminated, sac.cost_n_step)  # (B, T)
-            qc = self.cost(feats[:, :-1], prev[:, :-1])[0][0]  # (B, T, 2)
+            qc = self.cost(feats[:, :-1], prev[:, :-1], lengths=lengths)[0][0]  # (B, T, 2)
             qc_taken = qc.gather(-1, batch.actions[..., None]).squeeze(-1)  # (B, T)
             cost_loss = masked_mean((qc_taken - yc) ** 2, mask)
             assert self.cost_opt is not None
