@@ -87,12 +87,14 @@ class RecurrentNet(nn.Module):
 GROUP_COST = 192
 
 
-def length_groups(lengths: torch.Tensor, group_cost: int = GROUP_COST
+def length_groups(lengths: torch.Tensor, group_cost: float | None = None
                   ) -> list[tuple[torch.Tensor, int]]:
     """The sequences split into groups of similar length, each as (rows, its longest), so
-    that the padded steps summed over the groups plus ``group_cost`` per group is least:
-    contiguous runs of the sequences sorted by length, by dynamic programming (B**2 / 2
-    steps for a batch of B)."""
+    that the padded steps summed over the groups plus ``group_cost`` (default
+    :data:`GROUP_COST`) per group is least: contiguous runs of the sequences sorted by
+    length, by dynamic programming (B**2 / 2 steps for a batch of B)."""
+    if group_cost is None:
+        group_cost = GROUP_COST
     order = torch.argsort(lengths, descending=True, stable=True)
     sorted_lengths = lengths[order].tolist()
     b = len(sorted_lengths)

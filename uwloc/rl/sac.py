@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import torch
@@ -137,11 +138,10 @@ class DiscreteSAC:
             self.cost = RecurrentNet(feature_dim, net, net.critic_layers, heads=1)
             self.cost_target = _frozen_copy(self.cost)
         self.log_alpha = torch.tensor(math.log(sac.init_alpha), requires_grad=True)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=sac.lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=sac.lr)
-        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=sac.lr)
-        self.cost_opt = (torch.optim.Adam(self.cost.parameters(), lr=sac.lr)
-                         if self.cost is not None else None)
+        self.actor_opt = _adam(self.actor.parameters(), sac.lr)
+        self.critic_opt = _adam(self.critic.parameters(), sac.lr)
+        self.alpha_opt = _adam([self.log_alpha], sac.lr)
+        self.cost_opt = _adam(self.cost.parameters(), sac.lr) if self.cost is not None else None
 
     @property
     def alpha(self) -> float:
@@ -305,6 +305,12 @@ class DiscreteSAC:
     def all_finite(self) -> bool:
         tensors = [p for m in self.modules().values() for p in m.parameters()]
         return all(bool(torch.isfinite(t).all()) for t in [*tensors, self.log_alpha])
+
+
+def _adam(params: Iterable[torch.Tensor], lr: float) -> torch.optim.Adam:
+    """Adam in one fused kernel per step (5 % of an update saved against the per-tensor
+    loops, BENCHMARKS.md issue 16)."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
 
 
 def _frozen_copy(module: RecurrentNet) -> RecurrentNet:
