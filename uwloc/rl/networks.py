@@ -77,9 +77,25 @@ class RecurrentNet(nn.Module):
              hidden: Hidden | None) -> tuple[torch.Tensor, Hidden]:
         e = self.obs_embed(features)
         x = torch.cat([e, self.action_embed(prev_actions)], dim=-1)
-        out, hidden = self.lstm(x, hidden)
+        if hidden is not None and x.shape[1] == 1 and not torch.is_grad_enabled():
+            out, hidden = self._lstm_step(x, hidden)  # acting: one step, no gradient
+        else:
+            out, hidden = self.lstm(x, hidden)
         z = torch.cat([out, e], dim=-1)
         return torch.stack([head(z) for head in self.heads]), hidden
+
+    def _lstm_step(self, x: torch.Tensor, hidden: Hidden) -> tuple[torch.Tensor, Hidden]:
+        """One step of ``self.lstm`` from ``hidden`` for inputs (B, 1, I), in plain tensor
+        operations: what the LSTM computes (gates i, f, g, o), for a third of the time its
+        module takes on a single step (decision latency, BENCHMARKS.md issue 16)."""
+        lstm = self.lstm
+        h, c = hidden[0][0], hidden[1][0]  # (B, H)
+        gates = torch.addmm(lstm.bias_ih_l0, x[:, 0], lstm.weight_ih_l0.t())
+        gates = torch.addmm(gates, h, lstm.weight_hh_l0.t()).add_(lstm.bias_hh_l0)
+        i, f, g, o = gates.chunk(4, dim=1)
+        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        return h[:, None], (h[None], c[None])
 
 
 # A group's fixed cost in padded steps: one more pass of every layer costs about this many

@@ -1,5 +1,6 @@
-"""An update's padded batch run in groups of similar length: the same values on every real
-step as one padded pass, and the same gradients of a masked loss."""
+"""The networks' two fast paths give what the plain modules give: an update's padded batch run
+in groups of similar length (the same values on every real step as one padded pass, the same
+gradients of a masked loss), and acting's single LSTM step in plain tensor operations."""
 
 from __future__ import annotations
 
@@ -67,3 +68,20 @@ def test_lengths_start_from_a_zero_state() -> None:
     _, hidden = net(feats[:, :1], prev[:, :1])
     with pytest.raises(ValueError, match="zero state"):
         net(feats, prev, hidden, lengths=LENGTHS)
+
+
+def test_acting_single_step_is_the_lstm_module_step() -> None:
+    torch.manual_seed(1)
+    net = RecurrentNet(FEATURES.dim, NET, NET.critic_layers, heads=2)
+    feats, prev, _ = batch(1)
+    hidden = (torch.randn(1, len(LENGTHS), NET.lstm_hidden),
+              torch.randn(1, len(LENGTHS), NET.lstm_hidden))
+    for t in range(3):  # a few steps, each from the last one's state
+        x, a = feats[:, t : t + 1], prev[:, t : t + 1]
+        with torch.inference_mode():
+            fast, fast_hidden = net(x, a, hidden)
+        plain, plain_hidden = net(x, a, hidden)  # with gradients: the module's own step
+        assert torch.allclose(fast, plain, atol=1e-6)
+        for f, p in zip(fast_hidden, plain_hidden, strict=True):
+            assert torch.allclose(f, p, atol=1e-6)
+        hidden = (plain_hidden[0].detach(), plain_hidden[1].detach())
