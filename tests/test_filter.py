@@ -247,6 +247,10 @@ def test_a_copied_or_unpickled_belief_draws_from_its_own_generator():
     copies = [copy.deepcopy(original), pickle.loads(pickle.dumps(original))]
     for c in copies:
         assert c._generator != original._generator
+        # the sweep reads the field's samples by address: the copy's own, not the original's
+        address, size, _ = c.field.sweep_row[0]
+        assert (address, size) == (c.field.kernel_grid[0].ctypes.data, c.field.kernel_grid[0].size)
+        assert address != original.field.sweep_row[0][0]
         c.predict(u)
     reference.predict(u)
     for c in copies:

@@ -212,6 +212,10 @@ def test_a_copied_world_draws_from_its_own_generator():
     clone = copy.deepcopy(original)
     u = np.array([0.01, 0.0])  # a short move in open water: drawn in the compiled call
     assert clone.compiled_moves
+    # the compiled moves read the reach table by address: the clone's own table
+    assert clone.reach is not None and original.reach is not None
+    assert clone.reach.kernel_ints[0] == clone.reach.table.ctypes.data
+    assert clone.reach.kernel_ints[0] != original.reach.kernel_ints[0]
     for _ in range(20):
         a, b = move_worlds([clone, replica], [u, u])
         assert (a.dx, a.dy) == (b.dx, b.dy)

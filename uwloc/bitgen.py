@@ -1,4 +1,4 @@
-"""numpy Generators drawn from inside compiled code, to the bit.
+"""numpy Generators drawn from inside compiled code, to the bit; arrays read there by address.
 
 The filter draws its particles' uniforms and the world draws its motion noise inside numba
 kernels, one call for many envs, each env from its own ``numpy.random.Generator``: the kernels
@@ -52,6 +52,36 @@ def next_double(typingctx, bitgen):  # type: ignore[no-untyped-def]  # pragma: n
         return builder.call(builder.bitcast(fn, call.as_pointer()), [state])
 
     return types.float64(types.intp), codegen
+
+
+def _pointer_intrinsic(element: types.Type, name: str):  # type: ignore[no-untyped-def]
+    @intrinsic
+    def pointer(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover
+        if not isinstance(address, types.Integer):
+            return None
+        sig = types.CPointer(element)(address)
+
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+        return sig, codegen
+
+    pointer.__name__ = pointer.__qualname__ = name
+    return pointer
+
+
+# An array's address (``array.ctypes.data``) as a pointer that ``numba.carray`` makes a view
+# of: kernels over many envs read each env's own map (collision field, reach table) this way,
+# one call for envs on as many maps. Valid while the array lives.
+float64_pointer = _pointer_intrinsic(types.float64, "float64_pointer")
+int64_pointer = _pointer_intrinsic(types.int64, "int64_pointer")
+
+
+def array_address(array: np.ndarray, dtype: type) -> tuple[int, int]:
+    """(address, size) of a C-contiguous 1-D ``array`` of ``dtype``, for the pointers above."""
+    if array.dtype != dtype or array.ndim != 1 or not array.flags.c_contiguous:
+        raise ValueError(f"array_address: needs a contiguous 1-D {np.dtype(dtype)} array")
+    return int(array.ctypes.data), int(array.size)
 
 
 class CompiledDraws:

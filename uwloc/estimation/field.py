@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from uwloc.bitgen import array_address
 from uwloc.errors import UwlocError
 from uwloc.estimation import kernels
 
@@ -44,6 +45,26 @@ class CollisionField:
         # beyond the longest move plus this from rock, a start cannot hit (sweep_first_hits)
         object.__setattr__(self, "_margin", self.radius + 2 * self.resolution)
         object.__setattr__(self, "_scalar", (flat.tolist(), *grid[1:]))
+        object.__setattr__(self, "_sweep_floats", (*grid[2:], float(self.radius),
+                                                   self.radius + 2 * self.resolution))
+        object.__setattr__(self, "_sweep_ints", (*array_address(flat, np.float64), nx))
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_sweep_ints"]  # an address belongs to this process's samples
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        object.__setattr__(self, "_sweep_ints", (*array_address(self._grid[0], np.float64),
+                                                self._grid[1]))
+
+    @property
+    def sweep_row(self) -> tuple[tuple[int, int, int], tuple[float, ...]]:
+        """This field as one row of ``kernels.sweep_batch``'s per-belief field arrays: (the
+        samples' address, their count, the row length) and (origin x, y, 1 / resolution, the
+        two clamping limits, radius, margin). The address is valid while the field lives."""
+        return self._sweep_ints, self._sweep_floats  # type: ignore[attr-defined]
 
     @property
     def kernel_grid(self) -> tuple:

@@ -12,9 +12,9 @@ first use and cached on disk (``cache=True``); the first-call compile time is in
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
-from uwloc.bitgen import next_double
+from uwloc.bitgen import float64_pointer, next_double
 
 # Bound on the gradient of the bilinear interpolant of 1-Lipschitz distance samples (sqrt 2),
 # with room for rounding: a point within (d - radius) / LIPSCHITZ of a point at distance d
@@ -211,13 +211,16 @@ def distinct_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True)
-def sweep_batch(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gmax_x: float,
-                gmax_y: float, radius: float, margin: float, spacing: float,
+def sweep_batch(field_ints: np.ndarray, field_floats: np.ndarray,
                 positions: np.ndarray, weights: np.ndarray, ids: np.ndarray,
                 collapsed: np.ndarray, disp: np.ndarray, n_out: np.ndarray,
                 probs: np.ndarray, goal: np.ndarray, goal_radius: np.ndarray,
                 final: np.ndarray):
-    """Outcome sweeps and ``p_hat`` of E beliefs' next commands on one collision field.
+    """Outcome sweeps and ``p_hat`` of E beliefs' next commands, each on its own collision
+    field: row e of ``field_ints`` (E, 3) and ``field_floats`` (E, 8) is belief e's field
+    (``CollisionField.sweep_row``: its samples' address, count and row length; origin,
+    1 / resolution, limits, radius, margin) and probe spacing, so beliefs on different maps
+    share one call (a training round's envs are on as many maps).
 
     Per belief e: its distinct lineages (``count[e]`` starts, numbered in increasing id order
     a particle's lineage in ``inverse[e]``, their total
@@ -289,6 +292,11 @@ def sweep_batch(flat: np.ndarray, nx: int, ox: float, oy: float, inv: float, gma
             for i in range(n):
                 totals[e, inverse[e, i]] += weights[e, i]
         m_e = n_out[e]
+        flat = carray(float64_pointer(field_ints[e, 0]), (field_ints[e, 1],))
+        nx = field_ints[e, 2]
+        ox, oy, inv = field_floats[e, 0], field_floats[e, 1], field_floats[e, 2]
+        gmax_x, gmax_y = field_floats[e, 3], field_floats[e, 4]
+        radius, margin, spacing = field_floats[e, 5], field_floats[e, 6], field_floats[e, 7]
         # lineages that reached the same point (left then right, right then left) sweep
         # alike: each distinct point once (a third of the lineages are repeats, usually)
         points, point_of = distinct_points(starts[e, :c])

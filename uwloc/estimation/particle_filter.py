@@ -247,13 +247,15 @@ def _stack(arrays: list[np.ndarray]) -> np.ndarray:
 
 
 def _groups(beliefs: Sequence[ParticleBelief]) -> list[list[int]]:
-    """Indices of the beliefs that share a collision field (one map), in order of first use."""
-    field = beliefs[0].field
-    if all(b.field is field for b in beliefs):  # one map: the usual case
+    """Indices of the beliefs that batch together, in order of first use: the same filter
+    settings (particle count, resampling, propagation). Their maps may differ: each belief's
+    sweep reads its own collision field (a training round's envs are on as many maps)."""
+    config = beliefs[0].config
+    if all(b.config == config for b in beliefs):  # one setting: the usual case
         return [list(range(len(beliefs)))]
-    groups: dict[int, list[int]] = {}
+    groups: dict[FilterConfig, list[int]] = {}
     for i, b in enumerate(beliefs):
-        groups.setdefault(id(b.field), []).append(i)
+        groups.setdefault(b.config, []).append(i)
     return list(groups.values())
 
 
@@ -278,7 +280,7 @@ def assess(beliefs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
 
 def _assess_group(bs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
                   goals: Sequence[Goal | None], finals: Sequence[bool]) -> SweepBatch:
-    """:func:`assess` of beliefs on one collision field: one compiled call."""
+    """:func:`assess` of beliefs with one filter setting: one compiled call."""
     # every command's two floats in one C call (the outcomes' cache keys)
     keys = [(x, y) for x, y in np.array(commands, dtype=float).reshape(len(bs), 2).tolist()]
     outcomes = [b.motion.outcomes_at(key) for b, key in zip(bs, keys, strict=True)]
@@ -296,12 +298,12 @@ def _assess_group(bs: Sequence[ParticleBelief], commands: Sequence[np.ndarray],
             disp[e, : len(p)], probs[e, : len(p)] = d, p
     goal_xy = np.array([_NO_GOAL if g is None else g.position for g in goals], dtype=float)
     goal_r = np.array([-1.0 if g is None else g.radius for g in goals])
-    field = bs[0].field
     final_list = [bool(f) for f in finals]
     positions = _stack([b.positions for b in bs])
     weights = _stack([b.weights for b in bs])
     batch = SweepBatch(positions, weights, disp, n_out, probs, kernels.sweep_batch(
-        *field.kernel_grid, field.radius, field.kernel_margin, bs[0].spacing, positions,
+        np.array([b.field.sweep_row[0] for b in bs], dtype=np.intp),
+        np.array([b._sweep_floats for b in bs]), positions,
         weights, _stack([b.ids for b in bs]), np.array([b._collapsed for b in bs]), disp,
         n_out, probs, goal_xy, goal_r, np.array(final_list)))
     for e, (b, key, goal, last) in enumerate(zip(bs, keys, goals, final_list, strict=True)):
@@ -420,6 +422,9 @@ class ParticleBelief(CompiledDraws):
         self.fix = fix
         self.config = config
         self.spacing = field.radius
+        # this belief's field and probe spacing as rows of the sweep kernel's field arrays
+        # (the samples' address stays the field's: a copy of the field has its own)
+        self._sweep_floats = (*field.sweep_row[1], self.spacing)
         n = config.n_particles
         self.positions = np.zeros((n, 2))
         self.weights = np.full(n, 1.0 / n)

@@ -22,6 +22,7 @@ import trimesh
 from numba import njit
 
 from uwloc.atomic import atomic_path, atomic_write_bytes
+from uwloc.bitgen import array_address
 from uwloc.cache import cache_dir, cache_key
 from uwloc.errors import UwlocError
 from uwloc.sim.maps import GridMap
@@ -133,6 +134,16 @@ class RockReach:
         self._inv = 1.0 / self.res
         # the leading arguments of _next_query, for compiled callers (World.move)
         self.kernel_args = (self.table, ny, nx, self._ox, self._oy, self._inv, self.radius)
+        self.kernel_ints = (*array_address(self.table, np.int64), ny, nx)  # move_worlds'
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["kernel_ints"]  # an address belongs to this process's table
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.kernel_ints = (*array_address(self.table, np.int64), *self.shape)
 
     def next_query(self, sx: float, sy: float, dx: float, dy: float, ux: float, uy: float,
                    n_inner: int, chunk: int) -> int:

@@ -15,9 +15,9 @@ from typing import ClassVar, Protocol
 
 import mujoco
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
-from uwloc.bitgen import CompiledDraws, generator_address, next_double
+from uwloc.bitgen import CompiledDraws, generator_address, int64_pointer, next_double
 from uwloc.sim.kinematics import MovingKinematics
 from uwloc.sim.pyfloat import MATCHES_PYTHON, hypot
 from uwloc.sim.scene import SWEEP_PROBES, RockReach, Scene, _next_query
@@ -111,6 +111,14 @@ class World(CompiledDraws):
         self._compiled_draw = (MATCHES_PYTHON
                                and getattr(motion, "draw_constants", None) is not None)
         self._rng_fix = np.random.default_rng(0)
+
+    @property
+    def move_floats(self) -> tuple[float, ...]:
+        """This world's floats for :func:`_free_moves`: its reach table's origin,
+        1 / resolution and radius, the probe spacing, the map's size and the speed."""
+        reach = self.reach
+        assert reach is not None
+        return (*reach.kernel_args[3:], self.spacing, *self._size, self._speed)
 
     @property
     def compiled_moves(self) -> bool:
@@ -333,24 +341,22 @@ def move_worlds(worlds: Sequence[World], commands: Sequence[np.ndarray]) -> list
     a fraction of a Python call per world. Moves near a rock or off the map, and the other
     worlds, take :meth:`World.move`'s Python steps."""
     out: list[MoveResult | None] = [None] * len(worlds)
-    groups: dict[int, list[int]] = {}
+    group: list[int] = []
     for i, world in enumerate(worlds):
         if world.compiled_moves:
-            groups.setdefault(id(world.reach), []).append(i)
+            group.append(i)
         else:
             out[i] = world.move(commands[i])
-    for group in groups.values():
+    if group:
         ws = [worlds[i] for i in group]
-        first = ws[0]
-        reach = first.reach
-        assert reach is not None
-        w, h = first._size
         floats, ends, ints = _free_moves(
             np.array([world._motion_generator for world in ws], dtype=np.intp),
             np.array([world.motion.draw_constants for world in ws]),
             np.array([commands[i] for i in group], dtype=float).reshape(len(ws), 2),
-            np.array([world.position for world in ws]), *reach.kernel_args, first.spacing,
-            w, h, first._speed)
+            np.array([world.position for world in ws]),
+            np.array([world.reach.kernel_ints for world in ws],  # type: ignore[union-attr]
+                     dtype=np.int64),
+            np.array([world.move_floats for world in ws]))
         for i, world, end, (dx, dy, length, heading, duration), (k, chunk, inside) in zip(
                 group, ws, ends, floats.tolist(), ints.tolist(), strict=True):
             start = world.position
@@ -392,22 +398,26 @@ def _draw(generator: int, c: np.ndarray, ux: float, uy: float,
 
 @njit(cache=True)
 def _free_moves(generators: np.ndarray, draws: np.ndarray, commands: np.ndarray,
-                starts: np.ndarray, table: np.ndarray, ny: int, nx: int, ox: float, oy: float,
-                inv: float, radius: float, spacing: float, w: float, h: float, speed: float,
+                starts: np.ndarray, reach_ints: np.ndarray, move_floats: np.ndarray,
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
-    """:func:`_draw` then :func:`_free_move` for each world (E,) on one scene: its draw
-    (``dx``, ``dy``), length, heading and duration (E, 5), its end (E, 2; a free move's,
-    inside the map) and its probe count, first chunk within reach of a rock (-1: none) and
-    whether it ends inside the map (E, 3)."""
+    """:func:`_draw` then :func:`_free_move` for each world (E,), each on its own scene (row
+    e of ``reach_ints``, ``RockReach.kernel_ints``: its reach table's address, size and
+    shape; of ``move_floats``, ``World.move_floats``: the table's origin, 1 / resolution and
+    radius, the probe spacing, the map's size and the speed): its draw (``dx``, ``dy``),
+    length, heading and duration (E, 5), its end (E, 2; a free move's, inside the map) and
+    its probe count, first chunk within reach of a rock (-1: none) and whether it ends
+    inside the map (E, 3)."""
     n = generators.shape[0]
     floats = np.empty((n, 5))
     ends = np.empty((n, 2))
     ints = np.empty((n, 3), dtype=np.int64)
     for e in range(n):
         dx, dy = _draw(generators[e], draws[e], commands[e, 0], commands[e, 1])
+        table = carray(int64_pointer(reach_ints[e, 0]), (reach_ints[e, 1],))
+        f = move_floats[e]
         length, heading, k, chunk, inside, ex, ey, duration = _free_move(
-            table, ny, nx, ox, oy, inv, radius, spacing, w, h, speed, starts[e, 0],
-            starts[e, 1], dx, dy)
+            table, reach_ints[e, 2], reach_ints[e, 3], f[0], f[1], f[2], f[3], f[4], f[5],
+            f[6], f[7], starts[e, 0], starts[e, 1], dx, dy)
         floats[e, 0] = dx
         floats[e, 1] = dy
         floats[e, 2] = length
