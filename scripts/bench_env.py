@@ -20,7 +20,9 @@ microseconds per env step of each phase of ``LocalizeVectorEnv._step_batched``, 
 wrappers' own cost included (best of three runs). ``--compiled``: the part of a vector env
 step spent in compiled code (every numba kernel called from Python, MuJoCo's collision and
 kinematics passes), against the whole: what a rewrite of the per-env Python as
-arrays across envs would keep, its floor.
+arrays across envs would keep, its floor. ``--mixed-maps``: 8 envs each on its own map
+(``train``, ``gen:1-7``: training's slots) against 8 on one map, through the explicit
+interface training's collection uses.
 Targets (issue 13): >= 6,000 steps/s (100 particles), >= 1,500 (10,000), >= 25,000 (16 envs).
 """
 
@@ -262,6 +264,40 @@ def _print_profile(label: str, run: Callable[[], float], steps: int) -> None:
     stats.sort_stats("tottime").print_stats(15)
 
 
+MIXED_MAPS = ["train", *[f"gen:{i}" for i in range(1, 8)]]  # one per env, as training's slots
+
+
+def mixed_rate(maps: list[str], steps: int) -> float:
+    """Env steps per CPU second of a vector env with one env on each of ``maps``, stepped and
+    reset through the explicit interface as training's collection does (P(localize) 0.1)."""
+    import numpy as np
+
+    from uwloc.sim.env import LocalizeEnv
+    from uwloc.sim.vector_env import LocalizeVectorEnv
+
+    n = len(maps)
+    vec = LocalizeVectorEnv.of([LocalizeEnv(map=m) for m in maps])
+    rng = np.random.default_rng(0)
+    vec.reset_envs(range(n), list(range(n)))
+    seed = n
+
+    def run(rounds: int) -> None:
+        nonlocal seed
+        for _ in range(rounds):
+            actions = (rng.random(n) < 0.1).astype(np.int64)
+            _, _, terminated, truncated, _ = vec.step_envs(range(n), actions)
+            ended = [i for i in range(n) if terminated[i] or truncated[i]]
+            if ended:
+                vec.reset_envs(ended, list(range(seed, seed + len(ended))))
+                seed += len(ended)
+
+    run(300)  # every map bound and compiled
+    rounds = max(1, steps // n)
+    tic = time.process_time()
+    run(rounds)
+    return rounds * n / (time.process_time() - tic)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000)
@@ -281,7 +317,17 @@ def main() -> None:
     parser.add_argument("--compiled", action="store_true",
                         help="only the vector env's time in compiled code (wall us per env "
                         "step): the floor of a struct-of-arrays rewrite")
+    parser.add_argument("--mixed-maps", action="store_true",
+                        help="only the vector env with one env per map (train, gen:1-7), as "
+                        "training's collection steps it, against the same on one map")
     args = parser.parse_args()
+    if args.mixed_maps:
+        print("vector env, 8 envs, 100 particles, P(loc)=0.1, explicit interface: env steps "
+              "per CPU second")
+        for label, maps in (("train x 8", ["train"] * 8), ("gen:1 x 8", ["gen:1"] * 8),
+                            ("train, gen:1-7", MIXED_MAPS)):
+            print(f"{label:<16}{mixed_rate(maps, args.steps):10,.0f}", flush=True)
+        return
     if args.compiled:
         print(f"vector env, {args.vector_envs} envs, 100 particles, P(loc)=0.1: wall us per "
               "env step in compiled code (best of 3)")
