@@ -87,7 +87,7 @@ class _DrawnMove:
 
 
 class SweepBatch:
-    """What one :func:`assess` call computed for E beliefs on one collision field: the state it
+    """What one :func:`assess` call computed for E beliefs (each on its own map): the state it
     read and the outcome sweeps of each belief's next command (rows of (E, ...) arrays, per-start
     ones padded to the most distinct positions). Executing the commands reads them back."""
 

@@ -8,9 +8,10 @@ map's scene, collision field and route cache, so N envs cost little more memory 
 A step runs each phase of :meth:`LocalizeEnv.step` for all envs in turn: the worlds' motion
 draws and free moves in one compiled call (:func:`~uwloc.sim.world.move_worlds`; MuJoCo's
 queries near a rock, and the navigators, one env at a time), the particle filters' in one
-compiled call over (envs, particles) per map (predict, condition on survival, resample,
-then ``p_hat`` of every next command: ``uwloc.estimation.particle_filter.advance`` and
-``assess``); a family (``gen:0-3``) groups the sub-envs by the member map each has bound.
+compiled call over (envs, particles) whatever map each env is on (predict, condition on
+survival, resample, then ``p_hat`` of every next command:
+``uwloc.estimation.particle_filter.advance`` and ``assess``; each row reads its own map's
+collision field), so a family (``gen:0-3``) or training's mix of maps batches as one map does.
 The single env runs the same calls with one env (its world's move in Python, the same draw
 and floats: tested), so the episodes are those of N single envs seeded ``seed + i``, bit for
 bit, exactly as ``SyncVectorEnv`` gives them (tested). The autoreset ``step`` reads its
@@ -222,7 +223,7 @@ class LocalizeVectorEnv(VectorEnv):
 
     Either way an env's episode is the single env's for the same seed, bit for bit (tested).
     :meth:`of` wraps envs built elsewhere, on different maps too: the filter's batched calls
-    group the envs by the map each has bound (a family's members included).
+    read each env's own map (a family's members included) in the same calls.
     """
 
     metadata = {**LocalizeEnv.metadata,  # noqa: RUF012 - gymnasium's convention
@@ -278,7 +279,7 @@ class LocalizeVectorEnv(VectorEnv):
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
         """One step of every env, each phase of :meth:`LocalizeEnv.step` for all envs at once
-        (the filter's in one compiled call per map); an env whose episode ended last step is
+        (the filter's in one compiled call); an env whose episode ended last step is
         reset instead (reward 0, not terminated)."""
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,):

@@ -335,8 +335,8 @@ def _free_move(table: np.ndarray, ny: int, nx: int, ox: float, oy: float, inv: f
 
 def move_worlds(worlds: Sequence[World], commands: Sequence[np.ndarray]) -> list[MoveResult]:
     """:meth:`World.move` of each world with its command (the vector env's moves). The draws
-    and free moves of the worlds on one scene whose moves compile
-    (:attr:`World.compiled_moves`) run in one compiled call (:func:`_free_moves`): the same
+    and free moves of the worlds whose moves compile (:attr:`World.compiled_moves`), on any
+    scenes, run in one compiled call (:func:`_free_moves`): the same
     draws from each world's generator and the same floats as :meth:`World.move` (tested), for
     a fraction of a Python call per world. Moves near a rock or off the map, and the other
     worlds, take :meth:`World.move`'s Python steps."""
