@@ -84,6 +84,30 @@ def array_address(array: np.ndarray, dtype: type) -> tuple[int, int]:
     return int(array.ctypes.data), int(array.size)
 
 
+class ArrayAddresses:
+    """Pickling and copying for objects that keep their own arrays' addresses for kernels
+    (:func:`array_address`): an address belongs to this object's arrays in this process, so a
+    copy or an unpickled object takes its own. :meth:`_addresses` gives each address
+    attribute's value from the object's arrays; :meth:`_set_addresses` stores them."""
+
+    def _addresses(self) -> dict[str, tuple[int, ...]]:
+        raise NotImplementedError
+
+    def _set_addresses(self) -> None:
+        for name, value in self._addresses().items():
+            object.__setattr__(self, name, value)  # frozen dataclasses too
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        for name in self._addresses():
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._set_addresses()
+
+
 class CompiledDraws:
     """Pickling and copying for objects that keep their generators' addresses (for their
     kernels) beside the generators: ``ADDRESSES`` maps each address attribute to its

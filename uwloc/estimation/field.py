@@ -19,13 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from uwloc.bitgen import array_address
+from uwloc.bitgen import ArrayAddresses, array_address
 from uwloc.errors import UwlocError
 from uwloc.estimation import kernels
 
 
 @dataclass(frozen=True, eq=False)
-class CollisionField:
+class CollisionField(ArrayAddresses):
     """Signed distance samples ``sdf[iy, ix]`` at ``origin + (ix, iy) * resolution`` (metres)."""
 
     sdf: np.ndarray
@@ -47,17 +47,11 @@ class CollisionField:
         object.__setattr__(self, "_scalar", (flat.tolist(), *grid[1:]))
         object.__setattr__(self, "_sweep_floats", (*grid[2:], float(self.radius),
                                                    self.radius + 2 * self.resolution))
-        object.__setattr__(self, "_sweep_ints", (*array_address(flat, np.float64), nx))
+        self._set_addresses()
 
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        del state["_sweep_ints"]  # an address belongs to this process's samples
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        object.__setattr__(self, "_sweep_ints", (*array_address(self._grid[0], np.float64),
-                                                self._grid[1]))
+    def _addresses(self) -> dict[str, tuple[int, ...]]:
+        flat, nx = self._grid[0], self._grid[1]  # type: ignore[attr-defined]
+        return {"_sweep_ints": (*array_address(flat, np.float64), nx)}
 
     @property
     def sweep_row(self) -> tuple[tuple[int, int, int], tuple[float, ...]]:

@@ -22,7 +22,7 @@ import trimesh
 from numba import njit
 
 from uwloc.atomic import atomic_path, atomic_write_bytes
-from uwloc.bitgen import array_address
+from uwloc.bitgen import ArrayAddresses, array_address
 from uwloc.cache import cache_dir, cache_key
 from uwloc.errors import UwlocError
 from uwloc.sim.maps import GridMap
@@ -94,7 +94,7 @@ class Scene:
         return [convex_section(r.mesh, self.map.cruise_depth) for r in self.rocks]
 
 
-class RockReach:
+class RockReach(ArrayAddresses):
     """A conservative map of where a sphere of the vehicle's radius may touch the scene.
 
     MuJoCo collides a mesh through its convex hull, which lies inside the mesh's bounding box,
@@ -105,6 +105,8 @@ class RockReach:
     (``tests/test_world.py`` runs MuJoCo on every skipped query: none touches). Nothing is
     skipped where the seabed could be touched at cruise depth.
     """
+
+    kernel_ints: tuple[int, ...]  # the table's address, size and shape (move_worlds)
 
     def __init__(self, scene: Scene) -> None:
         gmap, r = scene.map, scene.vehicle.radius + 1e-3
@@ -134,16 +136,10 @@ class RockReach:
         self._inv = 1.0 / self.res
         # the leading arguments of _next_query, for compiled callers (World.move)
         self.kernel_args = (self.table, ny, nx, self._ox, self._oy, self._inv, self.radius)
-        self.kernel_ints = (*array_address(self.table, np.int64), ny, nx)  # move_worlds'
+        self._set_addresses()  # kernel_ints: the table by address, for move_worlds
 
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        del state["kernel_ints"]  # an address belongs to this process's table
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self.kernel_ints = (*array_address(self.table, np.int64), *self.shape)
+    def _addresses(self) -> dict[str, tuple[int, ...]]:
+        return {"kernel_ints": (*array_address(self.table, np.int64), *self.shape)}
 
     def next_query(self, sx: float, sy: float, dx: float, dy: float, ux: float, uy: float,
                    n_inner: int, chunk: int) -> int:
