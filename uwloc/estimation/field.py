@@ -46,7 +46,7 @@ class CollisionField(ArrayAddresses):
         object.__setattr__(self, "_margin", self.radius + 2 * self.resolution)
         object.__setattr__(self, "_scalar", (flat.tolist(), *grid[1:]))
         object.__setattr__(self, "_sweep_floats", (*grid[2:], float(self.radius),
-                                                   self.radius + 2 * self.resolution))
+                                                   self._margin))  # type: ignore[attr-defined]
         self._set_addresses()
 
     def _addresses(self) -> dict[str, tuple[int, ...]]:
@@ -65,11 +65,6 @@ class CollisionField(ArrayAddresses):
         """The compiled lookup's leading arguments (``kernels.bilinear``): samples, row length,
         origin, 1 / resolution and the clamping limits."""
         return self._grid  # type: ignore[attr-defined, no-any-return]
-
-    @property
-    def kernel_margin(self) -> float:
-        """Beyond the longest move plus this from rock, a start cannot hit."""
-        return self._margin  # type: ignore[attr-defined, no-any-return]
 
     # ------------------------------------------------------------------ building
     @classmethod

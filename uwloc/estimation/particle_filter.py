@@ -250,13 +250,17 @@ def _groups(beliefs: Sequence[ParticleBelief]) -> list[list[int]]:
     """Indices of the beliefs that batch together, in order of first use: the same filter
     settings (particle count, resampling, propagation). Their maps may differ: each belief's
     sweep reads its own collision field (a training round's envs are on as many maps)."""
-    config = beliefs[0].config
-    if all(b.config == config for b in beliefs):  # one setting: the usual case
+    setting = beliefs[0]._setting
+    if all(b._setting is setting for b in beliefs):  # one setting: the usual case
         return [list(range(len(beliefs)))]
-    groups: dict[FilterConfig, list[int]] = {}
+    groups: dict[int, list[int]] = {}
     for i, b in enumerate(beliefs):
-        groups.setdefault(b.config, []).append(i)
+        groups.setdefault(id(b._setting), []).append(i)
     return list(groups.values())
+
+
+# one FilterConfig object per distinct setting: beliefs group by identity, not by comparison
+_SETTINGS: dict[FilterConfig, FilterConfig] = {}
 
 
 _NO_GOAL = (0.0, 0.0)  # where no goal is: its radius -1 tells the kernel to check none
@@ -421,6 +425,7 @@ class ParticleBelief(CompiledDraws):
         self.motion = motion
         self.fix = fix
         self.config = config
+        self._setting = _SETTINGS.setdefault(config, config)  # _groups' key
         self.spacing = field.radius
         # this belief's field and probe spacing as rows of the sweep kernel's field arrays
         # (the samples' address stays the field's: a copy of the field has its own)
