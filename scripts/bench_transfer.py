@@ -23,7 +23,11 @@ where the whole benchmark takes about 13):
 ``--against DIR`` (with ``--shields-only``) also scores those cells by the issue's other bars,
 against the baselines and the threshold grid of a whole run in ``DIR`` on the same maps and
 seeds, so variants of the policy's spec are compared without rerunning the baselines (on the
-validation maps: a whole run there with ``--maps gen:1000,...`` first).
+validation maps: a whole run there with ``--maps gen:1000,...`` first). With ``--shields ''``
+the spec plays as given, so any planner is scored that way, e.g. the calibrated threshold:
+
+    python scripts/bench_transfer.py --shields-only --shields '' --riskrl "ctp:c={c}" \
+        --maps gen:1000,gen:1001 --episodes 100 --against results/valfull --out results/v_ctp
 """
 
 from __future__ import annotations
@@ -52,6 +56,11 @@ def budget_kept(agg: dict[str, Any], bound: float) -> bool:
 
 def budget_specs(template: str, budgets: tuple[float, ...]) -> list[tuple[str, float]]:
     return [(template.format(c=f"{c:g}"), c) for c in budgets]
+
+
+def shielded_spec(spec: str, mode: str) -> str:
+    """``spec`` with shield ``mode`` (``""``: the spec as given, any planner)."""
+    return f"{spec},shield={mode}" if mode else spec
 
 
 def run_cells(cells: list[tuple[str, str, float]], episodes: int, out: Path, workers: int,
@@ -147,9 +156,9 @@ def shield_rows(aggs: list[dict[str, Any]], rl: str, budgets: tuple[float, ...],
         for spec, c in budget_specs(rl, budgets):
             bound = max(c, floor + FLOOR_MARGIN)
             for mode in shields:
-                a = by[m, f"{spec},shield={mode}"]
+                a = by[m, shielded_spec(spec, mode)]
                 rows.append({"map": m, "c_hat": c, "floor": floor, "bound": bound,
-                             "shield": mode, "failure": a["failure_rate"],
+                             "shield": mode or "none", "failure": a["failure_rate"],
                              "failure_ucb95": a["failure_ucb95"],
                              "localizations": a["mean_localizations"],
                              "ledger": a["predicted_failure_rate"],
@@ -171,7 +180,8 @@ def shield_markdown(rows: list[dict[str, Any]]) -> str:
 def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
                      shields: tuple[str, ...]) -> None:
     maps = args.maps.split(",")
-    cells = [(m, f"{spec},shield={mode}", c) for m in maps for mode in shields
+    shields = shields or ("",)  # --shields "": the spec as given
+    cells = [(m, shielded_spec(spec, mode), c) for m in maps for mode in shields
              for spec, c in budget_specs(args.riskrl, budgets)]
     aggs = run_cells(cells, args.episodes, args.out / "shields", args.workers, env_kwargs(args))
     rows = shield_rows(aggs, args.riskrl, budgets, shields)
@@ -181,8 +191,8 @@ def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
         {"episodes": args.episodes, "seeds": f"0..{args.episodes - 1}", "rows": rows}, indent=1))
     (args.out / "shields_summary.md").write_text(table + "\n")
     for mode in shields:
-        mine = [r for r in rows if r["shield"] == mode]
-        print(f"shield={mode}: within the bound in {sum(r['within_bound'] for r in mine)} of "
+        mine = [r for r in rows if r["shield"] == (mode or "none")]
+        print(f"shield={mode or 'none'}: within the bound in {sum(r['within_bound'] for r in mine)} of "
               f"{len(mine)} (map, c_hat), {sum(r['budget_kept'] for r in mine)} with the 95 % "
               f"upper bound within {UCB_SLACK:g} of it")
         if args.against is not None:
@@ -204,10 +214,11 @@ def against(aggs: list[dict[str, Any]], mode: str, full: Path, rl: str,
     missing = maps - {a["map"] for a in theirs}
     if missing:
         raise SystemExit(f"--against {full}: no baselines on {', '.join(sorted(missing))}")
+    ours = {shielded_spec(spec, mode) for spec, _ in budget_specs(rl, budgets)}
     test = [a for a in theirs if a["map"] in maps
-            and not a["spec"].startswith(("riskrl", "baserl", "rl:"))]
-    test += [{**a, "spec": a["spec"].removesuffix(f",shield={mode}")}  # as verdicts reads it
-             for a in aggs if a["spec"].endswith(f",shield={mode}")]
+            and not a["spec"].startswith(("riskrl", "baserl", "rl:")) and a["spec"] not in ours]
+    test += [{**a, "spec": a["spec"].removesuffix(f",shield={mode}" if mode else "")}
+             for a in aggs if a["spec"] in ours]  # as verdicts reads them
     chosen = {float(c): spec for c, spec in summary["chosen_thresholds"].items()}
     return verdicts(test, chosen, rl, budgets, ())
 
@@ -258,11 +269,14 @@ def main() -> None:
     p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
                    help="env config override, repeatable (e.g. --env propagation=stratified); "
                    "every planner plays on the same env")
-    p.add_argument("--riskrl", default="riskrl:c={c}", help="the budget-aware policy's spec")
+    p.add_argument("--riskrl", default="riskrl:c={c}",
+                   help="the budget-aware planner's spec, {c} for each budget (any planner: "
+                   "--shields-only --shields '' scores e.g. ctp:c={c} as given)")
     p.add_argument("--maps", default=",".join(TEST_MAPS))
     p.add_argument("--budgets", default=",".join(f"{c:g}" for c in BUDGETS))
     p.add_argument("--shields", default="1,floor",
-                   help="shield modes of the policy to measure (riskrl:c=X,shield=MODE)")
+                   help="shield modes of the policy to measure (riskrl:c=X,shield=MODE); '': "
+                   "none")
     p.add_argument("--shields-only", action="store_true",
                    help="only the shielded policy (every c_hat and --shields mode) and each "
                    "map's floor, against the issue's bound")

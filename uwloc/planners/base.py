@@ -87,6 +87,7 @@ _LAZY: dict[str, str] = {
     "baserl": "uwloc.planners.rl_policy",
     "rl": "uwloc.planners.rl_policy",
     "ccpomcp": "uwloc.planners.ccpomcp",
+    "ctp": "uwloc.planners.calibration",
 }
 
 

@@ -49,7 +49,7 @@ from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
 POLICIES_DIR = Path(__file__).resolve().parent.parent / "assets" / "policies"
 POLICY_FILE = "policy.pt"
 DEFAULT_C = 0.4  # plain ``riskrl``: the paper's c_hat
-SPEC_KEYS = ("name", "c", "shield", "split", "margin", "threshold", "skip")
+SPEC_KEYS = ("name", "c", "shield", "split", "margin", "threshold", "skip", "calibrate", "over")
 SPLITS = ("0", "map")
 
 
@@ -254,12 +254,14 @@ class Spec(NamedTuple):
     margin: float | None  # the split's margin below c_hat (None: its default)
     threshold: float | None = None  # LOCALIZE when P(localize) exceeds it (None: the policy's)
     skip: float | None = None  # no LOCALIZE before a move with p_hat at most it (None: any)
+    calibrate: bool = False  # the budget input set on the map's imagined episodes
+    over: float | None = None  # calibrate's aim above an infeasible map's floor (None: default)
 
 
 def parse_spec(algo: str, arg: str | None) -> Spec:
     """The :class:`Spec` of ``NAME`` or
-    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map,margin=M,threshold=T,skip=S``; one clear error
-    for an unknown key or a value out of range."""
+    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map,calibrate=0|map,margin=M,over=O,threshold=T,
+    skip=S``; one clear error for an unknown key or a value out of range."""
     where = f"planner {algo}:{arg}"
     if not arg or "=" not in arg:
         return Spec(arg or None, None, "", False, None)
@@ -274,13 +276,27 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
     split = kwargs.get("split", "0")
     if split not in SPLITS:
         raise UwlocError(f"{where}: split must be 0 or map, got {split!r}")
+    calibrate = kwargs.get("calibrate", "0")
+    if calibrate not in SPLITS:
+        raise UwlocError(f"{where}: calibrate must be 0 or map, got {calibrate!r}")
+    if split == "map" and calibrate == "map":
+        raise UwlocError(f"{where}: split=map and calibrate=map both spread the map's budget; "
+                         "pick one")
     margin = None
     if "margin" in kwargs:
-        if split != "map":
-            raise UwlocError(f"{where}: margin is the budget split's; add split=map")
+        if "map" not in (split, calibrate):
+            raise UwlocError(f"{where}: margin is the budget split's or the calibration's; add "
+                             "split=map or calibrate=map")
         margin = _number(kwargs, "margin", where)
         if not 0.0 <= margin < 1.0:
             raise UwlocError(f"{where}: margin must lie in [0, 1), got {margin:g}")
+    over = None
+    if "over" in kwargs:
+        if calibrate != "map":
+            raise UwlocError(f"{where}: over is the calibration's; add calibrate=map")
+        over = _number(kwargs, "over", where)
+        if not 0.0 <= over < 1.0:
+            raise UwlocError(f"{where}: over must lie in [0, 1), got {over:g}")
     threshold = None
     if "threshold" in kwargs:
         threshold = _number(kwargs, "threshold", where)
@@ -292,7 +308,7 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
         if not 0.0 <= skip < 1.0:
             raise UwlocError(f"{where}: skip must lie in [0, 1), got {skip:g}")
     return Spec(kwargs.get("name") or None, c, SHIELDS[shield], split == "map", margin,
-                threshold, skip)
+                threshold, skip, calibrate == "map", over)
 
 
 def _number(kwargs: dict[str, str], key: str, where: str) -> float:
@@ -308,7 +324,7 @@ def _context_c_hat(ctx: dict[str, Any]) -> float | None:
 
 
 def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
-    name, c, shield, split, margin, threshold, skip = parse_spec(algo, arg)
+    name, c, shield, split, margin, threshold, skip, calibrate, over = parse_spec(algo, arg)
     config = ctx.get("env_config")
     check_env_gives(shield, config, f"planner {algo}:{arg}")
     if split:
@@ -319,11 +335,54 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
         raise UwlocError(f"no shipped {algo} policy {path.parent.name!r} (have: "
                          f"{', '.join(have) or 'none'}); train one with `uwloc train --algo "
                          f"{algo} --export {path.parent}`")
-    planner = planner_from_checkpoint(path, algo if arg is None else f"{algo}:{arg}", c,
-                                      shield, _context_c_hat(ctx), split, config, margin, skip)
+    label = algo if arg is None else f"{algo}:{arg}"
+    if calibrate:
+        c = calibrated_budget(path, label, c if c is not None else _context_c_hat(ctx), shield,
+                              skip, threshold, config, margin, over)
+    planner = planner_from_checkpoint(path, label, c, shield, _context_c_hat(ctx), split, config,
+                                      margin, skip)
     if threshold is not None:  # the policy's trade-off moved: more (lower) or fewer fixes
         planner.policy.threshold = threshold
     return planner
+
+
+# the budget inputs the calibration plays: the budget-aware preset's training range
+CALIBRATION_BUDGETS = (0.05, 0.08, 0.11, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
+
+
+def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
+                      skip: float | None, threshold: float | None, env_config: Any,
+                      margin: float | None, over: float | None) -> float:
+    """The budget input at which the policy in ``path`` (with its shield, skip and
+    threshold) fails ``c_hat`` on average over its map's imagined episodes, less the margin
+    (:mod:`uwloc.planners.calibration`): one knob for the whole map, in place of a budget
+    kept episode by episode."""
+    import hashlib
+
+    from uwloc.planners.calibration import (
+        CALIBRATION_MARGIN,
+        CALIBRATION_OVER,
+        imagined_curve,
+    )
+
+    policy, _, _ = load_policy(path)
+    if not policy.features.budget:
+        raise UwlocError(f"planner {label!r}: calibrate=map sets a budget-aware policy's "
+                         "budget input; this policy is budget-blind")
+    c_hat = DEFAULT_C if c_hat is None else c_hat
+    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+    def batch_of(knob: float, n: int) -> RLBatch:
+        planner = planner_from_checkpoint(path, label, knob, shield, skip=skip)
+        if threshold is not None:
+            planner.policy.threshold = threshold
+        return planner.batch(n)
+
+    curve = imagined_curve(env_config, f"rl:{digest}:shield={shield}:skip={skip}:"
+                           f"threshold={threshold}", CALIBRATION_BUDGETS, batch_of)
+    margin = CALIBRATION_MARGIN if margin is None else margin
+    over = CALIBRATION_OVER if over is None else over
+    return curve.knob_for(curve.target(c_hat, margin, over))
 
 
 @register("riskrl")

@@ -1,0 +1,124 @@
+"""A planner's knob set on its own map's imagined episodes (``ctp``, ``calibrate=map``): the
+curve's reading, the robot's model, determinism and the disk cache, a calibrated threshold
+that keeps its budget on episodes it never played, and clear errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uwloc.errors import UwlocError
+from uwloc.planners import calibration
+from uwloc.planners.base import Replicas, make_planner
+from uwloc.planners.calibration import CALIBRATION_SEED, Curve, robot_model, threshold_curve
+from uwloc.planners.episode import run_batched
+from uwloc.planners.heuristics import Threshold
+from uwloc.planners.rl_policy import Spec, parse_spec
+from uwloc.sim.env import LocalizeEnv, make_config
+from uwloc.sim.vector_env import LocalizeVectorEnv
+
+
+def curve(failure: list[float]) -> Curve:
+    n = len(failure)
+    return Curve(np.linspace(0.0, 0.1, n), np.array(failure), np.linspace(50, 1, n),
+                 np.array(failure), 100)
+
+
+def test_the_knob_is_read_where_the_monotone_curve_crosses_the_target() -> None:
+    c = curve([0.1, 0.2, 0.4, 0.3, 0.8])  # 0.3 after 0.4: a dip of sampling noise
+    assert c.knob_for(0.05) == 0.0  # below the floor: the most cautious knob
+    assert c.knob_for(0.9) == 0.1  # above everything: the least cautious
+    assert c.knob_for(0.15) == pytest.approx(0.0125)  # halfway between 0.1 and 0.2
+    # the dip is ignored: 0.4 is reached at 0.05 and held to 0.075, then 0.8 at 0.1
+    assert c.knob_for(0.4) == pytest.approx(0.075)
+    assert c.knob_for(0.6) == pytest.approx(0.0875)
+    assert c.target(0.3, 0.03, 0.01) == pytest.approx(0.27)
+    assert c.target(0.05, 0.03, 0.01) == pytest.approx(0.11)  # infeasible: the floor + over
+    back = Curve.from_json(c.to_json())
+    assert all(np.array_equal(getattr(back, k), getattr(c, k))
+               for k in ("knobs", "failure", "localizations", "ledger")) and back.tasks == 100
+
+
+def test_the_robot_imagines_the_world_with_its_filters_noise() -> None:
+    config = make_config(map="train", filter_motion={"kind": "gaussian"},
+                         filter_fix={"kind": "pattern"})
+    model = robot_model(config)
+    assert model.world_motion == config.assumed_motion and model.world_fix == config.assumed_fix
+    assert model.assumed_motion == config.assumed_motion
+    assert model.assumed_fix == config.assumed_fix
+    assert model.map == config.map and model.n_particles == config.n_particles
+
+
+def test_a_curve_is_deterministic_cached_and_rises_with_the_threshold(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("UWLOC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(calibration, "THRESHOLDS", (0.0, 0.1))
+    config = make_config(map="train")
+    first = threshold_curve(config, tasks=16)
+    files = list((tmp_path / "calibration").glob("*.json"))
+    assert len(files) == 1
+    # the same outcomes played afresh (the cache removed) and read back from the cache
+    files[0].unlink()
+    again = threshold_curve(config, tasks=16)
+    assert np.array_equal(first.failure, again.failure)
+    assert np.array_equal(first.localizations, again.localizations)
+    cached = threshold_curve(config, tasks=16)
+    assert np.array_equal(cached.failure, first.failure)
+    # a fix before every move that risks anything fails far less, and fixes far more
+    assert first.failure[0] + 0.2 < first.failure[1]
+    assert first.localizations[0] > 3 * first.localizations[1]
+    # the imagined episodes are the ones the vector env plays on the private seeds
+    venv = LocalizeVectorEnv.of([LocalizeEnv(robot_model(config)) for _ in range(4)])
+    results = run_batched(venv, Replicas([Threshold(0.1) for _ in range(4)]),
+                          [CALIBRATION_SEED + k for k in range(16)])
+    assert np.mean([bool(r.failure) for r in results]) == first.failure[1]
+
+
+def test_a_calibrated_threshold_keeps_its_budget_on_episodes_it_never_played(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``ctp:c=0.2`` on ``train``: calibrated on 100 private tasks, judged on 100 others.
+    A threshold read off the wrong end of the curve fails about 0 or 0.6 here."""
+    monkeypatch.setenv("UWLOC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(calibration, "THRESHOLDS", (0.0, 0.005, 0.01, 0.02, 0.04, 0.1))
+    config = make_config(map="train")
+    planner = make_planner("ctp:c=0.2,tasks=100", env_config=config)
+    assert isinstance(planner, Threshold) and planner.name == "ctp:c=0.2,tasks=100"
+    assert 0.0 < planner.threshold < 0.1
+    venv = LocalizeVectorEnv.of([LocalizeEnv(config) for _ in range(8)])
+    results = run_batched(venv, Replicas([Threshold(planner.threshold) for _ in range(8)]),
+                          list(range(100)))
+    failure = np.mean([bool(r.failure) for r in results])
+    assert 0.06 <= failure <= 0.3, failure
+
+
+@pytest.mark.parametrize(("spec", "message"), [
+    ("ctp:c=0", "c must lie in"), ("ctp:c=2", "c must lie in"), ("ctp:x=1", "unknown key 'x'"),
+    ("ctp:margin=1", "margin must lie in"), ("ctp:over=-1", "over must lie in"),
+    ("ctp:tasks=2.5", "tasks must be a positive integer"), ("ctp:tasks=0", "tasks must be"),
+    ("ctp:c=abc", "c must be a number"), ("ctp:0.2", "key=value")])
+def test_ctp_spec_errors_are_one_line(spec: str, message: str) -> None:
+    with pytest.raises(UwlocError, match=message) as err:
+        make_planner(spec, env_config=make_config(map="train"))
+    assert "\n" not in str(err.value)
+
+
+def test_calibration_needs_the_map_it_plays() -> None:
+    with pytest.raises(UwlocError, match="needs the env config"):
+        make_planner("ctp:c=0.2")
+
+
+def test_rl_calibrate_spec() -> None:
+    assert parse_spec("riskrl", "c=0.2,calibrate=map,skip=0.002") == Spec(
+        None, 0.2, "", False, None, None, 0.002, True, None)
+    assert parse_spec("riskrl", "calibrate=map,margin=0.05,over=0.02").over == 0.02
+    for arg, message in [("calibrate=map,split=map", "pick one"),
+                         ("calibrate=yes", "calibrate must be 0 or map"),
+                         ("over=0.02", "add calibrate=map"),
+                         ("calibrate=map,over=2", "over must lie in")]:
+        with pytest.raises(UwlocError, match=message):
+            parse_spec("riskrl", arg)
+    with pytest.raises(UwlocError, match="budget-blind"):
+        make_planner("riskrl:name=paper,shield=1,c=0.2,calibrate=map",
+                     env_config=make_config(map="train"))

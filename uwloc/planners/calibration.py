@@ -1,0 +1,219 @@
+"""A planner's knob set on its own map, in its own model: ``ctp:c=0.2`` and ``calibrate=map``.
+
+A map's chance constraint bounds the mean failure over the tasks it poses, and the cheapest way
+to meet it with one knob (a threshold on ``p_hat``, the RL policy's threshold on P(localize)) is
+the knob whose mean failure over those tasks is the budget: a Lagrangian with one multiplier for
+the map, where a budget kept per episode pays for the hard routes fix by fix. The knob is found
+without any episode that will be judged: the robot plays its own map in imagination, on
+private task seeds (:data:`CALIBRATION_SEED`, far from any seed evaluation or training uses),
+with the world's noise replaced by the noise its filter assumes (:func:`robot_model`), so the
+failures it counts are the ones its own model predicts. Under a mismatched model the knob is
+off by what the model gets wrong, as it should be.
+
+For each knob on a grid the robot plays the same :data:`CALIBRATION_TASKS` tasks and counts
+failures; the curve is made monotone (a running maximum: a higher threshold never fails less)
+and the knob read off where it crosses the target, linearly between grid points. The target is
+``max(c_hat - margin, floor + over)``: ``margin`` absorbs the calibration's own sampling error
+and the judge's; ``floor`` is the curve's failure at its most cautious knob (a fix before every
+move that risks anything), so where c_hat is infeasible the planner aims ``over`` above the
+floor: the closest it gets, taking the fixes that buy no safety (the curve is flat near its
+floor on such maps) back. No margin applies there: the judge's floor is measured on the same
+episodes as the planner's failure, and the two move together. Curves are cached on disk per
+map, model and grid (:func:`uwloc.cache.cache_dir`), so workers and later runs read them
+instead of replaying.
+
+This is the split's premise (:mod:`uwloc.planners.budget_split`) taken one step further: a
+robot that knows its chart, its mission distribution and its filter's model. One given a single
+mission keeps the per-episode budget.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from uwloc.atomic import atomic_write_text
+from uwloc.cache import cache_dir, cache_key
+from uwloc.errors import UwlocError
+from uwloc.planners.base import PlannerBatch, Replicas, parse_kwargs, register
+from uwloc.planners.heuristics import Threshold
+from uwloc.planners.shield import check_budget
+
+CALIBRATION_TASKS = 200  # tasks per knob: a failure rate's standard error about 0.03
+CALIBRATION_SEED = 1 << 41  # the private episode seeds: CALIBRATION_SEED + k
+CALIBRATION_MARGIN = 0.03  # how far below c_hat to aim (default)
+CALIBRATION_OVER = 0.01  # where c_hat is infeasible: how far above the floor to aim (default)
+CALIBRATION_ENVS = 16  # envs played side by side in the imagined episodes
+# the threshold planner's grid: 0 (a fix before every move that risks anything) to 0.12
+THRESHOLDS = (0.0, 0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.011, 0.015, 0.02, 0.027,
+              0.036, 0.05, 0.07, 0.1)
+CURVE_VERSION = "1"
+
+
+@dataclass(frozen=True)
+class Curve:
+    """Mean outcomes of the imagined episodes per knob, the knobs ordered from the most
+    cautious (fewest failures) to the least."""
+
+    knobs: np.ndarray
+    failure: np.ndarray
+    localizations: np.ndarray
+    ledger: np.ndarray  # mean risk_spent: the filter's own prediction of the failure
+    tasks: int
+
+    @property
+    def floor(self) -> float:
+        """The failure at the most cautious knob."""
+        return float(self.failure[0])
+
+    def target(self, c_hat: float, margin: float, over: float) -> float:
+        """The mean failure to aim for: ``max(c_hat - margin, floor + over)``."""
+        return max(c_hat - margin, self.floor + over)
+
+    def knob_for(self, target: float) -> float:
+        """The knob whose (monotone) failure meets ``target``: the least cautious grid knob at
+        or below it, and between that and the next one linearly where the curve crosses it."""
+        rising = np.maximum.accumulate(self.failure)
+        if target < rising[0]:
+            return float(self.knobs[0])
+        j = int(np.searchsorted(rising, target, side="right")) - 1  # rising[j] <= target
+        if j >= len(self.knobs) - 1:
+            return float(self.knobs[-1])
+        lo, hi = rising[j], rising[j + 1]
+        t = 0.0 if hi <= lo else (target - lo) / (hi - lo)
+        return float(self.knobs[j] + t * (self.knobs[j + 1] - self.knobs[j]))
+
+    def to_json(self) -> str:
+        return json.dumps({"knobs": self.knobs.tolist(), "failure": self.failure.tolist(),
+                           "localizations": self.localizations.tolist(),
+                           "ledger": self.ledger.tolist(), "tasks": self.tasks})
+
+    @classmethod
+    def from_json(cls, text: str) -> Curve:
+        d = json.loads(text)
+        return cls(np.array(d["knobs"]), np.array(d["failure"]), np.array(d["localizations"]),
+                   np.array(d["ledger"]), int(d["tasks"]))
+
+
+def robot_model(env_config: Any) -> Any:
+    """``env_config`` with the world's noise replaced by the noise its filter assumes: the
+    world as the robot imagines it."""
+    from uwloc.sim.env import make_config
+
+    return make_config(env_config, world_motion=env_config.assumed_motion,
+                       world_fix=env_config.assumed_fix, filter_motion=None, filter_fix=None)
+
+
+def imagined_curve(env_config: Any, label: str, knobs: Sequence[float],
+                   batch_of: Callable[[float, int], PlannerBatch],
+                   tasks: int = CALIBRATION_TASKS) -> Curve:
+    """The :class:`Curve` of the planner family ``batch_of(knob, n)`` (``label`` names it in
+    the cache key) on ``env_config``'s map in the robot's model, cached on disk."""
+    from uwloc.config import to_dict
+
+    if env_config is None:
+        raise UwlocError("calibration needs the env config of the map it plays (make_planner("
+                         "..., env_config=...)); uwloc eval and rollout pass it")
+    if tasks < 1:
+        raise UwlocError(f"calibration needs at least one task, got {tasks}")
+    model = robot_model(env_config)
+    key = cache_key(kind="calibration", version=CURVE_VERSION, env=to_dict(model),
+                    planner=label, knobs=[float(k) for k in knobs], tasks=tasks,
+                    seed=CALIBRATION_SEED)
+    path = cache_dir() / "calibration" / f"{key}.json"
+    if path.is_file():
+        return Curve.from_json(path.read_text())
+    curve = _play(model, knobs, batch_of, tasks)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, curve.to_json())
+    return curve
+
+
+def _play(model: Any, knobs: Sequence[float], batch_of: Callable[[float, int], PlannerBatch],
+          tasks: int) -> Curve:
+    from uwloc.planners.episode import run_batched
+    from uwloc.sim.env import LocalizeEnv
+    from uwloc.sim.vector_env import LocalizeVectorEnv
+
+    n = min(CALIBRATION_ENVS, tasks)
+    venv = LocalizeVectorEnv.of([LocalizeEnv(model) for _ in range(n)])
+    seeds = [CALIBRATION_SEED + k for k in range(tasks)]
+    rows = []
+    bar = tqdm(knobs, desc=f"calibrating on {model.map}", unit="knob", leave=False,
+               disable=not sys.stderr.isatty(), dynamic_ncols=True)
+    try:
+        for knob in bar:
+            results = run_batched(venv, batch_of(float(knob), n), seeds)
+            rows.append((np.mean([bool(r.failure) for r in results]),
+                         np.mean([r.localizations for r in results]),
+                         np.mean([r.risk_spent for r in results])))
+    finally:
+        bar.close()
+        venv.close()
+    failure, locs, ledger = (np.array(col, dtype=np.float64) for col in zip(*rows, strict=True))
+    return Curve(np.array(knobs, dtype=np.float64), failure, locs, ledger, tasks)
+
+
+def threshold_curve(env_config: Any, tasks: int = CALIBRATION_TASKS) -> Curve:
+    """The threshold planner's curve over :data:`THRESHOLDS` on ``env_config``'s map."""
+    return imagined_curve(env_config, "tp", THRESHOLDS,
+                          lambda t, n: Replicas([Threshold(t) for _ in range(n)]), tasks)
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    """The keys every calibrated spec shares."""
+
+    c: float | None
+    margin: float
+    over: float
+    tasks: int
+
+
+CALIBRATION_KEYS = ("c", "margin", "over", "tasks")
+
+
+def parse_calibration(kwargs: dict[str, str], where: str) -> CalibrationSpec:
+    """``c``, ``margin``, ``over`` and ``tasks`` from spec keywords, each range-checked."""
+    def number(key: str, default: float) -> float:
+        if key not in kwargs:
+            return default
+        try:
+            return float(kwargs[key])
+        except ValueError:
+            raise UwlocError(f"{where}: {key} must be a number, got {kwargs[key]!r}") from None
+
+    c = None if "c" not in kwargs else check_budget(number("c", 0.0), where)
+    margin, over = number("margin", CALIBRATION_MARGIN), number("over", CALIBRATION_OVER)
+    if not 0.0 <= margin < 1.0:
+        raise UwlocError(f"{where}: margin must lie in [0, 1), got {margin:g}")
+    if not 0.0 <= over < 1.0:
+        raise UwlocError(f"{where}: over must lie in [0, 1), got {over:g}")
+    tasks = number("tasks", CALIBRATION_TASKS)
+    if tasks != int(tasks) or tasks < 1:
+        raise UwlocError(f"{where}: tasks must be a positive integer, got {kwargs['tasks']!r}")
+    return CalibrationSpec(c, margin, over, int(tasks))
+
+
+@register("ctp")
+def _ctp(arg: str | None, ctx: dict[str, Any]) -> Threshold:
+    """``ctp[:c=C,margin=M,over=O,tasks=K]``: the threshold planner at the threshold its own
+    map's imagined episodes give for budget C (the run's ``--c-hat``, else 0.4)."""
+    where = f"planner ctp:{arg or ''}"
+    kwargs = parse_kwargs(arg, where)
+    unknown = sorted(set(kwargs) - set(CALIBRATION_KEYS))
+    if unknown:
+        raise UwlocError(f"{where}: unknown key {unknown[0]!r} (keys: "
+                         f"{', '.join(CALIBRATION_KEYS)})")
+    spec = parse_calibration(kwargs, where)
+    c = spec.c if spec.c is not None else check_budget(float(ctx.get("c_hat") or 0.4), where)
+    curve = threshold_curve(ctx.get("env_config"), spec.tasks)
+    planner = Threshold(curve.knob_for(curve.target(c, spec.margin, spec.over)))
+    planner.name = "ctp" if arg is None else f"ctp:{arg}"
+    return planner
