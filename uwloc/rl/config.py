@@ -12,6 +12,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
+
 from uwloc.config import from_dict, to_dict
 from uwloc.errors import UwlocError
 from uwloc.seeds import check_not_held_out
@@ -186,6 +188,11 @@ class ConstraintConfig:
     dual_signal: DualSignal = "failure"
     cost: CostKind = "failure"
     overspend_tolerance: float = 0.01
+    # priced: lambda is no multiplier to learn but each episode's price of failure in
+    # localizations, log-linear in its c from prices[0] at c_range's low end to prices[1] at
+    # its high end; the policy learns the Lagrangian's answer to every price, and a map's
+    # price is set at use time (``riskrl:c=C,calibrate=map``, docs/rl.md)
+    prices: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         _check_fields(self, "constraint", {
@@ -210,6 +217,19 @@ class ConstraintConfig:
                self.cost, "failure in shaped mode")
         _check(self.lambda_max >= self.lambda_init, "constraint.lambda_max", self.lambda_max,
                ">= lambda_init")
+        if self.prices is not None:
+            object.__setattr__(self, "prices", tuple(float(v) for v in self.prices))
+            _check(len(self.prices) == 2 and all(v > 0 for v in self.prices),
+                   "constraint.prices", self.prices, "[price at c_range low, at high], > 0")
+            _check(self.c_range is not None and self.cost == "failure", "constraint.prices",
+                   self.prices, "with constraint.c_range and constraint.cost = 'failure'")
+
+    def price(self, c: np.ndarray) -> np.ndarray:
+        """The fixed lambda of budgets ``c`` under ``prices``: log-linear over ``c_range``,
+        flat beyond it."""
+        assert self.prices is not None and self.c_range is not None
+        logs = np.interp(np.asarray(c, dtype=float), self.c_range, np.log(self.prices))
+        return np.exp(logs)
 
     @property
     def target(self) -> float:
@@ -408,6 +428,13 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
                           # and move 2.5x faster: at 10 and 0.2 they were still rising at
                           # the end and the policy overspent every budget (docs/rl.md)
                           "constraint.lambda_init": 40.0, "constraint.lambda_lr": 0.5,
+                          "selection.budgets": [0.1, 0.2, 0.3, 0.4]},
+               "baserl": dict(FAMILY)},
+    # priced: the same learner and maps, each episode at a fixed price of failure (lambda
+    # from 1000 at c 0.05 to 10 at c 0.5, log-linear) instead of a budget; selected by the
+    # Lagrangian at four prices; a map's price is set at use time by calibrate=map
+    "priced": {"riskrl": {**FAMILY, "features.budget": True,
+                          "constraint.c_range": [0.05, 0.5], "constraint.prices": [1000.0, 10.0],
                           "selection.budgets": [0.1, 0.2, 0.3, 0.4]},
                "baserl": dict(FAMILY)},
     "paper": {algo: {"features.history": False, "features.d_periods": [],

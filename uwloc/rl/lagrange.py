@@ -35,6 +35,8 @@ class DualVariable:
         self.gamma = gamma
         self.centres = np.asarray(config.bin_centres, dtype=float)  # (K,)
         self.lams = np.full(len(self.centres), config.lambda_init if config.enabled else 0.0)
+        if config.prices is not None:
+            self.lams = config.price(self.centres)
         # per episode: its c_hat, signal and target, and the step at which it failed or -1
         # (the shaped mode's horizon)
         self.window: deque[tuple[float, float, float, float]] = deque(maxlen=config.window)
@@ -45,7 +47,10 @@ class DualVariable:
         return float(self.at(np.array([self.config.c_hat]))[0])
 
     def at(self, c: np.ndarray) -> np.ndarray:
-        """lambda(c) for budgets ``c`` (n,): linear between the bins, flat beyond them."""
+        """lambda(c) for budgets ``c`` (n,): linear between the bins, flat beyond them (with
+        ``prices``: each budget's fixed price)."""
+        if self.config.prices is not None:
+            return self.config.price(c)
         return np.interp(np.asarray(c, dtype=float), self.centres, self.lams)
 
     def weights(self, c: np.ndarray) -> np.ndarray:
@@ -67,6 +72,9 @@ class DualVariable:
             signal = max(0.0, float(ledger or 0.0) - c)
         self.window.append((c, signal, cfg.episode_target(c, floor0),
                             float(length - 1) if failed else -1.0))
+        if cfg.prices is not None:  # fixed prices: nothing to learn
+            self.lams = self.config.price(self.centres)
+            return
         self.lams = np.clip(self.lams + cfg.lambda_lr * self.violations(), 0.0,
                             cfg.lambda_max)
 

@@ -207,6 +207,10 @@ class DiscreteSAC:
             losses["cost"] = self._backward("cost", cost_loss, self.cost_opt, self.cost)
             # the Lagrangian -Q_r + lambda Q_c, each episode at its own budget's lambda
             q_actor = q_actor - lam[..., None] * qc.detach()  # (B, T, 2)
+            if self.constraint.prices is not None:
+                # prices span two decades: in units of (1 + lambda) the entropy term weighs
+                # alike at every price (the best action of each state is unchanged)
+                q_actor = q_actor / (1.0 + lam[..., None])
             metrics.update(q_cost=masked_mean(qc_taken.detach(), mask).item(),
                            q_cost_start=qc_taken.detach()[:, 0].mean().item())
 

@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
 import torch
 
 from uwloc.atomic import atomic_write_text
@@ -77,6 +78,9 @@ class Rule:
     failure_reward: float = 0.0  # without a budget: the reward on failure (BaseRL: -256)
     margin: float = 0.0  # below each budget, for candidates scored at several
     floor_slack: float = 0.03  # a budget below a route's floor: within the floor plus this
+    # priced policies (constraint.prices): no budget to keep; the cost is the Lagrangian
+    # itself, localizations plus each budget's price times its failure rate, over the budgets
+    prices: ConstraintConfig | None = None
 
     def feasible(self, c: Score) -> bool:
         return c.episodes > 0 and c.timeout_rate <= self.max_timeout_rate and (
@@ -91,7 +95,13 @@ class Rule:
                    for b in c.by_budget)
 
     def cost(self, c: Score) -> float:
-        """What a feasible candidate minimises: localizations (minus the mean return)."""
+        """What a feasible candidate minimises: localizations (minus the mean return; priced:
+        plus the price of its failures)."""
+        if self.prices is not None:
+            scores = c.by_budget or (c,)
+            prices = self.prices.price(np.array([b.c or self.prices.c_hat for b in scores]))
+            return float(np.mean([b.localizations + p * b.failure_rate
+                                  for b, p in zip(scores, prices, strict=True)]))
         if self.limit is None:
             return c.localizations - self.failure_reward * c.failure_rate
         return c.localizations
@@ -110,6 +120,9 @@ class Rule:
 def rule(constraint: ConstraintConfig, selection: SelectionConfig, margin: float,
          failure_reward: float) -> Rule:
     """The run's rule at ``margin`` below its budget."""
+    if constraint.prices is not None:
+        return Rule(None, selection.max_timeout_rate, 0.0, margin, selection.floor_slack,
+                    constraint)
     limit = constraint.c_hat - margin if constraint.enabled else None
     return Rule(limit, selection.max_timeout_rate, 0.0 if constraint.enabled else failure_reward,
                 margin, selection.floor_slack)
