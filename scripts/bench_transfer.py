@@ -190,10 +190,13 @@ def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
     (args.out / "shields_summary.json").write_text(json.dumps(
         {"episodes": args.episodes, "seeds": f"0..{args.episodes - 1}", "rows": rows}, indent=1))
     (args.out / "shields_summary.md").write_text(table + "\n")
+    if len(shields) == 1 and args.plot_shields is not None:
+        plot(rows, args.plot_shields, title=args.riskrl.replace("{c}", "X"))
     for mode in shields:
         mine = [r for r in rows if r["shield"] == (mode or "none")]
-        print(f"shield={mode or 'none'}: within the bound in {sum(r['within_bound'] for r in mine)} of "
-              f"{len(mine)} (map, c_hat), {sum(r['budget_kept'] for r in mine)} with the 95 % "
+        within = sum(r["within_bound"] for r in mine)
+        print(f"shield={mode or 'none'}: within the bound in {within} of {len(mine)} (map, c_hat), "
+              f"{sum(r['budget_kept'] for r in mine)} with the 95 % "
               f"upper bound within {UCB_SLACK:g} of it")
         if args.against is not None:
             print(bar_counts(against(aggs, mode, args.against, args.riskrl, budgets,
@@ -236,7 +239,8 @@ def bar_counts(rows: list[dict[str, Any]]) -> str:
             f"oracle in {oracle}, both in {both}; mean localizations {mean:.1f}")
 
 
-def plot(rows: list[dict[str, Any]], out: Path) -> None:
+def plot(rows: list[dict[str, Any]], out: Path,
+         title: str = "One RiskRL policy on maps it never saw") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -252,7 +256,7 @@ def plot(rows: list[dict[str, Any]], out: Path) -> None:
     ax.plot([0, max(cs) + 0.05], [0, max(cs) + 0.05], "k--", lw=1, label="failure = c_hat")
     ax.set_xlabel("c_hat (the budget the policy is given)")
     ax.set_ylabel("measured failure rate")
-    ax.set_title("One RiskRL policy on maps it never saw")
+    ax.set_title(title)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     with atomic_path(out, suffix=".png") as tmp:
@@ -286,6 +290,8 @@ def main() -> None:
                    "oracle of the whole benchmark run in DIR (same maps, seeds, episodes)")
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
     p.add_argument("--plot", type=Path, default=Path("docs/images/transfer_failure_vs_budget.png"))
+    p.add_argument("--plot-shields", type=Path, default=None, metavar="PNG",
+                   help="with --shields-only and one mode: plot its failure against c_hat")
     args = p.parse_args()
     if args.against is not None and not args.shields_only:
         p.error("--against scores a --shields-only run; add --shields-only")

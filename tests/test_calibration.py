@@ -122,3 +122,22 @@ def test_rl_calibrate_spec() -> None:
     with pytest.raises(UwlocError, match="budget-blind"):
         make_planner("riskrl:name=paper,shield=1,c=0.2,calibrate=map",
                      env_config=make_config(map="train"))
+
+
+def test_the_shipped_priced_policy_follows_its_price_and_wants_calibration() -> None:
+    """``riskrl_priced`` (``--preset priced``): at its dearest price input it fixes more than
+    at its cheapest, on the same `train` episodes; as a spec it takes c only with
+    calibrate=map (its input is a price, not a budget)."""
+    from uwloc.planners.rl_policy import planner_from_checkpoint, shipped_policy_path
+
+    with pytest.raises(UwlocError, match="calibrate=map"):
+        make_planner("riskrl:name=priced,c=0.2", env_config=make_config(map="train"))
+    path = shipped_policy_path("riskrl", "priced")
+    config = make_config(map="train")
+    fixes = []
+    for knob in (0.05, 0.5):
+        venv = LocalizeVectorEnv.of([LocalizeEnv(config) for _ in range(8)])
+        batch = planner_from_checkpoint(path, "priced", knob).batch(8)
+        results = run_batched(venv, batch, list(range(24)))
+        fixes.append(np.mean([r.localizations for r in results]))
+    assert fixes[0] > 1.5 * fixes[1], fixes

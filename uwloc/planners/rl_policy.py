@@ -336,6 +336,10 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
                          f"{', '.join(have) or 'none'}); train one with `uwloc train --algo "
                          f"{algo} --export {path.parent}`")
     label = algo if arg is None else f"{algo}:{arg}"
+    if not calibrate and load_policy(path)[1].constraint.prices is not None:
+        raise UwlocError(f"planner {label!r}: this policy was trained at prices of failure "
+                         "(--preset priced), so its c input names a price, not a budget; add "
+                         "calibrate=map to keep c on the map it plays")
     if calibrate:
         c = calibrated_budget(path, label, c if c is not None else _context_c_hat(ctx), shield,
                               skip, threshold, config, margin, over)
