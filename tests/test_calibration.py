@@ -141,3 +141,21 @@ def test_the_shipped_priced_policy_follows_its_price_and_wants_calibration() -> 
         results = run_batched(venv, batch, list(range(24)))
         fixes.append(np.mean([r.localizations for r in results]))
     assert fixes[0] > 1.5 * fixes[1], fixes
+
+
+def test_a_priced_policy_is_calibrated_on_its_map(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """``riskrl:name=priced,c=C,calibrate=map``: its price input read off its own imagined
+    curve (two inputs, 24 tasks here), the dearer price failing less."""
+    from uwloc.planners import rl_policy
+
+    monkeypatch.setenv("UWLOC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(calibration, "CALIBRATION_TASKS", 24)
+    monkeypatch.setattr(rl_policy, "CALIBRATION_BUDGETS", (0.05, 0.5))
+    config = make_config(map="train")
+    planner = make_planner("riskrl:name=priced,c=0.2,calibrate=map", env_config=config)
+    (path,) = (tmp_path / "calibration").glob("*.json")
+    curve = Curve.from_json(path.read_text())
+    assert curve.tasks == 24 and curve.failure[0] < curve.failure[1]
+    assert planner.c_hat == pytest.approx(curve.knob_for(curve.target(0.2, 0.03, 0.01)))
+    assert 0.05 <= planner.c_hat <= 0.5

@@ -53,7 +53,7 @@ CALIBRATION_ENVS = 16  # envs played side by side in the imagined episodes
 # the threshold planner's grid: 0 (a fix before every move that risks anything) to 0.12
 THRESHOLDS = (0.0, 0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.011, 0.015, 0.02, 0.027,
               0.036, 0.05, 0.07, 0.1)
-CURVE_VERSION = "1"
+CURVE_VERSION = "1"  # bump when the env's episodes change: a curve is played episodes
 
 
 @dataclass(frozen=True)

@@ -363,11 +363,7 @@ def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
     kept episode by episode."""
     import hashlib
 
-    from uwloc.planners.calibration import (
-        CALIBRATION_MARGIN,
-        CALIBRATION_OVER,
-        imagined_curve,
-    )
+    from uwloc.planners import calibration
 
     policy, _, _ = load_policy(path)
     if not policy.features.budget:
@@ -382,10 +378,11 @@ def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
             planner.policy.threshold = threshold
         return planner.batch(n)
 
-    curve = imagined_curve(env_config, f"rl:{digest}:shield={shield}:skip={skip}:"
-                           f"threshold={threshold}", CALIBRATION_BUDGETS, batch_of)
-    margin = CALIBRATION_MARGIN if margin is None else margin
-    over = CALIBRATION_OVER if over is None else over
+    curve = calibration.imagined_curve(
+        env_config, f"rl:{digest}:shield={shield}:skip={skip}:threshold={threshold}",
+        CALIBRATION_BUDGETS, batch_of, calibration.CALIBRATION_TASKS)
+    margin = calibration.CALIBRATION_MARGIN if margin is None else margin
+    over = calibration.CALIBRATION_OVER if over is None else over
     return curve.knob_for(curve.target(c_hat, margin, over))
 
 
