@@ -33,6 +33,7 @@ import torch
 from uwloc.errors import UwlocError
 from uwloc.planners.base import LOCALIZE, MOVE, parse_kwargs, register
 from uwloc.planners.budget_split import BudgetSplit, budget_split
+from uwloc.planners.calibration import Curve
 from uwloc.planners.shield import (
     SHIELDS,
     check_budget,
@@ -361,6 +362,19 @@ def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
     threshold) fails ``c_hat`` on average over its map's imagined episodes, less the margin
     (:mod:`uwloc.planners.calibration`): one knob for the whole map, in place of a budget
     kept episode by episode."""
+    from uwloc.planners import calibration
+
+    curve = policy_curve(path, label, shield, skip, threshold, env_config)
+    c_hat = DEFAULT_C if c_hat is None else c_hat
+    margin = calibration.CALIBRATION_MARGIN if margin is None else margin
+    over = calibration.CALIBRATION_OVER if over is None else over
+    return curve.knob_for(curve.target(c_hat, margin, over))
+
+
+def policy_curve(path: Path, label: str, shield: str, skip: float | None,
+                 threshold: float | None, env_config: Any) -> Curve:
+    """The imagined curve of the budget-aware policy in ``path`` over its inputs
+    :data:`CALIBRATION_BUDGETS` (cached per policy file, shield, skip and threshold)."""
     import hashlib
 
     from uwloc.planners import calibration
@@ -369,7 +383,6 @@ def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
     if not policy.features.budget:
         raise UwlocError(f"planner {label!r}: calibrate=map sets a budget-aware policy's "
                          "budget input; this policy is budget-blind")
-    c_hat = DEFAULT_C if c_hat is None else c_hat
     digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
     def batch_of(knob: float, n: int) -> RLBatch:
@@ -378,12 +391,9 @@ def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
             planner.policy.threshold = threshold
         return planner.batch(n)
 
-    curve = calibration.imagined_curve(
+    return calibration.imagined_curve(
         env_config, f"rl:{digest}:shield={shield}:skip={skip}:threshold={threshold}",
         CALIBRATION_BUDGETS, batch_of, calibration.CALIBRATION_TASKS)
-    margin = calibration.CALIBRATION_MARGIN if margin is None else margin
-    over = calibration.CALIBRATION_OVER if over is None else over
-    return curve.knob_for(curve.target(c_hat, margin, over))
 
 
 @register("riskrl")
