@@ -132,6 +132,9 @@ def test_the_shipped_priced_policy_follows_its_price_and_wants_calibration() -> 
 
     with pytest.raises(UwlocError, match="calibrate=map"):
         make_planner("riskrl:name=priced,c=0.2", env_config=make_config(map="train"))
+    with pytest.raises(UwlocError, match="drop the shield"):
+        make_planner("riskrl:name=priced,c=0.2,calibrate=map,shield=1",
+                     env_config=make_config(map="train"))
     path = shipped_policy_path("riskrl", "priced")
     config = make_config(map="train")
     fixes = []

@@ -337,10 +337,14 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
                          f"{', '.join(have) or 'none'}); train one with `uwloc train --algo "
                          f"{algo} --export {path.parent}`")
     label = algo if arg is None else f"{algo}:{arg}"
-    if not calibrate and load_policy(path)[1].constraint.prices is not None:
-        raise UwlocError(f"planner {label!r}: this policy was trained at prices of failure "
-                         "(--preset priced), so its c input names a price, not a budget; add "
-                         "calibrate=map to keep c on the map it plays")
+    if load_policy(path)[1].constraint.prices is not None:  # its c input names a price
+        if not calibrate:
+            raise UwlocError(f"planner {label!r}: this policy was trained at prices of failure "
+                             "(--preset priced), so its c input names a price, not a budget; "
+                             "add calibrate=map to keep c on the map it plays")
+        if shield:
+            raise UwlocError(f"planner {label!r}: a shield keeps a budget per episode, and this "
+                             "policy's input is a price (--preset priced); drop the shield")
     if calibrate:
         c = calibrated_budget(path, label, c if c is not None else _context_c_hat(ctx), shield,
                               skip, threshold, config, margin, over)
