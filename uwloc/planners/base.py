@@ -156,6 +156,14 @@ def parse_kwargs(arg: str | None, where: str) -> dict[str, str]:
     return keywords
 
 
+def kwarg_number(kwargs: dict[str, str], key: str, where: str) -> float:
+    """Keyword ``key`` of a spec as a float, or one clear error naming ``where``."""
+    try:
+        return float(kwargs[key])
+    except ValueError:
+        raise UwlocError(f"{where}: {key} must be a number, got {kwargs[key]!r}") from None
+
+
 def _import_lazy(key: str, what: str) -> None:
     try:
         importlib.import_module(_LAZY[key])

@@ -41,7 +41,7 @@ from tqdm import tqdm
 from uwloc.atomic import atomic_write_text
 from uwloc.cache import cache_dir, cache_key
 from uwloc.errors import UwlocError
-from uwloc.planners.base import PlannerBatch, Replicas, parse_kwargs, register
+from uwloc.planners.base import PlannerBatch, Replicas, kwarg_number, parse_kwargs, register
 from uwloc.planners.heuristics import Threshold
 from uwloc.planners.shield import check_budget
 
@@ -182,12 +182,7 @@ CALIBRATION_KEYS = ("c", "margin", "over", "tasks")
 def parse_calibration(kwargs: dict[str, str], where: str) -> CalibrationSpec:
     """``c``, ``margin``, ``over`` and ``tasks`` from spec keywords, each range-checked."""
     def number(key: str, default: float) -> float:
-        if key not in kwargs:
-            return default
-        try:
-            return float(kwargs[key])
-        except ValueError:
-            raise UwlocError(f"{where}: {key} must be a number, got {kwargs[key]!r}") from None
+        return kwarg_number(kwargs, key, where) if key in kwargs else default
 
     c = None if "c" not in kwargs else check_budget(number("c", 0.0), where)
     margin, over = number("margin", CALIBRATION_MARGIN), number("over", CALIBRATION_OVER)

@@ -31,9 +31,9 @@ import numpy as np
 import torch
 
 from uwloc.errors import UwlocError
-from uwloc.planners.base import LOCALIZE, MOVE, parse_kwargs, register
+from uwloc.planners import calibration
+from uwloc.planners.base import LOCALIZE, MOVE, kwarg_number, parse_kwargs, register
 from uwloc.planners.budget_split import BudgetSplit, budget_split
-from uwloc.planners.calibration import Curve
 from uwloc.planners.shield import (
     SHIELDS,
     check_budget,
@@ -270,7 +270,7 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
     unknown = sorted(set(kwargs) - set(SPEC_KEYS))
     if unknown:
         raise UwlocError(f"{where}: unknown key {unknown[0]!r} (keys: {', '.join(SPEC_KEYS)})")
-    c = None if "c" not in kwargs else check_budget(_number(kwargs, "c", where), where)
+    c = None if "c" not in kwargs else check_budget(kwarg_number(kwargs, "c", where), where)
     shield = kwargs.get("shield", "0")
     if shield not in SHIELDS:
         raise UwlocError(f"{where}: shield must be 0, 1, floor or lm, got {shield!r}")
@@ -288,35 +288,28 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
         if "map" not in (split, calibrate):
             raise UwlocError(f"{where}: margin is the budget split's or the calibration's; add "
                              "split=map or calibrate=map")
-        margin = _number(kwargs, "margin", where)
+        margin = kwarg_number(kwargs, "margin", where)
         if not 0.0 <= margin < 1.0:
             raise UwlocError(f"{where}: margin must lie in [0, 1), got {margin:g}")
     over = None
     if "over" in kwargs:
         if calibrate != "map":
             raise UwlocError(f"{where}: over is the calibration's; add calibrate=map")
-        over = _number(kwargs, "over", where)
+        over = kwarg_number(kwargs, "over", where)
         if not 0.0 <= over < 1.0:
             raise UwlocError(f"{where}: over must lie in [0, 1), got {over:g}")
     threshold = None
     if "threshold" in kwargs:
-        threshold = _number(kwargs, "threshold", where)
+        threshold = kwarg_number(kwargs, "threshold", where)
         if not 0.0 < threshold < 1.0:
             raise UwlocError(f"{where}: threshold must lie in (0, 1), got {threshold:g}")
     skip = None
     if "skip" in kwargs:
-        skip = _number(kwargs, "skip", where)
+        skip = kwarg_number(kwargs, "skip", where)
         if not 0.0 <= skip < 1.0:
             raise UwlocError(f"{where}: skip must lie in [0, 1), got {skip:g}")
     return Spec(kwargs.get("name") or None, c, SHIELDS[shield], split == "map", margin,
                 threshold, skip, calibrate == "map", over)
-
-
-def _number(kwargs: dict[str, str], key: str, where: str) -> float:
-    try:
-        return float(kwargs[key])
-    except ValueError:
-        raise UwlocError(f"{where}: {key} must be a number, got {kwargs[key]!r}") from None
 
 
 def _context_c_hat(ctx: dict[str, Any]) -> float | None:
@@ -337,7 +330,11 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
                          f"{', '.join(have) or 'none'}); train one with `uwloc train --algo "
                          f"{algo} --export {path.parent}`")
     label = algo if arg is None else f"{algo}:{arg}"
-    if load_policy(path)[1].constraint.prices is not None:  # its c input names a price
+    run_config = load_policy(path)[1]
+    if calibrate and not run_config.features.budget:
+        raise UwlocError(f"planner {label!r}: calibrate=map sets a budget-aware policy's "
+                         "budget input; this policy is budget-blind")
+    if run_config.constraint.prices is not None:  # its c input names a price
         if not calibrate:
             raise UwlocError(f"planner {label!r}: this policy was trained at prices of failure "
                              "(--preset priced), so its c input names a price, not a budget; "
@@ -366,8 +363,6 @@ def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
     threshold) fails ``c_hat`` on average over its map's imagined episodes, less the margin
     (:mod:`uwloc.planners.calibration`): one knob for the whole map, in place of a budget
     kept episode by episode."""
-    from uwloc.planners import calibration
-
     curve = policy_curve(path, label, shield, skip, threshold, env_config)
     c_hat = DEFAULT_C if c_hat is None else c_hat
     margin = calibration.CALIBRATION_MARGIN if margin is None else margin
@@ -376,17 +371,11 @@ def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
 
 
 def policy_curve(path: Path, label: str, shield: str, skip: float | None,
-                 threshold: float | None, env_config: Any) -> Curve:
+                 threshold: float | None, env_config: Any) -> calibration.Curve:
     """The imagined curve of the budget-aware policy in ``path`` over its inputs
     :data:`CALIBRATION_BUDGETS` (cached per policy file, shield, skip and threshold)."""
     import hashlib
 
-    from uwloc.planners import calibration
-
-    policy, _, _ = load_policy(path)
-    if not policy.features.budget:
-        raise UwlocError(f"planner {label!r}: calibrate=map sets a budget-aware policy's "
-                         "budget input; this policy is budget-blind")
     digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
     def batch_of(knob: float, n: int) -> RLBatch:

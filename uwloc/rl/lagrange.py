@@ -73,7 +73,6 @@ class DualVariable:
         self.window.append((c, signal, cfg.episode_target(c, floor0),
                             float(length - 1) if failed else -1.0))
         if cfg.prices is not None:  # fixed prices: nothing to learn
-            self.lams = self.config.price(self.centres)
             return
         self.lams = np.clip(self.lams + cfg.lambda_lr * self.violations(), 0.0,
                             cfg.lambda_max)
