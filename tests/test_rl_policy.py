@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -208,3 +210,19 @@ def test_fourier_features_of_d_hat_single_out_places_and_old_configs_are_refused
     del saved["features"]["d_periods"]
     with pytest.raises(UwlocError, match=r"features\.d_periods.*1fade45"):
         run_config_from_dict(saved)  # refused, not read with the new default
+
+
+@pytest.mark.parametrize(("policy", "warned"), [("priced", True), ("train", False)])
+def test_population_of_priced_runs_says_its_choice_needs_the_validation_maps(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        policy: str, warned: bool) -> None:
+    """The members' own rule ranked priced runs against their calibrated validation: a priced
+    population says so, a budget one does not (the members' training is stubbed)."""
+    run = tmp_path / "pop" / "seed0"
+    run.mkdir(parents=True)
+    shutil.copy(shipped_policy_path("riskrl", policy), run / "best.pt")
+    choice = SimpleNamespace(failure_rate=0.2, timeout_rate=0.0, localizations=3.0, episodes=4)
+    monkeypatch.setattr("uwloc.rl.population.train_population", lambda out, seeds, command: (
+        SimpleNamespace(seed=0, run_dir=run, choice=choice), [0]))
+    assert main(["train", "--out", str(tmp_path / "pop"), "--population", "2", "--quiet"]) == 0
+    assert ("members' own selection does not predict" in capsys.readouterr().err) == warned

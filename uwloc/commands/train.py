@@ -227,6 +227,19 @@ def run_population(args: argparse.Namespace) -> int:
     print(f"chosen member seed {chosen.seed}: failure {m.failure_rate:.3f}, timeouts "
           f"{m.timeout_rate:.3f}, localizations {m.localizations:.2f} on {m.episodes} "
           f"held-out episodes -> {out / 'best.pt'}")
+    if chosen_priced(chosen.run_dir):
+        print("note: with constraint.prices the members' own selection does not predict how "
+              "they do calibrated (it ranked eight priced runs nearly opposite to the "
+              "validation maps, BENCHMARKS.md); compare the members under OUT/seedK with "
+              "scripts/bench_transfer.py before shipping one", file=sys.stderr)
     if args.export:
         print(f"exported {export_policy(out, Path(args.export))}")
     return 130 if 130 in codes else 0
+
+
+def chosen_priced(run_dir: Path) -> bool:
+    """Was the run in ``run_dir`` trained at fixed prices (``--preset priced``)?"""
+    from uwloc.rl.checkpoint import load_policy
+
+    _, config, _ = load_policy(run_dir / "best.pt")
+    return config.constraint.prices is not None
