@@ -22,17 +22,6 @@ from uwloc.planners.rl_policy import parse_spec, policy_curve, shipped_policy_pa
 from uwloc.sim.env import make_config
 
 
-def localizations_at(curve: calibration.Curve, failure: float) -> float | None:
-    """The curve's localizations where its monotone failure reads ``failure`` (None: the
-    curve does not reach it)."""
-    rising = np.maximum.accumulate(curve.failure)
-    if not rising[0] <= failure <= rising[-1]:
-        return None
-    # ties in the running maximum: the least cautious knob at that failure
-    order = rising + np.arange(len(rising)) * 1e-12
-    return float(np.interp(failure, order, curve.localizations))
-
-
 def rl_curve(spec: str, config: object) -> calibration.Curve:
     """The curve of a shipped RL policy's spec (``riskrl:name=priced,skip=0.002``), computed
     (or read) as ``calibrate=map`` does it."""
@@ -59,7 +48,7 @@ def main() -> None:
         tp, rl = calibration.threshold_curve(config), rl_curve(spec, config)
         cells = []
         for f in failures:
-            a, b = localizations_at(tp, f), localizations_at(rl, f)
+            a, b = tp.localizations_at(f), rl.localizations_at(f)
             cells.append(f"{f:g}: " + ("-" if a is None or b is None else f"{a:.1f} / {b:.1f}"))
             if a and b:
                 ratios.append(b / a)

@@ -19,7 +19,6 @@ import argparse
 import sys
 
 import numpy as np
-from bench_frontier import localizations_at  # scripts/ is on the path when run as a script
 from tqdm import tqdm
 
 from uwloc.planners import calibration
@@ -88,7 +87,7 @@ def main() -> None:
                                  np.array([n for _, n in rows]), np.zeros(len(GAINS)),
                                  len(seeds))
         for f in failures:
-            a, b = localizations_at(tp, f), localizations_at(gain, f)
+            a, b = tp.localizations_at(f), gain.localizations_at(f)
             if a is None or b is None or a <= 0:
                 continue
             ratios.append(b / a)

@@ -41,6 +41,16 @@ def test_the_knob_is_read_where_the_monotone_curve_crosses_the_target() -> None:
                for k in ("knobs", "failure", "localizations", "ledger")) and back.tasks == 100
 
 
+def test_curves_are_compared_at_matched_failure() -> None:
+    c = curve([0.1, 0.2, 0.4, 0.3, 0.8])  # localizations 50, 37.75, 25.5, 13.25, 1
+    assert c.localizations_at(0.05) is None and c.localizations_at(0.9) is None  # unreached
+    assert c.localizations_at(0.15) == pytest.approx(43.875)  # halfway between 50 and 37.75
+    # the dip: 0.4 holds from the third knob to the fourth, and is read at the third
+    assert c.localizations_at(0.4) == pytest.approx(25.5)
+    assert c.localizations_at(0.6) == pytest.approx(7.125)  # between the fourth and the last
+    assert c.localizations_at(0.8) == pytest.approx(1.0)
+
+
 def test_the_robot_imagines_the_world_with_its_filters_noise() -> None:
     config = make_config(map="train", filter_motion={"kind": "gaussian"},
                          filter_fix={"kind": "pattern"})
