@@ -229,8 +229,8 @@ def run_population(args: argparse.Namespace) -> int:
           f"held-out episodes -> {out / 'best.pt'}")
     if chosen_priced(chosen.run_dir):
         print("note: with constraint.prices the members' own selection does not predict how "
-              "they do calibrated (it ranked eight priced runs nearly opposite to the "
-              "validation maps, BENCHMARKS.md); compare the members under OUT/seedK with "
+              "they do calibrated (in two groups of four priced runs it put last the one that "
+              f"validated best, BENCHMARKS.md); compare the members in {out}/seed* with "
               "scripts/bench_transfer.py before shipping one", file=sys.stderr)
     if args.export:
         print(f"exported {export_policy(out, Path(args.export))}")
