@@ -10,18 +10,22 @@ calibration's imagined episodes (the same 200 private tasks per knob, the robot'
 model: ``uwloc.planners.calibration``; the threshold's curve is that module's, cached), and
 their localizations compared where their monotone failure curves reach the same failure, as
 ``scripts/bench_frontier.py`` compares learned policies. The gain needs the env's route floor
-per move, which no planner reads, so this script steps the vector env itself.
+per move, which no planner reads, so its planner batch reads the vector env's envs.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
 from uwloc.planners import calibration
+from uwloc.planners.base import LOCALIZE, MOVE
+from uwloc.planners.episode import run_batched
 from uwloc.sim.env import LocalizeEnv, make_config
 from uwloc.sim.vector_env import LocalizeVectorEnv
 
@@ -37,33 +41,31 @@ def next_fix_risk(env: LocalizeEnv) -> float:
     return float(ahead[i] - ahead[min(i + 1, last)])
 
 
+class GainRule:
+    """The gain rule as a planner batch over ``venv``'s envs (it reads their route floors)."""
+
+    def __init__(self, venv: LocalizeVectorEnv, knob: float) -> None:
+        self.venv, self.knob = venv, knob
+        self.name, self.n = f"gain:{knob:g}", venv.num_envs
+        self._last = np.zeros(self.n, dtype=np.int64)
+
+    def reset(self, slots: Sequence[int], seeds: Sequence[int | None]) -> None:
+        self._last[list(slots)] = MOVE
+
+    def act(self, slots: Sequence[int], obs: np.ndarray,
+            infos: Sequence[dict[str, Any]]) -> np.ndarray:
+        index = list(slots)
+        gain = obs[:, 0] - np.array([next_fix_risk(self.venv.envs[k]) for k in index])
+        actions = np.where((gain > self.knob) & (self._last[index] != LOCALIZE), LOCALIZE, MOVE)
+        self._last[index] = actions
+        return actions
+
+
 def play_gain(venv: LocalizeVectorEnv, knob: float, seeds: list[int]) -> tuple[float, float]:
     """Mean failure and localizations of the gain rule at ``knob`` over one episode per seed."""
-    queue = iter(seeds)
-    failures: list[bool] = []
-    fixes: list[int] = []
-    last = [0] * venv.num_envs
-    obs, _ = venv.reset_envs(range(venv.num_envs), [next(queue) for _ in range(venv.num_envs)])
-    live = dict(enumerate(obs))
-    while live:
-        slots = sorted(live)
-        actions = []
-        for k in slots:
-            gain = float(live[k][0]) - next_fix_risk(venv.envs[k])
-            last[k] = int(gain > knob and last[k] != 1)
-            actions.append(last[k])
-        obs, _, terminated, truncated, infos = venv.step_envs(slots, np.array(actions))
-        for j, k in enumerate(slots):
-            live[k] = obs[j]
-            if terminated[j] or truncated[j]:
-                failures.append(bool(infos[j]["failure"]))
-                fixes.append(int(infos[j]["localizations"]))
-                del live[k]
-                last[k] = 0
-                seed = next(queue, None)
-                if seed is not None:
-                    live[k] = venv.reset_envs([k], [seed])[0][0]
-    return float(np.mean(failures)), float(np.mean(fixes))
+    results = run_batched(venv, GainRule(venv, knob), seeds)
+    return (float(np.mean([bool(r.failure) for r in results])),
+            float(np.mean([r.localizations for r in results])))
 
 
 def main() -> None:
