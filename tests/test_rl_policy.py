@@ -212,17 +212,22 @@ def test_fourier_features_of_d_hat_single_out_places_and_old_configs_are_refused
         run_config_from_dict(saved)  # refused, not read with the new default
 
 
-@pytest.mark.parametrize(("policy", "warned"), [("priced", True), ("train", False)])
-def test_population_of_priced_runs_says_its_choice_needs_the_validation_maps(
+@pytest.mark.parametrize(("policy", "calibrated", "warned"), [
+    ("priced", None, True), ("priced", {"cells": 32, "unreached": 0, "ratio": 1.01}, False),
+    ("train", None, False)])
+def test_population_of_priced_runs_says_when_its_choice_needs_the_validation_maps(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
-        policy: str, warned: bool) -> None:
+        policy: str, calibrated: dict | None, warned: bool) -> None:
     """The members' own rule ranked priced runs against their calibrated validation: a priced
-    population says so, a budget one does not (the members' training is stubbed)."""
+    population chosen without calibrated scores says so, one chosen by them or a budget one
+    does not (the members' training is stubbed)."""
     run = tmp_path / "pop" / "seed0"
     run.mkdir(parents=True)
     shutil.copy(shipped_policy_path("riskrl", policy), run / "best.pt")
     choice = SimpleNamespace(failure_rate=0.2, timeout_rate=0.0, localizations=3.0, episodes=4)
     monkeypatch.setattr("uwloc.rl.population.train_population", lambda out, seeds, command: (
-        SimpleNamespace(seed=0, run_dir=run, choice=choice), [0]))
+        SimpleNamespace(seed=0, run_dir=run, choice=choice, calibrated=calibrated), [0]))
     assert main(["train", "--out", str(tmp_path / "pop"), "--population", "2", "--quiet"]) == 0
-    assert ("members' own selection does not predict" in capsys.readouterr().err) == warned
+    captured = capsys.readouterr()
+    assert ("members' own selection does not predict" in captured.err) == warned
+    assert ("by calibrated score" in captured.out) == (calibrated is not None)

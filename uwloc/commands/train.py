@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from uwloc.atomic import atomic_write_text
 from uwloc.commands.common import add_env_args, check_at_least, check_writable, env_kwargs
 from uwloc.config import apply_overrides, parse_override, to_dict
 from uwloc.errors import UwlocError
@@ -185,12 +186,38 @@ def run(args: argparse.Namespace) -> int:
               f"{b.failure_rate:.3f}, timeouts {b.timeout_rate:.3f}, localizations "
               f"{b.localizations:.2f} on {b.episodes} held-out episodes, feasible "
               f"{result.feasible} -> {Path(args.out) / 'best.pt'}")
-    if args.export:
-        print(f"exported {export_policy(Path(args.out), Path(args.export))}")
     if result.interrupted:
         print(f"interrupted: saved {Path(args.out) / 'last.pt'}; continue with --resume")
         return 130
+    if b is not None and config.constraint.prices is not None:
+        score_calibrated(Path(args.out), config)
+    if args.export:
+        print(f"exported {export_policy(Path(args.out), Path(args.export))}")
     return 0
+
+
+def score_calibrated(out: Path, config: Any) -> None:
+    """A priced run's calibrated score (:mod:`uwloc.planners.calibrated_score`) on its first
+    ``selection.calibrated_maps`` selection maps, written to ``calibrated.json`` (what a
+    population ranks its members by)."""
+    from uwloc.planners.calibrated_score import calibrated_score
+    from uwloc.rl.population import CALIBRATED, calibrated_record
+    from uwloc.sim.maps import family_members
+
+    sel = config.selection
+    maps = [m for ref in sel.maps for m in family_members(ref)][:sel.calibrated_maps]
+    (out / CALIBRATED).unlink(missing_ok=True)
+    if not maps:
+        return
+    env = {k: v for k, v in config.env.items() if k != "map"}
+    print(f"scoring the policy's calibrated use on {', '.join(maps)} (imagined episodes, "
+          f"{sel.calibrated_tasks} private tasks per knob; cached per map) ...", flush=True)
+    score = calibrated_score(out / "best.pt", maps, env, tasks=sel.calibrated_tasks)
+    atomic_write_text(out / CALIBRATED, json.dumps(
+        calibrated_record(out / "best.pt", score.summary()), indent=2) + "\n")
+    print(f"calibrated use: {score.unreached} of {len(score.cells)} map x budget cells out of "
+          f"reach, {score.ratio:.3f}x the threshold's localizations where reached -> "
+          f"{out / CALIBRATED}")
 
 
 def member_argv(args: argparse.Namespace, seed: int, out: Path) -> list[str]:
@@ -224,14 +251,21 @@ def run_population(args: argparse.Namespace) -> int:
     chosen, codes = train_population(out, seeds, lambda s, d: [
         sys.executable, "-m", "uwloc.cli", "train", *member_argv(args, s, d)])
     m = chosen.choice
-    print(f"chosen member seed {chosen.seed}: failure {m.failure_rate:.3f}, timeouts "
-          f"{m.timeout_rate:.3f}, localizations {m.localizations:.2f} on {m.episodes} "
-          f"held-out episodes -> {out / 'best.pt'}")
-    if chosen_priced(chosen.run_dir):
+    if chosen.calibrated is not None:
+        print(f"chosen member seed {chosen.seed} by calibrated score: "
+              f"{chosen.calibrated['unreached']} of {chosen.calibrated['cells']} cells out of "
+              f"reach, {chosen.calibrated['ratio']:.3f}x the threshold's localizations "
+              f"-> {out / 'best.pt'}")
+    else:
+        print(f"chosen member seed {chosen.seed}: failure {m.failure_rate:.3f}, timeouts "
+              f"{m.timeout_rate:.3f}, localizations {m.localizations:.2f} on {m.episodes} "
+              f"held-out episodes -> {out / 'best.pt'}")
+    if chosen.calibrated is None and chosen_priced(chosen.run_dir):
         print("note: with constraint.prices the members' own selection does not predict how "
               "they do calibrated (in two groups of four priced runs it put last the one that "
-              f"validated best, BENCHMARKS.md); compare the members in {out}/seed* with "
-              "scripts/bench_transfer.py before shipping one", file=sys.stderr)
+              "validated best, BENCHMARKS.md), and not every member has a calibrated score "
+              f"(selection.calibrated_maps 0, or interrupted); compare the members in "
+              f"{out}/seed* with scripts/rank_priced.py before shipping one", file=sys.stderr)
     if args.export:
         print(f"exported {export_policy(out, Path(args.export))}")
     return 130 if 130 in codes else 0

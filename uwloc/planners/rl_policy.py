@@ -371,9 +371,11 @@ def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
 
 
 def policy_curve(path: Path, label: str, shield: str, skip: float | None,
-                 threshold: float | None, env_config: Any) -> calibration.Curve:
+                 threshold: float | None, env_config: Any,
+                 tasks: int | None = None) -> calibration.Curve:
     """The imagined curve of the budget-aware policy in ``path`` over its inputs
-    :data:`CALIBRATION_BUDGETS` (cached per policy file, shield, skip and threshold)."""
+    :data:`CALIBRATION_BUDGETS` on ``tasks`` private tasks (None: the calibration's
+    default; cached per policy file, shield, skip, threshold and task count)."""
     import hashlib
 
     digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
@@ -386,7 +388,7 @@ def policy_curve(path: Path, label: str, shield: str, skip: float | None,
 
     return calibration.imagined_curve(
         env_config, f"rl:{digest}:shield={shield}:skip={skip}:threshold={threshold}",
-        CALIBRATION_BUDGETS, batch_of, calibration.CALIBRATION_TASKS)
+        CALIBRATION_BUDGETS, batch_of, calibration.CALIBRATION_TASKS if tasks is None else tasks)
 
 
 @register("riskrl")

@@ -323,6 +323,12 @@ class SelectionConfig:
     budgets: tuple[float, ...] = ()
     floor_slack: float = 0.03  # within budget at c below a route's floor f: failure <= f + this
     maps: tuple[str, ...] = ()  # the screening and final selection's envs; () = the env's map
+    # priced runs (constraint.prices): after training, the chosen policy's calibrated use is
+    # scored on the imagined curves of the first this many selection maps (0: not scored),
+    # each knob on this many private tasks; a population's members are then ranked by it
+    # (uwloc.planners.calibrated_score; the command line does it, uwloc.rl reads the file)
+    calibrated_maps: int = 8
+    calibrated_tasks: int = 200
 
     def __post_init__(self) -> None:
         _check(all(0 < c < 1 for c in self.budgets) and len(set(self.budgets))
@@ -331,7 +337,8 @@ class SelectionConfig:
         check_not_test_maps(self.maps, "selection.maps")
         _check_fields(self, "selection", {
             "pool": COUNT, "final_episodes": COUNT, "floor_slack": NON_NEGATIVE,
-            "shortlist": COUNT0, "confirm_episodes": COUNT0,
+            "shortlist": COUNT0, "confirm_episodes": COUNT0, "calibrated_maps": COUNT0,
+            "calibrated_tasks": COUNT,
             "screen_margin": NON_NEGATIVE, "margin": NON_NEGATIVE,
             "max_timeout_rate": (lambda v: 0 <= v <= 1, "in [0, 1]")})
         _check(len(self.final_thresholds) > 0 and all(0 < t < 1 for t in self.final_thresholds)

@@ -5,17 +5,23 @@ member is a whole ``uwloc train`` run in ``OUT/seedK`` (its command line comes f
 which knows the CLI: ``uwloc.rl`` does not). When all have finished, each member's selected
 policy is judged by the selection's own :class:`~uwloc.rl.selection.Rule` on the held-out
 episodes its final selection played (the same seeds for every member), and the best member's
-files are copied to ``OUT``. Also here: :func:`export_policy`, how a run's choice becomes a
-shipped policy folder.
+files are copied to ``OUT``. Members trained at prices carry instead the score of their
+calibrated use (``calibrated.json``, written after training by the command line:
+:mod:`uwloc.planners.calibrated_score`), and rank by it where all have one: their own rule,
+which prices their failures at the training prices, ranked eight priced runs nearly against
+their validation. Also here: :func:`export_policy`, how a run's choice becomes a shipped policy
+folder.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from uwloc.atomic import atomic_write_bytes, atomic_write_text
 from uwloc.errors import UwlocError
@@ -23,8 +29,10 @@ from uwloc.rl.checkpoint import load_policy
 from uwloc.rl.selection import Candidate, rule, write_rows
 
 MEMBER_PREFIX = "seed"
-RUN_CHOICE = ("best.pt", "config.json", "evals.csv", "selection.csv")  # copied from the member
-EXPORTED = ("config.json", "evals.csv", "selection.csv", "population.csv")  # beside policy.pt
+CALIBRATED = "calibrated.json"  # a priced run's calibrated score: unreached cells, ratio
+RUN_CHOICE = ("best.pt", "config.json", "evals.csv", "selection.csv", CALIBRATED)  # copied
+EXPORTED = ("config.json", "evals.csv", "selection.csv", "population.csv",
+            CALIBRATED)  # beside policy.pt
 
 
 @dataclass(frozen=True)
@@ -32,6 +40,11 @@ class Member:
     seed: int
     run_dir: Path
     choice: Candidate  # its selected policy as its final selection scored it (no actor)
+    calibrated: dict[str, Any] | None = None  # its calibrated score (priced runs), if any
+
+    def calibrated_key(self) -> tuple[int, float]:
+        assert self.calibrated is not None
+        return int(self.calibrated["unreached"]), float(self.calibrated["ratio"])
 
 
 def member_dirs(out: Path, seeds: Sequence[int] | None) -> dict[int, Path]:
@@ -79,20 +92,42 @@ def train_population(out: Path, seeds: Sequence[int] | None,
     for name in RUN_CHOICE:
         if (chosen.run_dir / name).is_file():
             atomic_write_bytes(out / name, (chosen.run_dir / name).read_bytes())
+        else:
+            (out / name).unlink(missing_ok=True)  # left from an earlier choice
     write_rows(out / "population.csv", [
         {"seed": m.seed, "episodes": m.choice.episodes, "failure_rate": m.choice.failure_rate,
          "timeout_rate": m.choice.timeout_rate, "localizations": m.choice.localizations,
+         **({} if m.calibrated is None else {
+             "calibrated_unreached": m.calibrated["unreached"],
+             "calibrated_ratio": m.calibrated["ratio"]}),
          "chosen": m is chosen} for m in members])
     return chosen, codes
 
 
 def member(seed: int, run_dir: Path) -> Member:
     _, _, meta = load_policy(run_dir / "best.pt")
-    return Member(seed, run_dir, Candidate.from_summary(meta["eval"]))
+    path = run_dir / CALIBRATED
+    calibrated = json.loads(path.read_text()) if path.is_file() else None
+    if calibrated is not None and calibrated.get("policy") != _digest(run_dir / "best.pt"):
+        calibrated = None  # scored another policy (the run was resumed since)
+    return Member(seed, run_dir, Candidate.from_summary(meta["eval"]), calibrated)
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def calibrated_record(policy: Path, summary: dict[str, Any]) -> dict[str, Any]:
+    """What ``calibrated.json`` holds: a calibrated score's ``summary`` and the digest of
+    the policy file it scored (a record of another policy is ignored)."""
+    return {**summary, "policy": _digest(policy)}
 
 
 def choose_member(members: Sequence[Member]) -> Member:
-    """The member whose choice ranks first by the members' own final rule."""
+    """The member ranking first by calibrated score (fewest unreached cells, then the lowest
+    localization ratio) where every member has one, else by the members' own final rule."""
+    if all(m.calibrated is not None for m in members):
+        return min(members, key=Member.calibrated_key)
     _, config, _ = load_policy(members[0].run_dir / "best.pt")
     final = rule(config.constraint, config.selection, config.selection.margin,
                  float(config.env.get("reward_fail", 0.0)))
