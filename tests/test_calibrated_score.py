@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import shutil
 from pathlib import Path
@@ -14,6 +15,7 @@ from uwloc.errors import UwlocError
 from uwloc.planners.calibrated_score import calibrated_score, score_curves
 from uwloc.planners.calibration import Curve
 from uwloc.planners.rl_policy import shipped_policy_path
+from uwloc.rl.checkpoint import load_policy
 from uwloc.rl.population import CALIBRATED, calibrated_record, choose_member, member
 
 MAP = str(Path(__file__).parent / "data" / "rl_short.txt")
@@ -79,15 +81,40 @@ def test_a_population_of_priced_members_ranks_by_calibrated_score(tmp_path: Path
     assert member(1, tmp_path / "seed1").calibrated is None
 
 
-def test_a_priced_run_writes_its_calibrated_score(tmp_path: Path) -> None:
+def test_a_priced_run_chooses_by_calibrated_score_and_records_it(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A priced run's final choice is the point (member, threshold) with the best calibrated
+    score (``calibrated.csv``), ``best.pt`` is it, ``calibrated.json`` records its score; a
+    finished run resumed keeps its record without scoring again."""
     out = tmp_path / "run"
-    assert main(["train", "--algo", "riskrl", "--map", MAP, "--steps", "40", "--out", str(out),
-                 "--quiet", "--set", "net.lstm_hidden=16", "--set", "net.actor_layers=[32]",
-                 "--set", "features.budget=true", "--set", "constraint.c_range=[0.05,0.5]",
-                 "--set", "constraint.prices=[100,1]", "--set", "constraint.cost=failure",
-                 "--set", f"selection.maps=[\"{MAP}\"]",
-                 "--set", "selection.final_episodes=4", "--set", "selection.confirm_episodes=4",
-                 "--set", "selection.calibrated_tasks=2"]) == 0
+    args = ["train", "--algo", "riskrl", "--map", MAP, "--steps", "60", "--out", str(out),
+            "--quiet", "--set", "net.lstm_hidden=16", "--set", "net.actor_layers=[32]",
+            "--set", "features.budget=true", "--set", "constraint.c_range=[0.05,0.5]",
+            "--set", "constraint.prices=[100,1]", "--set", "constraint.cost=failure",
+            "--set", f"selection.maps=[\"{MAP}\"]", "--set", "train.eval_every_steps=20",
+            "--set", "selection.final_episodes=4", "--set", "selection.confirm_episodes=4",
+            "--set", "selection.final_thresholds=[0.45,0.5]",
+            "--set", "selection.calibrated_tasks=2"]
+    assert main(args) == 0
+    with (out / "calibrated.csv").open() as f:
+        points = list(csv.DictReader(f))
+    assert len(points) >= 2 and {p["threshold"] for p in points} == {"0.45", "0.5"}
+    (chosen,) = [p for p in points if p["chosen"] == "True"]
+    assert min((int(p["unreached"]), float(p["ratio"])) for p in points) == (
+        int(chosen["unreached"]), float(chosen["ratio"]))
+    _, _, meta = load_policy(out / "best.pt")
+    assert meta["threshold"] == float(chosen["threshold"])
+    assert meta["eval"]["eval"] == int(chosen["eval"])
+    assert "calibrated score" in meta["selection"]
     record = json.loads((out / CALIBRATED).read_text())
     assert record["cells"] == 4 and record["maps"] == [MAP]
+    assert record["unreached"] == int(chosen["unreached"])
     assert member(0, out).calibrated == record
+    assert not list(out.glob(".calibrated*"))  # the scratch policies are gone
+
+    def no_scoring(*a: object, **k: object) -> None:
+        raise AssertionError("scored again")
+
+    monkeypatch.setattr("uwloc.planners.calibrated_score.calibrated_score", no_scoring)
+    assert main(["train", "--out", str(out), "--resume", "--quiet"]) == 0
+    assert json.loads((out / CALIBRATED).read_text()) == record

@@ -66,6 +66,20 @@ def test_run_directory_contents_and_refusals(tmp_path: Path) -> None:
         checkpoint.load(run / "best.pt", "trainer")
 
 
+def test_a_run_saved_before_a_config_field_existed_resumes_with_its_default(
+        tmp_path: Path) -> None:
+    """A checkpoint whose config lacks a field added since (here the prices of failure, which
+    a resume may not change) reads it with the default, as its config.json does, and
+    resumes."""
+    run = tmp_path / "run"
+    train(run, **{"train.steps": 200})
+    data = checkpoint.load(run / "last.pt", "trainer")
+    del data["config"]["constraint"]["prices"]
+    torch.save(data, run / "last.pt")
+    resumed = train(run, resume=True, **{"train.steps": 300})
+    assert resumed.counters.env_steps >= 300
+
+
 def test_corrupt_or_foreign_checkpoints_get_clear_errors(tmp_path: Path) -> None:
     run = tmp_path / "run"
     train(run, **{"train.steps": 200})
@@ -175,6 +189,40 @@ def test_final_choice_is_made_on_the_pooled_episodes_by_the_final_margin() -> No
     pooled = cand(1, 30, 4.0, timeouts=2).pooled(more)
     assert (pooled.episodes, pooled.failures, pooled.timeouts) == (200, 70, 12)
     assert pooled.localizations == 3.0
+
+
+def test_a_final_choice_made_elsewhere_picks_among_the_scored_points() -> None:
+    """``Selection.choose(score, final)``: ``final`` sees every member at every threshold
+    and its pick is the choice (with the confirmed counts where it was shortlisted)."""
+    selection = Selection(SelectionConfig(pool=2, final_thresholds=(0.45, 0.5), shortlist=1,
+                                          final_episodes=10, confirm_episodes=10),
+                          ConstraintConfig(), 0)
+    selection.offer(cand(1, 10, 2.0))
+    selection.offer(cand(2, 20, 1.0))  # fewer fixes: the pool's head
+
+    def score(actor: dict, threshold: float, seeds: list[int]) -> Score:
+        return Score(len(seeds), 1 if threshold == 0.45 else 3, 0, localizations=threshold)
+
+    class Pick:
+        how = "by its index"
+
+        def __init__(self, index: int) -> None:
+            self.index, self.seen = index, []
+
+        def __call__(self, points: list[Candidate]) -> Candidate:
+            self.seen = [(p.eval, p.threshold) for p in points]
+            return points[self.index]
+
+    last = Pick(-1)
+    rows = selection.choose(score, last)
+    assert last.seen == [(2, 0.45), (2, 0.5), (1, 0.45), (1, 0.5)]
+    assert selection.chosen is not None
+    assert (selection.chosen.eval, selection.chosen.threshold) == (1, 0.5)
+    assert selection.chosen.episodes == 10  # not shortlisted: the final seeds' counts
+    assert [(r["eval"], r["threshold"]) for r in rows if r["chosen"]] == [(1, 0.5)]
+    selection.choose(score, Pick(0))  # the rule's own shortlisted point
+    assert (selection.chosen.eval, selection.chosen.threshold) == (2, 0.45)
+    assert selection.chosen.episodes == 20  # pooled with its confirmation
 
 
 def test_run_ends_with_a_pooled_selection(tmp_path: Path) -> None:

@@ -6,12 +6,15 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from uwloc.atomic import atomic_write_text
 from uwloc.commands.common import add_env_args, check_at_least, check_writable, env_kwargs
 from uwloc.config import apply_overrides, parse_override, to_dict
 from uwloc.errors import UwlocError
+
+if TYPE_CHECKING:
+    from uwloc.planners.calibrated_score import CalibratedChoice
 
 # what a fresh run gets for the arguments not given; on --resume, only what is given counts
 FRESH = {"algo": "riskrl", "risk": 0.4, "seed": 0, "map": "train", "particles": 100}
@@ -174,9 +177,14 @@ def run(args: argparse.Namespace) -> int:
         from uwloc.record.training import TrainingRecorder
 
         sinks.append(TrainingRecorder(args.rerun))
+    final = None
+    if config.constraint.prices is not None and config.selection.calibrated_maps:
+        from uwloc.planners.calibrated_score import CalibratedChoice
+
+        final = CalibratedChoice(config, Path(args.out))
     trainer = Trainer(config, factory, Path(args.out), sinks=sinks, resume=args.resume,
                       overwrite=args.overwrite, progress=not args.quiet,
-                      batch=LocalizeVectorEnv.of)
+                      batch=LocalizeVectorEnv.of, final_choice=final)
     result = trainer.train()
     b, c = result.best, result.counters
     print(f"{config.algo}: {c.episodes} episodes, {c.env_steps} env steps, {c.updates} updates "
@@ -189,32 +197,29 @@ def run(args: argparse.Namespace) -> int:
     if result.interrupted:
         print(f"interrupted: saved {Path(args.out) / 'last.pt'}; continue with --resume")
         return 130
-    if b is not None and config.constraint.prices is not None:
-        score_calibrated(Path(args.out), config)
+    if b is not None and final is not None:
+        record_calibrated(Path(args.out), final)
     if args.export:
         print(f"exported {export_policy(Path(args.out), Path(args.export))}")
     return 0
 
 
-def score_calibrated(out: Path, config: Any) -> None:
-    """A priced run's calibrated score (:mod:`uwloc.planners.calibrated_score`) on its first
-    ``selection.calibrated_maps`` selection maps, written to ``calibrated.json`` (what a
-    population ranks its members by)."""
+def record_calibrated(out: Path, final: CalibratedChoice) -> None:
+    """``calibrated.json``: the calibrated score of a priced run's choice (what a population
+    ranks its members by), from its final choice, or scored again where this session made
+    none (a finished run resumed) and the record is missing or of another policy."""
     from uwloc.planners.calibrated_score import calibrated_score
-    from uwloc.rl.population import CALIBRATED, calibrated_record
-    from uwloc.sim.maps import family_members
+    from uwloc.rl.population import CALIBRATED, calibrated_record, member_calibrated
 
-    sel = config.selection
-    maps = [m for ref in sel.maps for m in family_members(ref)][:sel.calibrated_maps]
-    (out / CALIBRATED).unlink(missing_ok=True)
-    if not maps:
+    best = out / "best.pt"
+    score = final.chosen_score
+    if score is None and member_calibrated(out) is not None:
         return
-    env = {k: v for k, v in config.env.items() if k != "map"}
-    print(f"scoring the policy's calibrated use on {', '.join(maps)} (imagined episodes, "
-          f"{sel.calibrated_tasks} private tasks per knob; cached per map) ...", flush=True)
-    score = calibrated_score(out / "best.pt", maps, env, tasks=sel.calibrated_tasks)
+    if score is None:
+        score = calibrated_score(best, final.maps, final.env,
+                                 tasks=final.config.selection.calibrated_tasks)
     atomic_write_text(out / CALIBRATED, json.dumps(
-        calibrated_record(out / "best.pt", score.summary()), indent=2) + "\n")
+        calibrated_record(best, score.summary()), indent=2) + "\n")
     print(f"calibrated use: {score.unreached} of {len(score.cells)} map x budget cells out of "
           f"reach, {score.ratio:.3f}x the threshold's localizations where reached -> "
           f"{out / CALIBRATED}")

@@ -18,21 +18,32 @@ threshold planner's most cautious failure on that map, the same for every policy
 Candidates rank by unreached cells first, then by the geometric mean of that ratio. No judged
 episode is played: the curves are the robot's own (private task seeds, its filter's noise) and
 cached, so scoring a policy on the maps a calibration will play anyway costs nothing twice.
+
+:class:`CalibratedChoice` makes a priced run's final choice by this score, among the points
+its final selection scored (each pool member at each decision threshold): the decision
+threshold the Lagrangian prefers (0.5) cost some runs the reach that 0.45 keeps.
 """
 
 from __future__ import annotations
 
 import math
+import sys
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
+from uwloc.config import to_dict
 from uwloc.errors import UwlocError
 from uwloc.planners import calibration
 from uwloc.planners.calibration import Curve
+from uwloc.rl import checkpoint
+from uwloc.rl.config import RunConfig
+from uwloc.rl.selection import Candidate, write_rows
 
 BUDGETS = (0.1, 0.2, 0.3, 0.4)  # issue 16's budgets
 REACH_TOLERANCE = 0.02  # about the standard error of a failure rate over 200 tasks at 0.1
@@ -125,3 +136,51 @@ def calibrated_score(policy: Path, maps: Sequence[str], env: dict[str, Any] | No
         curves.append((name, policy_curve(policy, str(policy), "", skip, None, env_config, tasks),
                        calibration.threshold_curve(env_config, tasks)))
     return score_curves(curves, budgets)
+
+
+def calibrated_maps(config: RunConfig) -> list[str]:
+    """The maps a priced run's calibrated score plays: its first
+    ``selection.calibrated_maps`` selection maps (families expanded; no selection maps: the
+    env's map, which the selection then plays)."""
+    from uwloc.sim.maps import family_members
+
+    sel = config.selection
+    refs = sel.maps or (str(config.env.get("map", "train")),)
+    return [m for ref in refs for m in family_members(ref)][:sel.calibrated_maps]
+
+
+class CalibratedChoice:
+    """A priced run's final choice (:class:`uwloc.rl.selection.FinalChoice`): the point with
+    the best calibrated score on ``calibrated_maps(config)``, each point written to a scratch
+    policy file in ``run_dir`` and scored; every point's score goes to ``calibrated.csv``."""
+
+    def __init__(self, config: RunConfig, run_dir: Path) -> None:
+        self.config, self.run_dir = config, Path(run_dir)
+        self.maps = calibrated_maps(config)
+        if not self.maps:
+            raise UwlocError("a calibrated choice needs selection.calibrated_maps >= 1")
+        self.env = {k: v for k, v in config.env.items() if k != "map"}
+        self.how = (f"by calibrated score on {', '.join(self.maps)} "
+                    f"({config.selection.calibrated_tasks} tasks; calibrated.csv)")
+        self.chosen_score: CalibratedScore | None = None
+
+    def __call__(self, points: Sequence[Candidate]) -> Candidate:
+        scores = []
+        print(f"choosing among {len(points)} points by calibrated score on "
+              f"{', '.join(self.maps)} ...", flush=True)
+        with tempfile.TemporaryDirectory(dir=self.run_dir, prefix=".calibrated") as scratch:
+            for k, point in enumerate(tqdm(points, desc="calibrated score", unit="point",
+                                           leave=False, disable=not sys.stderr.isatty())):
+                path = Path(scratch) / f"point{k}.pt"
+                checkpoint.save(path, "policy", {
+                    "config": to_dict(self.config), "actor": point.actor,
+                    "meta": {"threshold": point.threshold, "eval": point.summary()}})
+                scores.append(calibrated_score(path, self.maps, self.env,
+                                               tasks=self.config.selection.calibrated_tasks))
+        best = min(range(len(points)), key=lambda k: scores[k].key())
+        write_rows(self.run_dir / "calibrated.csv", [
+            {"eval": p.eval, "threshold": p.threshold, "unreached": sc.unreached,
+             "cells": len(sc.cells), "ratio": sc.ratio, "chosen": k == best}
+            for k, (p, sc) in enumerate(zip(points, scores, strict=True))])
+        self.chosen_score = scores[best]
+        return points[best]

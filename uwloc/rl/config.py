@@ -22,7 +22,8 @@ Algo = Literal["riskrl", "baserl"]
 # what a resumed run may change: the budget and the final selection, never the trajectory
 RESUMABLE = ("train.steps", "train.minutes", "selection.final_episodes",
              "selection.final_thresholds", "selection.shortlist", "selection.confirm_episodes",
-             "selection.margin", "selection.max_timeout_rate")
+             "selection.margin", "selection.max_timeout_rate", "selection.calibrated_maps",
+             "selection.calibrated_tasks")
 ConstraintMode = Literal["cost_critic", "shaped", "none"]
 ActorKind = Literal["free", "threshold", "paced"]
 DualSource = Literal["greedy", "all"]
@@ -323,12 +324,14 @@ class SelectionConfig:
     budgets: tuple[float, ...] = ()
     floor_slack: float = 0.03  # within budget at c below a route's floor f: failure <= f + this
     maps: tuple[str, ...] = ()  # the screening and final selection's envs; () = the env's map
-    # priced runs (constraint.prices): after training, the chosen policy's calibrated use is
-    # scored on the imagined curves of the first this many selection maps (0: not scored),
-    # each knob on this many private tasks; a population's members are then ranked by it
-    # (uwloc.planners.calibrated_score; the command line does it, uwloc.rl reads the file)
-    calibrated_maps: int = 8
-    calibrated_tasks: int = 200
+    # priced runs (constraint.prices): the final choice among the scored points (each pool
+    # member at each threshold) is by calibrated use, scored on the imagined curves of the
+    # first this many selection maps (0: by the rule), each knob on this many private tasks
+    # (about 23 s a point and map at 100 on gen:1000-1003, 49 at 200); a population's members
+    # rank by the same score (uwloc.planners.calibrated_score, handed in by the command line
+    # as a FinalChoice)
+    calibrated_maps: int = 4
+    calibrated_tasks: int = 100
 
     def __post_init__(self) -> None:
         _check(all(0 < c < 1 for c in self.budgets) and len(set(self.budgets))

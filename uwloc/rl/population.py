@@ -106,11 +106,17 @@ def train_population(out: Path, seeds: Sequence[int] | None,
 
 def member(seed: int, run_dir: Path) -> Member:
     _, _, meta = load_policy(run_dir / "best.pt")
+    return Member(seed, run_dir, Candidate.from_summary(meta["eval"]),
+                  member_calibrated(run_dir))
+
+
+def member_calibrated(run_dir: Path) -> dict[str, Any] | None:
+    """The run's calibrated score record, if it scored the run's ``best.pt``."""
     path = run_dir / CALIBRATED
     calibrated = json.loads(path.read_text()) if path.is_file() else None
     if calibrated is not None and calibrated.get("policy") != _digest(run_dir / "best.pt"):
-        calibrated = None  # scored another policy (the run was resumed since)
-    return Member(seed, run_dir, Candidate.from_summary(meta["eval"]), calibrated)
+        return None  # scored another policy (the run was resumed and chose again since)
+    return calibrated
 
 
 def _digest(path: Path) -> str:

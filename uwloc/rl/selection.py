@@ -23,7 +23,7 @@ import io
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 import torch
@@ -132,6 +132,16 @@ C = TypeVar("C", bound=Score)
 Scorer = Callable[[dict[str, torch.Tensor], float, Sequence[int]], Score]
 
 
+class FinalChoice(Protocol):
+    """A final choice made elsewhere, among the points the final selection scored (each pool
+    member at each decision threshold): ``uwloc.planners.calibrated_score`` for priced runs,
+    whose own rule prices their failures at the training prices. ``how`` says how it chose."""
+
+    how: str
+
+    def __call__(self, points: Sequence[Candidate]) -> Candidate: ...
+
+
 class Selection:
     """The pool of screened candidates and the final choice among them.
 
@@ -176,8 +186,10 @@ class Selection:
         """Episodes the final selection of the pool as it stands will play."""
         return self.config.final_eval_episodes(len(self.pool))
 
-    def choose(self, score: Scorer) -> list[dict[str, Any]]:
-        """The final choice (see the module); the rows of ``selection.csv``."""
+    def choose(self, score: Scorer, final: FinalChoice | None = None) -> list[dict[str, Any]]:
+        """The final choice (see the module), or ``final``'s among the same points (its
+        choice keeps the confirmed counts where it was shortlisted); the rows of
+        ``selection.csv``."""
         cfg = self.config
         points = [member.at_threshold(t, score(member.actor, t, self.final_seeds))
                   for member in self.pool for t in cfg.final_thresholds]
@@ -186,6 +198,10 @@ class Selection:
         confirmed = [p.pooled(score(p.actor, p.threshold, self.confirm_seeds))
                      for p in shortlist]
         chosen = self.final_rule.ranked(confirmed or points)[0]
+        if final is not None:
+            chosen = final(points)
+            chosen = next((c for s, c in zip(shortlist, confirmed, strict=True)
+                           if s is chosen), chosen)
         self.chosen, self.chosen_with = chosen, to_dict(cfg)
         rows = [{**c.summary(), "stage": "final", "shortlisted": any(c is s for s in shortlist),
                  "chosen": c is chosen} for c in points]

@@ -35,7 +35,7 @@ from uwloc.config import to_dict
 from uwloc.errors import UwlocError
 from uwloc.rl import checkpoint
 from uwloc.rl.collect import BatchEnv, EnvLike, EnvList, collect
-from uwloc.rl.config import RESUMABLE, RunConfig
+from uwloc.rl.config import RESUMABLE, RunConfig, run_config_from_dict
 from uwloc.rl.evaluate import Score, budgets_for, evaluate
 from uwloc.rl.lagrange import DualVariable
 from uwloc.rl.metrics import CsvSink, MetricsSink
@@ -43,7 +43,7 @@ from uwloc.rl.networks import make_actor
 from uwloc.rl.policy import RecurrentPolicy
 from uwloc.rl.replay import Batch, Episode, EpisodeReplay
 from uwloc.rl.sac import DiscreteSAC, Multiplier, NonFiniteError
-from uwloc.rl.selection import Candidate, Selection, write_rows
+from uwloc.rl.selection import Candidate, FinalChoice, Selection, write_rows
 
 SEED_LOW, SEED_HIGH = 1_000_000, 2**31 - 1  # training episode seeds: never 0..999_999
 MAX_NONFINITE = 5  # consecutive skipped updates before the run stops
@@ -92,8 +92,10 @@ class Trainer:
     def __init__(self, config: RunConfig, env_factory: Callable[..., EnvLike], run_dir: Path,
                  sinks: Sequence[MetricsSink] = (), resume: bool = False,
                  overwrite: bool = False, progress: bool = True,
-                 batch: Callable[[list[EnvLike]], BatchEnv] = EnvList) -> None:
+                 batch: Callable[[list[EnvLike]], BatchEnv] = EnvList,
+                 final_choice: FinalChoice | None = None) -> None:
         self.config, self.run_dir, self.progress = config, Path(run_dir), progress
+        self.final_choice = final_choice  # the final selection's choice, made elsewhere
         tc = config.train
         torch.manual_seed(tc.seed)
         self.features = config.features
@@ -306,12 +308,14 @@ class Trainer:
                                      cfg.sac.mask_repeat_localize)
             return self._score(policy, seeds)
 
-        rows = self.selection.choose(score)
+        rows = self.selection.choose(score, self.final_choice)
         write_rows(self.run_dir / "selection.csv", rows)
         assert self.selection.chosen is not None
         self._save_choice(self.selection.chosen,
                           "the pool scored at each decision threshold on the final seeds, "
-                          "the shortlist confirmed on fresh seeds (selection.csv)")
+                          "the shortlist confirmed on fresh seeds (selection.csv)"
+                          + ("" if self.final_choice is None else
+                             f"; chosen {self.final_choice.how}"))
 
     # ------------------------------------------------------------------ checkpoint
     def _save_choice(self, chosen: Candidate, how: str) -> None:
@@ -376,7 +380,8 @@ class Trainer:
                              f"--overwrite")
         data = checkpoint.load(path, kind="trainer")
         self._remove_torn_writes()
-        if _fixed_part(data.get("config")) != _fixed_part(to_dict(self.config)):
+        if _fixed_part(_with_defaults(data.get("config"), path)) != _fixed_part(
+                to_dict(self.config)):
             raise UwlocError(f"{path}: the checkpoint's config differs from this run's "
                              f"config.json (on --resume only {', '.join(RESUMABLE)} may "
                              f"change)")
@@ -468,6 +473,14 @@ def make_envs(factory: Callable[..., EnvLike], maps: Sequence[str], n: int) -> l
 def _crossed(before: int, after: int, every: int) -> bool:
     """Whether a multiple of ``every`` lies in (before, after]."""
     return after // every > before // every
+
+
+def _with_defaults(config: Any, path: Path) -> Any:
+    """A checkpoint's config as this version reads it: fields added since take their
+    defaults (as ``config.json`` gets them), so a run saved before they existed resumes."""
+    if not isinstance(config, dict):
+        return config
+    return to_dict(run_config_from_dict(config, f"{path}: config"))
 
 
 def _fixed_part(config: Any) -> Any:
