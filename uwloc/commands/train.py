@@ -35,8 +35,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "RiskRL policy for any c_hat, bounded budget-aware inputs, trained on "
                    "train and gen:0-63, selected on gen:1000-1015); priced (the same, each "
                    "episode at a fixed price of failure instead of a budget, for "
-                   "calibrate=map); paper (the paper's inputs p_hat, d_hat, previous action; "
-                   "map train; one c_hat)")
+                   "calibrate=map, its final choice by calibrated score: about 12 minutes "
+                   "more, calibrated.csv); paper (the paper's inputs p_hat, d_hat, previous "
+                   "action; map train; one c_hat)")
     p.add_argument("--risk", type=float, default=None,
                    help="allowed failure probability c_hat (default 0.4)")
     p.add_argument("--seed", type=int, default=None, help="default 0")
