@@ -109,7 +109,7 @@ def score_curves(curves: Sequence[tuple[str, Curve, Curve]],
     for name, policy, threshold in curves:
         for c in budgets:
             target = threshold.target(c, margin, over)
-            floor = float(np.maximum.accumulate(policy.failure)[0])
+            floor = policy.floor  # the running maximum starts there
             cells.append(ScoredCell(name, float(c), target, floor, floor <= target + tolerance,
                                     _read(policy, target), _read(threshold, target)))
     return CalibratedScore(tuple(cells))

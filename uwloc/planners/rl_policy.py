@@ -43,7 +43,7 @@ from uwloc.planners.shield import (
     reserve,
     shielded,
 )
-from uwloc.rl.checkpoint import load_policy
+from uwloc.rl.checkpoint import file_digest, load_policy
 from uwloc.rl.features import observation
 from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
 
@@ -376,9 +376,7 @@ def policy_curve(path: Path, label: str, shield: str, skip: float | None,
     """The imagined curve of the budget-aware policy in ``path`` over its inputs
     :data:`CALIBRATION_BUDGETS` on ``tasks`` private tasks (None: the calibration's
     default; cached per policy file, shield, skip, threshold and task count)."""
-    import hashlib
-
-    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    digest = file_digest(path)
 
     def batch_of(knob: float, n: int) -> RLBatch:
         planner = planner_from_checkpoint(path, label, knob, shield, skip=skip)

@@ -13,6 +13,7 @@ folder that holds a policy (an exported one: ``policy.pt``; a run: ``best.pt``) 
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,12 @@ def save(path: str | Path, kind: str, payload: dict[str, Any]) -> Path:
     with atomic_path(path) as tmp:
         torch.save({"format": FORMAT, "kind": kind, **payload}, tmp)
     return path
+
+
+def file_digest(path: str | Path) -> str:
+    """A short digest of a checkpoint file's bytes: what names a policy in caches and
+    records (its imagined curves, a run's calibrated score)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
 def resolve(path: str | Path) -> Path:

@@ -15,7 +15,6 @@ folder.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import subprocess
 from collections.abc import Callable, Sequence
@@ -25,7 +24,7 @@ from typing import Any
 
 from uwloc.atomic import atomic_write_bytes, atomic_write_text
 from uwloc.errors import UwlocError
-from uwloc.rl.checkpoint import load_policy
+from uwloc.rl.checkpoint import file_digest, load_policy
 from uwloc.rl.selection import Candidate, rule, write_rows
 
 MEMBER_PREFIX = "seed"
@@ -114,19 +113,15 @@ def member_calibrated(run_dir: Path) -> dict[str, Any] | None:
     """The run's calibrated score record, if it scored the run's ``best.pt``."""
     path = run_dir / CALIBRATED
     calibrated = json.loads(path.read_text()) if path.is_file() else None
-    if calibrated is not None and calibrated.get("policy") != _digest(run_dir / "best.pt"):
+    if calibrated is not None and calibrated.get("policy") != file_digest(run_dir / "best.pt"):
         return None  # scored another policy (the run was resumed and chose again since)
     return calibrated
-
-
-def _digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
 def calibrated_record(policy: Path, summary: dict[str, Any]) -> dict[str, Any]:
     """What ``calibrated.json`` holds: a calibrated score's ``summary`` and the digest of
     the policy file it scored (a record of another policy is ignored)."""
-    return {**summary, "policy": _digest(policy)}
+    return {**summary, "policy": file_digest(policy)}
 
 
 def choose_member(members: Sequence[Member]) -> Member:
