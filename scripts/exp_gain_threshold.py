@@ -33,14 +33,6 @@ GAINS = (0.0, 0.0005, 0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.011, 0.015, 0.
          0.036, 0.05, 0.07, 0.1)
 
 
-def next_fix_risk(env: LocalizeEnv) -> float:
-    """The route floor of the next move: its share of ``floor_ahead``."""
-    ahead = env._route_risk.ahead
-    last = len(ahead) - 1
-    i = min(max(env.navigator.index, 0), last)
-    return float(ahead[i] - ahead[min(i + 1, last)])
-
-
 class GainRule:
     """The gain rule as a planner batch over ``venv``'s envs (it reads their route floors)."""
 
@@ -55,7 +47,7 @@ class GainRule:
     def act(self, slots: Sequence[int], obs: np.ndarray,
             infos: Sequence[dict[str, Any]]) -> np.ndarray:
         index = list(slots)
-        gain = obs[:, 0] - np.array([next_fix_risk(self.venv.envs[k]) for k in index])
+        gain = obs[:, 0] - np.array([self.venv.envs[k].next_fix_risk for k in index])
         actions = np.where((gain > self.knob) & (self._last[index] != LOCALIZE), LOCALIZE, MOVE)
         self._last[index] = actions
         return actions

@@ -69,6 +69,8 @@ def test_suffix_sums_read_at_the_navigator_index():
     ahead = RouteRisk(np.array([0.1, 0.0, 0.2]))
     assert [ahead.floor_ahead(i) for i in range(5)] == pytest.approx([0.3, 0.2, 0.2, 0.0, 0.0])
     assert ahead.floor_ahead(-1) == ahead.floor_ahead(0)
+    # each move's own share: what a fix before it leaves at risk, 0 past the end
+    assert [ahead.of_move(i) for i in range(5)] == pytest.approx([0.1, 0.0, 0.2, 0.0, 0.0])
 
 
 def test_suffix_sums_are_numpys_reversed_cumsum_to_the_bit():

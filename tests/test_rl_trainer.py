@@ -6,6 +6,7 @@ import csv
 import json
 import os
 import signal
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -192,8 +193,8 @@ def test_final_choice_is_made_on_the_pooled_episodes_by_the_final_margin() -> No
 
 
 def test_a_final_choice_made_elsewhere_picks_among_the_scored_points() -> None:
-    """``Selection.choose(score, final)``: ``final`` sees every member at every threshold
-    and its pick is the choice (with the confirmed counts where it was shortlisted)."""
+    """``Selection.choose(score, final)``: ``final`` sees every member at every threshold,
+    once, and its pick is the choice, the one point played again on the fresh seeds."""
     selection = Selection(SelectionConfig(pool=2, final_thresholds=(0.45, 0.5), shortlist=1,
                                           final_episodes=10, confirm_episodes=10),
                           ConstraintConfig(), 0)
@@ -213,16 +214,26 @@ def test_a_final_choice_made_elsewhere_picks_among_the_scored_points() -> None:
             self.seen = [(p.eval, p.threshold) for p in points]
             return points[self.index]
 
+    calls = []
+
+    def counted(actor: dict, threshold: float, seeds: list[int]) -> Score:
+        calls.append(len(seeds))
+        return score(actor, threshold, seeds)
+
     last = Pick(-1)
-    rows = selection.choose(score, last)
+    rows = selection.choose(counted, last)
     assert last.seen == [(2, 0.45), (2, 0.5), (1, 0.45), (1, 0.5)]
+    assert calls == [10] * 4 + [10]  # the four points, then the pick alone on fresh seeds
     assert selection.chosen is not None
     assert (selection.chosen.eval, selection.chosen.threshold) == (1, 0.5)
-    assert selection.chosen.episodes == 10  # not shortlisted: the final seeds' counts
-    assert [(r["eval"], r["threshold"]) for r in rows if r["chosen"]] == [(1, 0.5)]
-    selection.choose(score, Pick(0))  # the rule's own shortlisted point
-    assert (selection.chosen.eval, selection.chosen.threshold) == (2, 0.45)
     assert selection.chosen.episodes == 20  # pooled with its confirmation
+    assert [(r["eval"], r["threshold"], r["stage"]) for r in rows if r["chosen"]] == [
+        (1, 0.5, "confirm")]
+    assert [r["stage"] for r in rows].count("confirm") == 1
+    selection.config = replace(selection.config, shortlist=0)  # nothing played again
+    selection.choose(score, Pick(0))
+    assert (selection.chosen.eval, selection.chosen.threshold) == (2, 0.45)
+    assert selection.chosen.episodes == 10
 
 
 def test_run_ends_with_a_pooled_selection(tmp_path: Path) -> None:

@@ -226,3 +226,9 @@ class RouteRisk:
         """The least risk still to spend from waypoint ``index`` on (0 past the end)."""
         last = len(self._ahead) - 1
         return self._ahead[0 if index < 0 else last if index > last else index]
+
+    def of_move(self, index: int) -> float:
+        """The fresh-fix risk of the move from waypoint ``index`` (its share of the floor)."""
+        last = len(self._ahead) - 1
+        i = 0 if index < 0 else last if index > last else index
+        return self._ahead[i] - self._ahead[min(i + 1, last)]

@@ -187,21 +187,23 @@ class Selection:
         return self.config.final_eval_episodes(len(self.pool))
 
     def choose(self, score: Scorer, final: FinalChoice | None = None) -> list[dict[str, Any]]:
-        """The final choice (see the module), or ``final``'s among the same points (its
-        choice keeps the confirmed counts where it was shortlisted); the rows of
-        ``selection.csv``."""
+        """The final choice (see the module), or ``final``'s among the same points; the rows
+        of ``selection.csv``. The rule's shortlist is played again on fresh seeds and chosen
+        from; ``final``'s pick, made on the points alone, is the one point played again
+        (its counts pooled with the fresh ones, as the shortlist's are)."""
         cfg = self.config
         points = [member.at_threshold(t, score(member.actor, t, self.final_seeds))
                   for member in self.pool for t in cfg.final_thresholds]
         # within the budget itself: the margin is kept by the choice, made on more episodes
-        shortlist = self.shortlist_rule.ranked(points)[:cfg.shortlist]
+        pick = None if final is None else final(points)
+        shortlist = (self.shortlist_rule.ranked(points) if pick is None else [pick])[
+            :cfg.shortlist]
         confirmed = [p.pooled(score(p.actor, p.threshold, self.confirm_seeds))
                      for p in shortlist]
-        chosen = self.final_rule.ranked(confirmed or points)[0]
-        if final is not None:
-            chosen = final(points)
-            chosen = next((c for s, c in zip(shortlist, confirmed, strict=True)
-                           if s is chosen), chosen)
+        if pick is None:
+            chosen = self.final_rule.ranked(confirmed or points)[0]
+        else:
+            chosen = confirmed[0] if confirmed else pick
         self.chosen, self.chosen_with = chosen, to_dict(cfg)
         rows = [{**c.summary(), "stage": "final", "shortlisted": any(c is s for s in shortlist),
                  "chosen": c is chosen} for c in points]

@@ -504,6 +504,11 @@ class LocalizeEnv(gym.Env):
         ahead, summed; :mod:`uwloc.estimation.lookahead`), from the belief side only."""
         return self._route_risk.floor_ahead(self.navigator.index)
 
+    @property
+    def next_fix_risk(self) -> float:
+        """The next move's share of :attr:`floor_ahead`: its risk after a fresh fix."""
+        return self._route_risk.of_move(self.navigator.index)
+
     def _reached_goal(self, move: MoveResult) -> bool:
         if move.first_hit == 0:  # no free probe
             return False
