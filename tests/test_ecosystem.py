@@ -61,13 +61,15 @@ def test_gymnasium_and_sb3_checkers_pass_with_rendering():
     sb3_env_checker.check_env(LocalizeEnv(map="train", render_mode="rgb_array"), warn=True)
 
 
-def test_sb3_ppo_trains_through_make_vec_env():
+def test_sb3_ppo_trains_through_make_vec_env(tmp_path):
     sb3 = pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import configure
 
     venv = make_vec_env(uwloc.ENV_ID, n_envs=2, env_kwargs={"map": "train"}, seed=0)
     model = sb3.PPO("MlpPolicy", venv, n_steps=256, batch_size=128, n_epochs=2, seed=0,
                     device="cpu")
+    model.set_logger(configure(str(tmp_path), []))  # else SB3 leaves a folder in /tmp
     model.learn(2048)
     assert model.num_timesteps >= 2048
     action, _ = model.predict(venv.reset(), deterministic=True)
