@@ -46,7 +46,10 @@ from uwloc.rl.config import RunConfig
 from uwloc.rl.selection import Candidate, write_rows
 
 BUDGETS = (0.1, 0.2, 0.3, 0.4)  # issue 16's budgets
-REACH_TOLERANCE = 0.02  # about the standard error of a failure rate over 200 tasks at 0.1
+# about the standard error of a failure rate over 200 tasks at 0.1; kept at 100 tasks (s.e.
+# 0.03), where it errs towards reach: the points it then calls unreached are the 0.5 decision
+# thresholds that lost reach on other maps too (BENCHMARKS.md, issue 16)
+REACH_TOLERANCE = 0.02
 SKIP = 0.002  # the shipped calibrated spec's skip (riskrl:...,calibrate=map,skip=0.002)
 
 
