@@ -28,7 +28,7 @@ def rl_curve(spec: str, config: object) -> calibration.Curve:
     algo, _, arg = spec.partition(":")
     s = parse_spec(algo, arg or None)
     return policy_curve(shipped_policy_path(algo, s.name), spec, s.shield, s.skip, s.threshold,
-                        config)
+                        config, s.tasks)
 
 
 def main() -> None:

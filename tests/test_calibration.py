@@ -123,7 +123,11 @@ def test_rl_calibrate_spec() -> None:
     assert parse_spec("riskrl", "c=0.2,calibrate=map,skip=0.002") == Spec(
         None, 0.2, "", False, None, None, 0.002, True, None)
     assert parse_spec("riskrl", "calibrate=map,margin=0.05,over=0.02").over == 0.02
+    assert parse_spec("riskrl", "calibrate=map,tasks=400").tasks == 400
     for arg, message in [("calibrate=map,split=map", "pick one"),
+                         ("tasks=400", "add calibrate=map"),
+                         ("calibrate=map,tasks=0", "positive integer"),
+                         ("calibrate=map,tasks=2.5", "positive integer"),
                          ("calibrate=yes", "calibrate must be 0 or map"),
                          ("over=0.02", "add calibrate=map"),
                          ("calibrate=map,over=2", "over must lie in")]:
@@ -172,3 +176,9 @@ def test_a_priced_policy_is_calibrated_on_its_map(tmp_path: Path,
     assert curve.tasks == 24 and curve.failure[0] < curve.failure[1]
     assert planner.c_hat == pytest.approx(curve.knob_for(curve.target(0.2, 0.03, 0.01)))
     assert 0.05 <= planner.c_hat <= 0.5
+    # tasks=K: its own curve on K tasks, cached beside the default's
+    fewer = make_planner("riskrl:name=priced,c=0.2,calibrate=map,tasks=12", env_config=config)
+    curves = [Curve.from_json(p.read_text()) for p in (tmp_path / "calibration").glob("*.json")]
+    assert sorted(c.tasks for c in curves) == [12, 24]
+    small = next(c for c in curves if c.tasks == 12)
+    assert fewer.c_hat == pytest.approx(small.knob_for(small.target(0.2, 0.03, 0.01)))

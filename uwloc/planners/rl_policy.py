@@ -50,7 +50,8 @@ from uwloc.rl.policy import PolicyState, RecurrentPolicy, choose
 POLICIES_DIR = Path(__file__).resolve().parent.parent / "assets" / "policies"
 POLICY_FILE = "policy.pt"
 DEFAULT_C = 0.4  # plain ``riskrl``: the paper's c_hat
-SPEC_KEYS = ("name", "c", "shield", "split", "margin", "threshold", "skip", "calibrate", "over")
+SPEC_KEYS = ("name", "c", "shield", "split", "margin", "threshold", "skip", "calibrate", "over",
+             "tasks")
 SPLITS = ("0", "map")
 
 
@@ -257,12 +258,13 @@ class Spec(NamedTuple):
     skip: float | None = None  # no LOCALIZE before a move with p_hat at most it (None: any)
     calibrate: bool = False  # the budget input set on the map's imagined episodes
     over: float | None = None  # calibrate's aim above an infeasible map's floor (None: default)
+    tasks: int | None = None  # calibrate's private tasks per knob (None: the default)
 
 
 def parse_spec(algo: str, arg: str | None) -> Spec:
     """The :class:`Spec` of ``NAME`` or
-    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map,calibrate=0|map,margin=M,over=O,threshold=T,
-    skip=S``; one clear error for an unknown key or a value out of range."""
+    ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map,calibrate=0|map,margin=M,over=O,tasks=K,
+    threshold=T,skip=S``; one clear error for an unknown key or a value out of range."""
     where = f"planner {algo}:{arg}"
     if not arg or "=" not in arg:
         return Spec(arg or None, None, "", False, None)
@@ -298,6 +300,15 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
         over = kwarg_number(kwargs, "over", where)
         if not 0.0 <= over < 1.0:
             raise UwlocError(f"{where}: over must lie in [0, 1), got {over:g}")
+    tasks = None
+    if "tasks" in kwargs:
+        if calibrate != "map":
+            raise UwlocError(f"{where}: tasks is the calibration's; add calibrate=map")
+        value = kwarg_number(kwargs, "tasks", where)
+        if value != int(value) or value < 1:
+            raise UwlocError(f"{where}: tasks must be a positive integer, got "
+                             f"{kwargs['tasks']!r}")
+        tasks = int(value)
     threshold = None
     if "threshold" in kwargs:
         threshold = kwarg_number(kwargs, "threshold", where)
@@ -309,7 +320,7 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
         if not 0.0 <= skip < 1.0:
             raise UwlocError(f"{where}: skip must lie in [0, 1), got {skip:g}")
     return Spec(kwargs.get("name") or None, c, SHIELDS[shield], split == "map", margin,
-                threshold, skip, calibrate == "map", over)
+                threshold, skip, calibrate == "map", over, tasks)
 
 
 def _context_c_hat(ctx: dict[str, Any]) -> float | None:
@@ -318,7 +329,8 @@ def _context_c_hat(ctx: dict[str, Any]) -> float | None:
 
 
 def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
-    name, c, shield, split, margin, threshold, skip, calibrate, over = parse_spec(algo, arg)
+    name, c, shield, split, margin, threshold, skip, calibrate, over, tasks = parse_spec(algo,
+                                                                                         arg)
     config = ctx.get("env_config")
     check_env_gives(shield, config, f"planner {algo}:{arg}")
     if split:
@@ -344,7 +356,7 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
                              "policy's input is a price (--preset priced); drop the shield")
     if calibrate:
         c = calibrated_budget(path, label, c if c is not None else _context_c_hat(ctx), shield,
-                              skip, threshold, config, margin, over)
+                              skip, threshold, config, margin, over, tasks)
     planner = planner_from_checkpoint(path, label, c, shield, _context_c_hat(ctx), split, config,
                                       margin, skip)
     if threshold is not None:  # the policy's trade-off moved: more (lower) or fewer fixes
@@ -358,12 +370,13 @@ CALIBRATION_BUDGETS = (0.05, 0.08, 0.11, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 
 
 def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
                       skip: float | None, threshold: float | None, env_config: Any,
-                      margin: float | None, over: float | None) -> float:
+                      margin: float | None, over: float | None,
+                      tasks: int | None = None) -> float:
     """The budget input at which the policy in ``path`` (with its shield, skip and
-    threshold) fails ``c_hat`` on average over its map's imagined episodes, less the margin
-    (:mod:`uwloc.planners.calibration`): one knob for the whole map, in place of a budget
-    kept episode by episode."""
-    curve = policy_curve(path, label, shield, skip, threshold, env_config)
+    threshold) fails ``c_hat`` on average over its map's imagined episodes (``tasks`` per
+    knob), less the margin (:mod:`uwloc.planners.calibration`): one knob for the whole map,
+    in place of a budget kept episode by episode."""
+    curve = policy_curve(path, label, shield, skip, threshold, env_config, tasks)
     c_hat = DEFAULT_C if c_hat is None else c_hat
     margin = calibration.CALIBRATION_MARGIN if margin is None else margin
     over = calibration.CALIBRATION_OVER if over is None else over
