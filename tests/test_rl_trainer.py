@@ -290,6 +290,9 @@ def test_minutes_budget_keeps_back_the_final_selection_of_the_pool_as_it_stands(
     assert sc.final_eval_episodes(0) == 0  # nothing screened yet
     assert sc.final_eval_episodes(1) == 3 * 400 + 3 * 500
     assert sc.final_eval_episodes(8) == sc.final_eval_episodes(20) == 8 * 3 * 400 + 3 * 500
+    # a final choice made elsewhere plays its one pick again, not the shortlist
+    assert sc.final_eval_episodes(8, chosen_elsewhere=True) == 8 * 3 * 400 + 500
+    assert replace(sc, shortlist=0).final_eval_episodes(8, chosen_elsewhere=True) == 8 * 3 * 400
     with pytest.raises(UwlocError, match="final_thresholds"):
         SelectionConfig(final_thresholds=(0.5, 0.5))
 

@@ -349,11 +349,13 @@ class SelectionConfig:
                "selection.final_thresholds", self.final_thresholds,
                "a non-empty list of distinct values in (0, 1)")
 
-    def final_eval_episodes(self, members: int) -> int:
+    def final_eval_episodes(self, members: int, chosen_elsewhere: bool = False) -> int:
         """Episodes the final selection plays for a pool of ``members`` (the time a minutes
-        budget keeps back)."""
+        budget keeps back); ``chosen_elsewhere``: a final choice made elsewhere, whose one
+        pick is played again instead of the shortlist."""
         points = min(members, self.pool) * len(self.final_thresholds)
-        return points * self.final_episodes + min(points, self.shortlist) * self.confirm_episodes
+        again = min(points, self.shortlist, 1 if chosen_elsewhere else self.shortlist)
+        return points * self.final_episodes + again * self.confirm_episodes
 
 
 @dataclass(frozen=True)

@@ -182,9 +182,10 @@ class Selection:
     def feasible(self, candidate: Candidate, final: bool = False) -> bool:
         return (self.final_rule if final else self.screen_rule).feasible(candidate)
 
-    def reserve_episodes(self) -> int:
-        """Episodes the final selection of the pool as it stands will play."""
-        return self.config.final_eval_episodes(len(self.pool))
+    def reserve_episodes(self, chosen_elsewhere: bool = False) -> int:
+        """Episodes the final selection of the pool as it stands will play (with a
+        :class:`FinalChoice`: ``chosen_elsewhere``)."""
+        return self.config.final_eval_episodes(len(self.pool), chosen_elsewhere)
 
     def choose(self, score: Scorer, final: FinalChoice | None = None) -> list[dict[str, Any]]:
         """The final choice (see the module), or ``final``'s among the same points; the rows

@@ -409,7 +409,8 @@ class Trainer:
             return True
         # at the last screening's pace per episode plus 15 % (its episodes ran a little
         # faster than the selection's, measured)
-        episodes = tc.eval_episodes + self.selection.reserve_episodes()
+        episodes = tc.eval_episodes + self.selection.reserve_episodes(
+            self.final_choice is not None)
         reserve = 1.15 * c.eval_seconds * episodes
         return tc.minutes is not None and time.perf_counter() - start >= tc.minutes * 60 - reserve
 
