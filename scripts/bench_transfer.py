@@ -28,6 +28,13 @@ the spec plays as given, so any planner is scored that way, e.g. the calibrated 
 
     python scripts/bench_transfer.py --shields-only --shields '' --riskrl "ctp:c={c}" \
         --maps gen:1000,gen:1001 --episodes 100 --against results/valfull --out results/v_ctp
+
+``--ceiling-seed SEED`` (with ``--against DIR``) scores no policy but what the bars leave to
+a fixed threshold: per map and budget the grid threshold that meets the bound with the fewest
+localizations on ``--ceiling-episodes`` fresh seeds from SEED, judged on DIR's seeds:
+
+    python scripts/bench_transfer.py --ceiling-seed 200 --ceiling-episodes 1000 \
+        --episodes 200 --against results/transfer_final --out results/ceiling_test
 """
 
 from __future__ import annotations
@@ -64,9 +71,11 @@ def shielded_spec(spec: str, mode: str) -> str:
 
 
 def run_cells(cells: list[tuple[str, str, float]], episodes: int, out: Path, workers: int,
-              env: dict[str, Any], floor: bool = True) -> list[dict[str, Any]]:
+              env: dict[str, Any], floor: bool = True,
+              first_seed: int = 0) -> list[dict[str, Any]]:
     """Evaluate (map, spec, c_hat) cells (and each map's floor) on envs configured by
-    ``env`` (``--particles``, ``--env``); the aggregates."""
+    ``env`` (``--particles``, ``--env``), episode seeds from ``first_seed``; the
+    aggregates."""
     from uwloc.eval.evaluate import evaluate
     from uwloc.eval.plan import Cell, EvalPlan, Setting
 
@@ -75,7 +84,8 @@ def run_cells(cells: list[tuple[str, str, float]], episodes: int, out: Path, wor
                                    for _, spec, _ in cells) else {}
     settings = {m: Setting(m.replace(":", "_"), {**env, "map": m, **lm})
                 for m, _, _ in cells}
-    plan = EvalPlan(tuple(Cell(settings[m], spec, c) for m, spec, c in cells), episodes, 0)
+    plan = EvalPlan(tuple(Cell(settings[m], spec, c) for m, spec, c in cells), episodes,
+                    first_seed)
     report = evaluate(plan, out, workers=workers, resume=(out / "plan.json").exists(),
                       plots=False, floor=floor)
     return report.aggregates
@@ -226,6 +236,38 @@ def against(aggs: list[dict[str, Any]], mode: str, full: Path, rl: str,
     return verdicts(test, chosen, rl, budgets, ())
 
 
+def run_ceiling(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
+    """What the bars leave to any planner that localizes as a fixed threshold: per map and
+    budget the grid threshold with the fewest localizations within the bound on fresh seeds
+    (``--ceiling-seed``, ``--ceiling-episodes``), scored on the judged seeds of ``--against``
+    by the same verdicts, its oracle picked on those judged seeds as for every planner."""
+    maps = args.maps.split(",")
+    tps = [f"tp:{t:g}" for t in THRESHOLDS]
+    fresh = run_cells([(m, s, 0.4) for m in maps for s in tps], args.ceiling_episodes,
+                      args.out / "ceiling", args.workers, env_kwargs(args),
+                      first_seed=args.ceiling_seed)
+    by = {(a["map"], a["spec"]): a for a in fresh}
+    judged = json.loads((args.against / "test" / "results.json").read_text())["aggregates"]
+    theirs = {(a["map"], a["spec"]): a for a in judged}
+    rl = "ceiling:c={c}"
+    picks = []
+    for m in maps:
+        floor = by[m, "static:1"]["failure_rate"]  # the fresh seeds' floor: all it knows
+        for spec, c in budget_specs(rl, budgets):
+            bound = max(c, floor + FLOOR_MARGIN)
+            within = [s for s in tps if by[m, s]["failure_rate"] <= bound]
+            pick = (min(within, key=lambda s: by[m, s]["mean_localizations"]) if within
+                    else tps[0])  # none within: the most cautious
+            picks.append({**theirs[m, pick], "spec": spec})
+            print(f"{m} c_hat {c:g}: {pick} (fresh failure {by[m, pick]['failure_rate']:.3f})")
+    rows = against(picks, "", args.against, rl, budgets, args.episodes)
+    within = sum(r["failure"] <= r["bound"] for r in rows)
+    print(f"ceiling (thresholds chosen on seeds {args.ceiling_seed}.."
+          f"{args.ceiling_seed + args.ceiling_episodes - 1}, judged on 0..{args.episodes - 1}): "
+          f"within the bound in {within} of {len(rows)}")
+    print(bar_counts(rows))
+
+
 def bar_counts(rows: list[dict[str, Any]]) -> str:
     """How many cells meet the bars: the budget kept, and with it fewer localizations than
     every baseline that keeps it, within 10 % of the oracle, and both."""
@@ -288,14 +330,27 @@ def main() -> None:
     p.add_argument("--against", type=Path, default=None, metavar="DIR",
                    help="with --shields-only: score the cells against the baselines and the "
                    "oracle of the whole benchmark run in DIR (same maps, seeds, episodes)")
+    p.add_argument("--ceiling-seed", type=int, default=None, metavar="SEED",
+                   help="with --against: instead of a policy, score the threshold grid's best "
+                   "member per map and budget chosen on fresh seeds from SEED (what the bars "
+                   "leave to a fixed threshold)")
+    p.add_argument("--ceiling-episodes", type=int, default=1000,
+                   help="with --ceiling-seed: the fresh episodes per threshold and map")
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
     p.add_argument("--plot", type=Path, default=Path("docs/images/transfer_failure_vs_budget.png"))
     p.add_argument("--plot-shields", type=Path, default=None, metavar="PNG",
                    help="with --shields-only and one mode: plot its failure against c_hat")
     args = p.parse_args()
+    budgets = tuple(float(c) for c in args.budgets.split(","))
+    if args.ceiling_seed is not None:
+        if args.against is None:
+            p.error("--ceiling-seed scores against a whole run's judged seeds; add --against")
+        if args.ceiling_seed < args.episodes:
+            p.error(f"--ceiling-seed must leave the judged seeds 0..{args.episodes - 1} alone")
+        run_ceiling(args, budgets)
+        return
     if args.against is not None and not args.shields_only:
         p.error("--against scores a --shields-only run; add --shields-only")
-    budgets = tuple(float(c) for c in args.budgets.split(","))
     shields = tuple(m for m in args.shields.split(",") if m)
     if args.shields_only:
         run_shields_only(args, budgets, shields)
