@@ -41,6 +41,17 @@ def test_the_knob_is_read_where_the_monotone_curve_crosses_the_target() -> None:
                for k in ("knobs", "failure", "localizations", "ledger")) and back.tasks == 100
 
 
+def test_an_isotonic_fit_averages_a_dip_where_the_running_maximum_raises_it() -> None:
+    c = curve([0.1, 0.2, 0.4, 0.3, 0.8])
+    np.testing.assert_allclose(c.rising("max"), [0.1, 0.2, 0.4, 0.4, 0.8])
+    np.testing.assert_allclose(c.rising("iso"), [0.1, 0.2, 0.35, 0.35, 0.8])
+    # 0.37 is reached later on the fit than on the running maximum: a less cautious knob
+    assert c.knob_for(0.37, "iso") > c.knob_for(0.37, "max")
+    assert c.knob_for(0.15, "iso") == c.knob_for(0.15, "max")  # no dip below: the same
+    with pytest.raises(UwlocError, match="fit must be one of max, iso"):
+        c.rising("spline")
+
+
 def test_curves_are_compared_at_matched_failure() -> None:
     c = curve([0.1, 0.2, 0.4, 0.3, 0.8])  # localizations 50, 37.75, 25.5, 13.25, 1
     assert c.localizations_at(0.05) is None and c.localizations_at(0.9) is None  # unreached
@@ -107,7 +118,8 @@ def test_a_calibrated_threshold_keeps_its_budget_on_episodes_it_never_played(
     ("ctp:c=0", "c must lie in"), ("ctp:c=2", "c must lie in"), ("ctp:x=1", "unknown key 'x'"),
     ("ctp:margin=1", "margin must lie in"), ("ctp:over=-1", "over must lie in"),
     ("ctp:tasks=2.5", "tasks must be a positive integer"), ("ctp:tasks=0", "tasks must be"),
-    ("ctp:c=abc", "c must be a number"), ("ctp:0.2", "key=value")])
+    ("ctp:c=abc", "c must be a number"), ("ctp:0.2", "key=value"),
+    ("ctp:fit=spline", "fit must be one of max, iso")])
 def test_ctp_spec_errors_are_one_line(spec: str, message: str) -> None:
     with pytest.raises(UwlocError, match=message) as err:
         make_planner(spec, env_config=make_config(map="train"))

@@ -53,6 +53,7 @@ CALIBRATION_ENVS = 16  # envs played side by side in the imagined episodes
 # the threshold planner's grid: 0 (a fix before every move that risks anything) to 0.12
 THRESHOLDS = (0.0, 0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.011, 0.015, 0.02, 0.027,
               0.036, 0.05, 0.07, 0.1)
+FITS = ("max", "iso")  # how a curve is made monotone (Curve.rising)
 CURVE_VERSION = "1"  # bump when the env's episodes change: a curve is played episodes
 
 
@@ -76,10 +77,23 @@ class Curve:
         """The mean failure to aim for: ``max(c_hat - margin, floor + over)``."""
         return max(c_hat - margin, self.floor + over)
 
-    def knob_for(self, target: float) -> float:
-        """The knob whose (monotone) failure meets ``target``: the least cautious grid knob at
-        or below it, and between that and the next one linearly where the curve crosses it."""
-        rising = np.maximum.accumulate(self.failure)
+    def rising(self, fit: str = "max") -> np.ndarray:
+        """The failure made monotone in the knob: ``max``, its running maximum (never below
+        a knob's own sample: errs towards caution); ``iso``, the least-squares increasing
+        fit (isotonic regression: a noisy dip is averaged with its neighbours, not raised)."""
+        if fit == "max":
+            return np.maximum.accumulate(self.failure)
+        if fit == "iso":
+            from scipy.optimize import isotonic_regression
+
+            return np.asarray(isotonic_regression(self.failure).x)
+        raise UwlocError(f"curve fit must be one of {', '.join(FITS)}, got {fit!r}")
+
+    def knob_for(self, target: float, fit: str = "max") -> float:
+        """The knob whose monotone failure (:meth:`rising`) meets ``target``: the least
+        cautious grid knob at or below it, and between that and the next one linearly where
+        the curve crosses it."""
+        rising = self.rising(fit)
         if target < rising[0]:
             return float(self.knobs[0])
         j = int(np.searchsorted(rising, target, side="right")) - 1  # rising[j] <= target
@@ -185,13 +199,15 @@ class CalibrationSpec:
     margin: float
     over: float
     tasks: int
+    fit: str = "max"  # how the curve is made monotone (Curve.rising)
 
 
-CALIBRATION_KEYS = ("c", "margin", "over", "tasks")
+CALIBRATION_KEYS = ("c", "margin", "over", "tasks", "fit")
 
 
 def parse_calibration(kwargs: dict[str, str], where: str) -> CalibrationSpec:
-    """``c``, ``margin``, ``over`` and ``tasks`` from spec keywords, each range-checked."""
+    """``c``, ``margin``, ``over``, ``tasks`` and ``fit`` from spec keywords, each
+    range-checked."""
     def number(key: str, default: float) -> float:
         return kwarg_number(kwargs, key, where) if key in kwargs else default
 
@@ -204,13 +220,17 @@ def parse_calibration(kwargs: dict[str, str], where: str) -> CalibrationSpec:
     tasks = number("tasks", CALIBRATION_TASKS)
     if tasks != int(tasks) or tasks < 1:
         raise UwlocError(f"{where}: tasks must be a positive integer, got {kwargs['tasks']!r}")
-    return CalibrationSpec(c, margin, over, int(tasks))
+    fit = kwargs.get("fit", "max")
+    if fit not in FITS:
+        raise UwlocError(f"{where}: fit must be one of {', '.join(FITS)}, got {fit!r}")
+    return CalibrationSpec(c, margin, over, int(tasks), fit)
 
 
 @register("ctp")
 def _ctp(arg: str | None, ctx: dict[str, Any]) -> Threshold:
-    """``ctp[:c=C,margin=M,over=O,tasks=K]``: the threshold planner at the threshold its own
-    map's imagined episodes give for budget C (the run's ``--c-hat``, else 0.4)."""
+    """``ctp[:c=C,margin=M,over=O,tasks=K,fit=max|iso]``: the threshold planner at the
+    threshold its own map's imagined episodes give for budget C (the run's ``--c-hat``, else
+    0.4), the curve made monotone by ``fit`` (:meth:`Curve.rising`)."""
     where = f"planner ctp:{arg or ''}"
     kwargs = parse_kwargs(arg, where)
     unknown = sorted(set(kwargs) - set(CALIBRATION_KEYS))
@@ -220,6 +240,6 @@ def _ctp(arg: str | None, ctx: dict[str, Any]) -> Threshold:
     spec = parse_calibration(kwargs, where)
     c = spec.c if spec.c is not None else check_budget(float(ctx.get("c_hat") or 0.4), where)
     curve = threshold_curve(ctx.get("env_config"), spec.tasks)
-    planner = Threshold(curve.knob_for(curve.target(c, spec.margin, spec.over)))
+    planner = Threshold(curve.knob_for(curve.target(c, spec.margin, spec.over), spec.fit))
     planner.name = "ctp" if arg is None else f"ctp:{arg}"
     return planner
