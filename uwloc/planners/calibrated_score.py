@@ -94,7 +94,7 @@ class CalibratedScore:
 
 def _read(curve: Curve, failure: float) -> float:
     """The curve's localizations at ``failure``, clipped into the failures it reaches."""
-    rising = np.maximum.accumulate(curve.failure)
+    rising = curve.rising()
     at = curve.localizations_at(float(np.clip(failure, rising[0], rising[-1])))
     assert at is not None
     return at

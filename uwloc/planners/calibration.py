@@ -108,7 +108,7 @@ class Curve:
         does not reach it): how curves of different planners are compared at matched failure
         (``scripts/bench_frontier.py``). Where the running maximum holds a value over several
         knobs (a dip of sampling noise), that value is read at the first of them."""
-        rising = np.maximum.accumulate(self.failure)
+        rising = self.rising()
         if not rising[0] <= failure <= rising[-1]:
             return None
         order = rising + np.arange(len(rising)) * 1e-12  # strictly rising, for np.interp
@@ -217,13 +217,19 @@ def parse_calibration(kwargs: dict[str, str], where: str) -> CalibrationSpec:
         raise UwlocError(f"{where}: margin must lie in [0, 1), got {margin:g}")
     if not 0.0 <= over < 1.0:
         raise UwlocError(f"{where}: over must lie in [0, 1), got {over:g}")
-    tasks = number("tasks", CALIBRATION_TASKS)
-    if tasks != int(tasks) or tasks < 1:
-        raise UwlocError(f"{where}: tasks must be a positive integer, got {kwargs['tasks']!r}")
+    tasks = parse_tasks(kwargs, where) if "tasks" in kwargs else CALIBRATION_TASKS
     fit = kwargs.get("fit", "max")
     if fit not in FITS:
         raise UwlocError(f"{where}: fit must be one of {', '.join(FITS)}, got {fit!r}")
-    return CalibrationSpec(c, margin, over, int(tasks), fit)
+    return CalibrationSpec(c, margin, over, tasks, fit)
+
+
+def parse_tasks(kwargs: dict[str, str], where: str) -> int:
+    """The ``tasks`` keyword of a calibrated spec: a positive integer."""
+    tasks = kwarg_number(kwargs, "tasks", where)
+    if tasks != int(tasks) or tasks < 1:
+        raise UwlocError(f"{where}: tasks must be a positive integer, got {kwargs['tasks']!r}")
+    return int(tasks)
 
 
 @register("ctp")

@@ -304,11 +304,7 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
     if "tasks" in kwargs:
         if calibrate != "map":
             raise UwlocError(f"{where}: tasks is the calibration's; add calibrate=map")
-        value = kwarg_number(kwargs, "tasks", where)
-        if value != int(value) or value < 1:
-            raise UwlocError(f"{where}: tasks must be a positive integer, got "
-                             f"{kwargs['tasks']!r}")
-        tasks = int(value)
+        tasks = calibration.parse_tasks(kwargs, where)
     threshold = None
     if "threshold" in kwargs:
         threshold = kwarg_number(kwargs, "threshold", where)

@@ -354,7 +354,9 @@ class SelectionConfig:
         budget keeps back); ``chosen_elsewhere``: a final choice made elsewhere, whose one
         pick is played again instead of the shortlist."""
         points = min(members, self.pool) * len(self.final_thresholds)
-        again = min(points, self.shortlist, 1 if chosen_elsewhere else self.shortlist)
+        again = min(points, self.shortlist)  # the points played again on fresh seeds
+        if chosen_elsewhere:
+            again = min(again, 1)
         return points * self.final_episodes + again * self.confirm_episodes
 
 

@@ -313,9 +313,9 @@ class Trainer:
         assert self.selection.chosen is not None
         self._save_choice(self.selection.chosen,
                           "the pool scored at each decision threshold on the final seeds, "
-                          "the shortlist confirmed on fresh seeds (selection.csv)"
-                          + ("" if self.final_choice is None else
-                             f"; chosen {self.final_choice.how}"))
+                          + ("the shortlist confirmed on fresh seeds (selection.csv)"
+                             if self.final_choice is None else
+                             f"chosen {self.final_choice.how}, confirmed on fresh seeds"))
 
     # ------------------------------------------------------------------ checkpoint
     def _save_choice(self, chosen: Candidate, how: str) -> None:
