@@ -186,11 +186,12 @@ def test_a_priced_policy_is_calibrated_on_its_map(tmp_path: Path,
     (path,) = (tmp_path / "calibration").glob("*.json")
     curve = Curve.from_json(path.read_text())
     assert curve.tasks == 24 and curve.failure[0] < curve.failure[1]
-    assert planner.c_hat == pytest.approx(curve.knob_for(curve.target(0.2, 0.03, 0.01)))
+    margin = calibration.CALIBRATION_MARGIN  # the default aim below c
+    assert planner.c_hat == pytest.approx(curve.knob_for(curve.target(0.2, margin, 0.01)))
     assert 0.05 <= planner.c_hat <= 0.5
     # tasks=K: its own curve on K tasks, cached beside the default's
     fewer = make_planner("riskrl:name=priced,c=0.2,calibrate=map,tasks=12", env_config=config)
     curves = [Curve.from_json(p.read_text()) for p in (tmp_path / "calibration").glob("*.json")]
     assert sorted(c.tasks for c in curves) == [12, 24]
     small = next(c for c in curves if c.tasks == 12)
-    assert fewer.c_hat == pytest.approx(small.knob_for(small.target(0.2, 0.03, 0.01)))
+    assert fewer.c_hat == pytest.approx(small.knob_for(small.target(0.2, margin, 0.01)))

@@ -51,6 +51,9 @@ BUDGETS = (0.1, 0.2, 0.3, 0.4)  # issue 16's budgets
 # thresholds that lost reach on other maps too (BENCHMARKS.md, issue 16)
 REACH_TOLERANCE = 0.02
 SKIP = 0.002  # the shipped calibrated spec's skip (riskrl:...,calibrate=map,skip=0.002)
+# where the score reads the curves below c: the calibration's margin when this score was
+# measured and chosen with (0.03), kept apart from the planners' own aim (which moved since)
+SCORE_MARGIN = 0.03
 
 
 @dataclass(frozen=True)
@@ -102,7 +105,7 @@ def _read(curve: Curve, failure: float) -> float:
 
 def score_curves(curves: Sequence[tuple[str, Curve, Curve]],
                  budgets: Sequence[float] = BUDGETS,
-                 margin: float = calibration.CALIBRATION_MARGIN,
+                 margin: float = SCORE_MARGIN,
                  over: float = calibration.CALIBRATION_OVER,
                  tolerance: float = REACH_TOLERANCE) -> CalibratedScore:
     """The score of a policy from ``(map, policy curve, threshold curve)`` per map."""
