@@ -7,7 +7,8 @@ at its training prices instead (the Lagrangian), and over eight priced runs that
 out nearly the reverse of the runs' validation (``BENCHMARKS.md``, issue 16). What calibrated use
 asks of a policy is read off the same imagined curves the calibration plays, per map and
 budget c, at the calibration's target ``max(c - margin, floor + over)`` (``floor``: the
-threshold planner's most cautious failure on that map, the same for every policy scored):
+threshold planner's most cautious failure on that map, the same for every policy scored;
+``margin``: :data:`SCORE_MARGIN`, the one the score was measured with):
 
 - **reach**: does the policy's curve get down to the target (within ``tolerance``, the
   calibration's own sampling error)? A dearest price that no longer buys the low failures
