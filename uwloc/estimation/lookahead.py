@@ -229,6 +229,5 @@ class RouteRisk:
 
     def of_move(self, index: int) -> float:
         """The fresh-fix risk of the move from waypoint ``index`` (its share of the floor)."""
-        last = len(self._ahead) - 1
-        i = 0 if index < 0 else last if index > last else index
-        return self._ahead[i] - self._ahead[min(i + 1, last)]
+        i = max(index, 0)
+        return self.floor_ahead(i) - self.floor_ahead(i + 1)

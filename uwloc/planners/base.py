@@ -164,6 +164,15 @@ def kwarg_number(kwargs: dict[str, str], key: str, where: str) -> float:
         raise UwlocError(f"{where}: {key} must be a number, got {kwargs[key]!r}") from None
 
 
+def kwarg_fraction(kwargs: dict[str, str], key: str, where: str) -> float:
+    """Keyword ``key`` of a spec as a number in [0, 1) (a margin, a skip, an aim), or one
+    clear error naming ``where``."""
+    value = kwarg_number(kwargs, key, where)
+    if not 0.0 <= value < 1.0:
+        raise UwlocError(f"{where}: {key} must lie in [0, 1), got {value:g}")
+    return value
+
+
 def _import_lazy(key: str, what: str) -> None:
     try:
         importlib.import_module(_LAZY[key])

@@ -41,7 +41,14 @@ from tqdm import tqdm
 from uwloc.atomic import atomic_write_text
 from uwloc.cache import cache_dir, cache_key
 from uwloc.errors import UwlocError
-from uwloc.planners.base import PlannerBatch, Replicas, kwarg_number, parse_kwargs, register
+from uwloc.planners.base import (
+    PlannerBatch,
+    Replicas,
+    kwarg_fraction,
+    kwarg_number,
+    parse_kwargs,
+    register,
+)
 from uwloc.planners.heuristics import Threshold
 from uwloc.planners.shield import check_budget
 
@@ -211,15 +218,11 @@ CALIBRATION_KEYS = ("c", "margin", "over", "tasks", "fit")
 def parse_calibration(kwargs: dict[str, str], where: str) -> CalibrationSpec:
     """``c``, ``margin``, ``over``, ``tasks`` and ``fit`` from spec keywords, each
     range-checked."""
-    def number(key: str, default: float) -> float:
-        return kwarg_number(kwargs, key, where) if key in kwargs else default
+    def fraction(key: str, default: float) -> float:
+        return kwarg_fraction(kwargs, key, where) if key in kwargs else default
 
-    c = None if "c" not in kwargs else check_budget(number("c", 0.0), where)
-    margin, over = number("margin", CALIBRATION_MARGIN), number("over", CALIBRATION_OVER)
-    if not 0.0 <= margin < 1.0:
-        raise UwlocError(f"{where}: margin must lie in [0, 1), got {margin:g}")
-    if not 0.0 <= over < 1.0:
-        raise UwlocError(f"{where}: over must lie in [0, 1), got {over:g}")
+    c = None if "c" not in kwargs else check_budget(kwarg_number(kwargs, "c", where), where)
+    margin, over = fraction("margin", CALIBRATION_MARGIN), fraction("over", CALIBRATION_OVER)
     tasks = parse_tasks(kwargs, where) if "tasks" in kwargs else CALIBRATION_TASKS
     fit = kwargs.get("fit", "max")
     if fit not in FITS:

@@ -32,7 +32,14 @@ import torch
 
 from uwloc.errors import UwlocError
 from uwloc.planners import calibration
-from uwloc.planners.base import LOCALIZE, MOVE, kwarg_number, parse_kwargs, register
+from uwloc.planners.base import (
+    LOCALIZE,
+    MOVE,
+    kwarg_fraction,
+    kwarg_number,
+    parse_kwargs,
+    register,
+)
 from uwloc.planners.budget_split import BudgetSplit, budget_split
 from uwloc.planners.shield import (
     SHIELDS,
@@ -290,16 +297,12 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
         if "map" not in (split, calibrate):
             raise UwlocError(f"{where}: margin is the budget split's or the calibration's; add "
                              "split=map or calibrate=map")
-        margin = kwarg_number(kwargs, "margin", where)
-        if not 0.0 <= margin < 1.0:
-            raise UwlocError(f"{where}: margin must lie in [0, 1), got {margin:g}")
+        margin = kwarg_fraction(kwargs, "margin", where)
     over = None
     if "over" in kwargs:
         if calibrate != "map":
             raise UwlocError(f"{where}: over is the calibration's; add calibrate=map")
-        over = kwarg_number(kwargs, "over", where)
-        if not 0.0 <= over < 1.0:
-            raise UwlocError(f"{where}: over must lie in [0, 1), got {over:g}")
+        over = kwarg_fraction(kwargs, "over", where)
     tasks = None
     if "tasks" in kwargs:
         if calibrate != "map":
@@ -312,9 +315,7 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
             raise UwlocError(f"{where}: threshold must lie in (0, 1), got {threshold:g}")
     skip = None
     if "skip" in kwargs:
-        skip = kwarg_number(kwargs, "skip", where)
-        if not 0.0 <= skip < 1.0:
-            raise UwlocError(f"{where}: skip must lie in [0, 1), got {skip:g}")
+        skip = kwarg_fraction(kwargs, "skip", where)
     return Spec(kwargs.get("name") or None, c, SHIELDS[shield], split == "map", margin,
                 threshold, skip, calibrate == "map", over, tasks)
 
