@@ -46,12 +46,10 @@ def main() -> None:
     for name in args.maps.split(","):
         config = make_config(map=name)
         tp, rl = calibration.threshold_curve(config), rl_curve(spec, config)
-        cells = []
-        for f in failures:
-            a, b = tp.localizations_at(f), rl.localizations_at(f)
-            cells.append(f"{f:g}: " + ("-" if a is None or b is None else f"{a:.1f} / {b:.1f}"))
-            if a and b:
-                ratios.append(b / a)
+        points = {f: (a, b) for f, a, b in tp.matched(rl, failures)}
+        cells = [f"{f:g}: " + (f"{points[f][0]:.1f} / {points[f][1]:.1f}" if f in points
+                              else "-") for f in failures]
+        ratios += [b / a for a, b in points.values() if b]
         print(f"{name}: floor {tp.floor:.3f} / {rl.floor:.3f}; threshold / policy "
               f"localizations at failure " + ", ".join(cells))
     if ratios:

@@ -1,28 +1,41 @@
 """Does a threshold on what a fix buys beat the threshold on ``p_hat``, at matched failure?
 
     python scripts/exp_gain_threshold.py --maps gen:1001,gen:1003,gen:1006
+    python scripts/exp_gain_threshold.py --rule lookahead --horizons 1,2,5 --maps gen:1001
 
-The gain rule localizes when ``p_hat`` minus the next move's fix risk (the ``p_hat`` a fresh,
-exact fix would leave before it: the route's floor for that move,
-``uwloc.estimation.lookahead``) exceeds its knob, never twice in a row: it skips the fixes
-that buy little, where a passage is risky from any start. Both rules are played on the
-calibration's imagined episodes (the same 200 private tasks per knob, the robot's own noise
-model: ``uwloc.planners.calibration``; the threshold's curve is that module's, cached), and
-their localizations compared where their monotone failure curves reach the same failure, as
-``scripts/bench_frontier.py`` compares learned policies. The gain needs the env's route floor
-per move, which no planner reads, so its planner batch reads the vector env's envs.
+Two rules, each localizing when what a fix would buy exceeds its knob, never twice in a row:
+
+- ``gain`` (default): ``p_hat`` minus the next move's fix risk (the ``p_hat`` a fresh, exact
+  fix would leave before it: the route's floor for that move, ``uwloc.estimation.lookahead``).
+  It skips the fixes that buy little, where a passage is risky from any start.
+- ``lookahead``: the predicted ``p_hat`` of the next H moves, summed, for the belief as it is
+  (propagated by the robot's own filter along the planned path, conditioned on surviving each
+  move) minus the same for a fix now (the belief collapsed at its mean, the path replanned
+  from there). A fix before a long passage then counts for every move of it, one before a
+  single narrow move for that move only. H = 1 is the gain rule with the fix taken at the
+  belief mean instead of the route's waypoint.
+
+Both are played on the calibration's imagined episodes (the same 200 private tasks per knob,
+the robot's own noise model: ``uwloc.planners.calibration``; the threshold's curve is that
+module's, cached), and their localizations compared where their monotone failure curves reach
+the same failure, as ``scripts/bench_frontier.py`` compares learned policies. The rules read
+what no planner reads (the env's route floor per move; its belief and navigator), so their
+planner batches read the vector env's envs. The lookahead's scratch beliefs draw from
+generators of their own (seeded by env and step), never the real ones.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
+from uwloc.bitgen import generator_address
+from uwloc.estimation.particle_filter import ParticleBelief, advance, assess
 from uwloc.planners import calibration
 from uwloc.planners.base import LOCALIZE, MOVE
 from uwloc.planners.episode import run_batched
@@ -31,14 +44,20 @@ from uwloc.sim.vector_env import LocalizeVectorEnv
 
 GAINS = (0.0, 0.0005, 0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.011, 0.015, 0.02, 0.027,
          0.036, 0.05, 0.07, 0.1)
+# the lookahead's gains are sums over up to H moves: a grid reaching further
+LOOKAHEAD_GAINS = (0.0, 0.001, 0.002, 0.004, 0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06, 0.08,
+                   0.11, 0.15, 0.2, 0.3, 0.5)
+
+Gain = Callable[[list[LocalizeEnv], np.ndarray], np.ndarray]  # (envs, their p_hat) -> gain
 
 
 class GainRule:
-    """The gain rule as a planner batch over ``venv``'s envs (it reads their route floors)."""
+    """Localize when ``gain`` exceeds ``knob`` (never twice in a row), as a planner batch
+    over ``venv``'s envs (the gain reads them)."""
 
-    def __init__(self, venv: LocalizeVectorEnv, knob: float) -> None:
-        self.venv, self.knob = venv, knob
-        self.name, self.n = f"gain:{knob:g}", venv.num_envs
+    def __init__(self, venv: LocalizeVectorEnv, knob: float, gain: Gain, label: str) -> None:
+        self.venv, self.knob, self.gain = venv, knob, gain
+        self.name, self.n = f"{label}:{knob:g}", venv.num_envs
         self._last = np.zeros(self.n, dtype=np.int64)
 
     def reset(self, slots: Sequence[int], seeds: Sequence[int | None]) -> None:
@@ -47,49 +66,128 @@ class GainRule:
     def act(self, slots: Sequence[int], obs: np.ndarray,
             infos: Sequence[dict[str, Any]]) -> np.ndarray:
         index = list(slots)
-        gain = obs[:, 0] - np.array([self.venv.envs[k].next_fix_risk for k in index])
-        actions = np.where((gain > self.knob) & (self._last[index] != LOCALIZE), LOCALIZE, MOVE)
+        free = [j for j, k in enumerate(index) if self._last[k] != LOCALIZE]
+        actions = np.full(len(index), MOVE, dtype=np.int64)
+        if free:
+            gain = self.gain([self.venv.envs[index[j]] for j in free], obs[free, 0])
+            actions[free] = np.where(gain > self.knob, LOCALIZE, MOVE)
         self._last[index] = actions
         return actions
 
 
-def play_gain(venv: LocalizeVectorEnv, knob: float, seeds: list[int]) -> tuple[float, float]:
-    """Mean failure and localizations of the gain rule at ``knob`` over one episode per seed."""
-    results = run_batched(venv, GainRule(venv, knob), seeds)
-    return (float(np.mean([bool(r.failure) for r in results])),
-            float(np.mean([r.localizations for r in results])))
+def route_gain(envs: list[LocalizeEnv], p_hat: np.ndarray) -> np.ndarray:
+    """``p_hat`` minus the next move's fix risk (its route floor)."""
+    return p_hat - np.array([env.next_fix_risk for env in envs])
+
+
+def _scratch(belief: ParticleBelief, seed: tuple[int, ...]) -> ParticleBelief:
+    """A belief with ``belief``'s models and state and a generator of its own."""
+    s = ParticleBelief(belief.field, belief.motion, belief.fix, belief.config)
+    s.positions, s.weights, s.ids = belief.positions, belief.weights, belief.ids
+    s._collapsed = belief._collapsed
+    s._rng = np.random.default_rng(seed)
+    s._generator = generator_address(s._rng)
+    return s
+
+
+def predicted_risk(envs: Sequence[LocalizeEnv], fix_now: bool, horizon: int) -> np.ndarray:
+    """Summed ``p_hat`` of each env's next ``horizon`` moves along its path, and the final
+    approach where the path ends first (the navigator's rule: straight for the goal from the
+    belief mean when within a step), for the belief as it is or (``fix_now``) collapsed at
+    its mean with the path replanned from there; each belief conditioned on surviving each
+    move, all envs' beliefs in one batched call per move."""
+    beliefs, paths = [], []
+    for e, env in enumerate(envs):
+        b, nav = env.belief, env.navigator
+        s = _scratch(b, (e, env.steps, int(fix_now)))
+        if fix_now:
+            mean = b.mean.copy()
+            s._collapse(mean)
+            assert nav.route is not None
+            paths.append(np.diff(nav.planner.path(nav.route, mean)[: horizon + 1], axis=0))
+        elif env._command[1]:  # on the final approach already
+            paths.append(np.zeros((0, 2)))
+        else:
+            paths.append(np.diff(nav.waypoints[nav.index : nav.index + horizon + 1], axis=0))
+        beliefs.append(s)
+    goals = [env.goal for env in envs]
+    total = np.zeros(len(envs))
+    ended = np.zeros(len(envs), dtype=bool)
+    step = envs[0].navigator.step
+    for k in range(horizon):
+        live, us, finals = [], [], []
+        for e in range(len(envs)):
+            if ended[e]:
+                continue
+            if k < len(paths[e]):
+                live.append(e)
+                us.append(paths[e][k])
+                finals.append(False)
+                continue
+            ended[e] = True  # the path is used up: the final approach, if within a step
+            to_goal = goals[e].position - beliefs[e].mean
+            if np.hypot(*to_goal) <= step:
+                live.append(e)
+                us.append(to_goal)
+                finals.append(True)
+        if not live:
+            break
+        bs, gs = [beliefs[e] for e in live], [goals[e] for e in live]
+        total[live] += assess(bs, us, gs, finals)
+        if k + 1 < horizon:
+            advance(bs, us, gs, [True] * len(live))
+    return total
+
+
+def lookahead_gain(horizon: int) -> Gain:
+    def gain(envs: list[LocalizeEnv], p_hat: np.ndarray) -> np.ndarray:
+        return predicted_risk(envs, False, horizon) - predicted_risk(envs, True, horizon)
+    return gain
+
+
+def rule_curve(venv: LocalizeVectorEnv, knobs: Sequence[float], gain: Gain, label: str,
+               seeds: list[int]) -> calibration.Curve:
+    """The rule's mean failure and localizations per knob, one episode per seed."""
+    rows = []
+    for knob in tqdm(knobs, desc=label, leave=False, disable=not sys.stderr.isatty()):
+        results = run_batched(venv, GainRule(venv, knob, gain, label), seeds)
+        rows.append((np.mean([bool(r.failure) for r in results]),
+                     np.mean([r.localizations for r in results])))
+    return calibration.Curve(np.array(knobs), np.array([f for f, _ in rows]),
+                             np.array([n for _, n in rows]), np.zeros(len(knobs)), len(seeds))
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--maps", default="gen:1001,gen:1003,gen:1006")
+    p.add_argument("--rule", choices=("gain", "lookahead"), default="gain")
+    p.add_argument("--horizons", default="1", help="the lookahead's H, comma-separated")
     p.add_argument("--failures", default="0.15,0.2,0.25,0.3,0.35,0.4,0.5")
     args = p.parse_args()
     failures = [float(f) for f in args.failures.split(",")]
     seeds = [calibration.CALIBRATION_SEED + k for k in range(calibration.CALIBRATION_TASKS)]
-    ratios = []
+    rules: list[tuple[str, Sequence[float], Gain]] = (
+        [("gain", GAINS, route_gain)] if args.rule == "gain" else
+        [(f"lookahead h={h}", LOOKAHEAD_GAINS, lookahead_gain(int(h)))
+         for h in args.horizons.split(",")])
+    ratios: dict[str, list[float]] = {label: [] for label, _, _ in rules}
     for name in args.maps.split(","):
         config = make_config(map=name)
         tp = calibration.threshold_curve(config)
         model = calibration.robot_model(config)
         venv = LocalizeVectorEnv.of([LocalizeEnv(model)
                                      for _ in range(calibration.CALIBRATION_ENVS)])
-        rows = [play_gain(venv, g, seeds) for g in tqdm(GAINS, desc=name, leave=False,
-                                                          disable=not sys.stderr.isatty())]
+        for label, knobs, gain in rules:
+            curve = rule_curve(venv, knobs, gain, f"{name} {label}", seeds)
+            for f, a, b in tp.matched(curve, failures):
+                ratios[label].append(b / a)
+                print(f"{name:10s} {label} failure {f:.2f}: threshold {a:5.1f}  rule {b:5.1f}  "
+                      f"ratio {b / a:.3f}", flush=True)
         venv.close()
-        gain = calibration.Curve(np.array(GAINS), np.array([f for f, _ in rows]),
-                                 np.array([n for _, n in rows]), np.zeros(len(GAINS)),
-                                 len(seeds))
-        for f in failures:
-            a, b = tp.localizations_at(f), gain.localizations_at(f)
-            if a is None or b is None or a <= 0:
-                continue
-            ratios.append(b / a)
-            print(f"{name:10s} failure {f:.2f}: threshold {a:5.1f}  gain {b:5.1f}  "
-                  f"ratio {b / a:.3f}")
-    if ratios:
-        print(f"median ratio {np.median(ratios):.3f} over {len(ratios)} points "
-              f"(range {min(ratios):.3f}-{max(ratios):.3f})")
+    for label, r in ratios.items():
+        if r:
+            print(f"{label}: median ratio {np.median(r):.3f} over {len(r)} points "
+                  f"(range {min(r):.3f}-{max(r):.3f})")
 
 
 if __name__ == "__main__":

@@ -60,6 +60,11 @@ def test_curves_are_compared_at_matched_failure() -> None:
     assert c.localizations_at(0.4) == pytest.approx(25.5)
     assert c.localizations_at(0.6) == pytest.approx(7.125)  # between the fourth and the last
     assert c.localizations_at(0.8) == pytest.approx(1.0)
+    other = curve([0.3, 0.5, 0.6, 0.7, 0.9])  # reaches neither 0.15 nor 0.95
+    points = c.matched(other, [0.15, 0.4, 0.6, 0.95])
+    assert [f for f, _, _ in points] == [0.4, 0.6]  # only where both curves reach
+    assert points[0][1] == pytest.approx(25.5) and points[1][1] == pytest.approx(7.125)
+    assert points[0][2] == pytest.approx(other.localizations_at(0.4))
 
 
 def test_the_robot_imagines_the_world_with_its_filters_noise() -> None:

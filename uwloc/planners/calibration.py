@@ -124,6 +124,18 @@ class Curve:
         order = rising + np.arange(len(rising)) * 1e-12  # strictly rising, for np.interp
         return float(np.interp(failure, order, self.localizations))
 
+    def matched(self, other: Curve, failures: Sequence[float],
+                ) -> list[tuple[float, float, float]]:
+        """``(failure, this curve's localizations, other's)`` at each of ``failures`` that
+        both curves reach, where this curve's count is positive: the points at which scripts
+        compare planners at matched failure (``scripts/bench_frontier.py``)."""
+        out = []
+        for f in failures:
+            a, b = self.localizations_at(f), other.localizations_at(f)
+            if a is not None and b is not None and a > 0:
+                out.append((float(f), a, b))
+        return out
+
     def to_json(self) -> str:
         return json.dumps({"knobs": self.knobs.tolist(), "failure": self.failure.tolist(),
                            "localizations": self.localizations.tolist(),
