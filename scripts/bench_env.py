@@ -208,12 +208,18 @@ def phases(name: str, num_envs: int, steps: int) -> tuple[float, dict[str, float
     import uwloc.sim.vector_env as vector_env
     import uwloc.sim.world as world_module
 
+    env_class = env_module.LocalizeEnv
     timed = [(vector_env, "observe_next"), (vector_env, "advance_beliefs"),
-             (vector_env, "light_info_columns"), (env_module.LocalizeEnv, "_begin_reset"),
-             (navigation.RoutePlanner, "_search"), (vector_env, "move_worlds"),
-             (world_module.World, "_move_near_rocks"), (env_module, "route_fix_risk")]
-    # (the route searches are part of the resets, the floors part of observe_next, the
-    # moves near rocks part of the worlds' moves)
+             (vector_env, "light_info_columns"), (env_class, "_begin_reset"),
+             (navigation.RoutePlanner, "route_to"), (vector_env, "move_worlds"),
+             (world_module.World, "_move_near_rocks"), (env_module, "route_fix_risk"),
+             (env_module, "assess"), (env_class, "_plan_next"), (env_class, "_observed"),
+             (env_class, "_begin_step"), (env_class, "_settle")]
+    # (part of the resets: the routes, searched on a cache miss; ``route_to`` is timed, since
+    # the cache holds a bound ``_search`` that a patch of the class would not reach. Part of
+    # observe_next: the filter's assess, the next commands, and d_hat with a new route's
+    # floor. Part of the worlds' moves: those near rocks. Per env: _begin_step, with a
+    # LOCALIZE's surfacing, fix and replan, and _settle.)
     patches = [(owner, attr, f"{owner.__name__}.{attr}" if isinstance(owner, type) else attr)
                for owner, attr in timed]
     vector_steps_per_second(name, 100, num_envs, 1000, "P(loc)=0.1")  # warm caches
