@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -28,7 +30,10 @@ def _episode(env, actions_from, seed):
 
 def test_registered_and_passes_the_env_checker():
     env = gym.make(uwloc.ENV_ID, map="train", n_particles=50)
-    check_env(env.unwrapped)
+    with warnings.catch_warnings():  # the checker renders "human" too: no display here
+        warnings.filterwarnings("ignore", message="render_mode='human': no display",
+                                category=UserWarning)
+        check_env(env.unwrapped)
     assert env.action_space == gym.spaces.Discrete(2)
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
