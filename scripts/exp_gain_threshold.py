@@ -2,6 +2,7 @@
 
     python scripts/exp_gain_threshold.py --maps gen:1001,gen:1003,gen:1006
     python scripts/exp_gain_threshold.py --rule lookahead --horizons 1,2,5 --maps gen:1001
+    python scripts/exp_gain_threshold.py --rule pacing --budgets 0.2,0.4 --maps gen:1001
 
 Two rules, each localizing when what a fix would buy exceeds its knob, never twice in a row:
 
@@ -15,7 +16,11 @@ Two rules, each localizing when what a fix would buy exceeds its knob, never twi
   single narrow move for that move only. H = 1 is the gain rule with the fix taken at the
   belief mean instead of the route's waypoint.
 
-Both are played on the calibration's imagined episodes (the same 200 private tasks per knob,
+And, for scale, ``pacing``: the budget-pacing baseline ``bp:K,c=C`` over its share K, one
+curve per budget C (the baseline that most often has fewer fixes than the calibrated
+threshold in the validation cells, BENCHMARKS.md).
+
+All are played on the calibration's imagined episodes (the same 200 private tasks per knob,
 the robot's own noise model: ``uwloc.planners.calibration``; the threshold's curve is that
 module's, cached), and their localizations compared where their monotone failure curves reach
 the same failure, as ``scripts/bench_frontier.py`` compares learned policies. The rules read
@@ -37,8 +42,9 @@ from tqdm import tqdm
 from uwloc.bitgen import generator_address
 from uwloc.estimation.particle_filter import ParticleBelief, advance, assess
 from uwloc.planners import calibration
-from uwloc.planners.base import LOCALIZE, MOVE
+from uwloc.planners.base import LOCALIZE, MOVE, PlannerBatch, Replicas
 from uwloc.planners.episode import run_batched
+from uwloc.planners.heuristics import BudgetPacing
 from uwloc.sim.env import LocalizeEnv, make_config
 from uwloc.sim.vector_env import LocalizeVectorEnv
 
@@ -47,6 +53,7 @@ GAINS = (0.0, 0.0005, 0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.011, 0.015, 0.
 # the lookahead's gains are sums over up to H moves: a grid reaching further
 LOOKAHEAD_GAINS = (0.0, 0.001, 0.002, 0.004, 0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06, 0.08,
                    0.11, 0.15, 0.2, 0.3, 0.5)
+PACING_SHARES = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
 
 Gain = Callable[[list[LocalizeEnv], np.ndarray], np.ndarray]  # (envs, their p_hat) -> gain
 
@@ -145,12 +152,13 @@ def lookahead_gain(horizon: int) -> Gain:
     return gain
 
 
-def rule_curve(venv: LocalizeVectorEnv, knobs: Sequence[float], gain: Gain, label: str,
+def rule_curve(venv: LocalizeVectorEnv, knobs: Sequence[float],
+               batch_of: Callable[[float], PlannerBatch], label: str,
                seeds: list[int]) -> calibration.Curve:
     """The rule's mean failure and localizations per knob, one episode per seed."""
     rows = []
     for knob in tqdm(knobs, desc=label, leave=False, disable=not sys.stderr.isatty()):
-        results = run_batched(venv, GainRule(venv, knob, gain, label), seeds)
+        results = run_batched(venv, batch_of(knob), seeds)
         rows.append((np.mean([bool(r.failure) for r in results]),
                      np.mean([r.localizations for r in results])))
     return calibration.Curve(np.array(knobs), np.array([f for f, _ in rows]),
@@ -160,27 +168,41 @@ def rule_curve(venv: LocalizeVectorEnv, knobs: Sequence[float], gain: Gain, labe
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--maps", default="gen:1001,gen:1003,gen:1006")
-    p.add_argument("--rule", choices=("gain", "lookahead"), default="gain")
+    p.add_argument("--rule", choices=("gain", "lookahead", "pacing"), default="gain")
     p.add_argument("--horizons", default="1", help="the lookahead's H, comma-separated")
+    p.add_argument("--budgets", default="0.2,0.4", help="pacing's budgets C, comma-separated")
     p.add_argument("--failures", default="0.15,0.2,0.25,0.3,0.35,0.4,0.5")
     args = p.parse_args()
     failures = [float(f) for f in args.failures.split(",")]
     seeds = [calibration.CALIBRATION_SEED + k for k in range(calibration.CALIBRATION_TASKS)]
-    rules: list[tuple[str, Sequence[float], Gain]] = (
-        [("gain", GAINS, route_gain)] if args.rule == "gain" else
-        [(f"lookahead h={h}", LOOKAHEAD_GAINS, lookahead_gain(int(h)))
-         for h in args.horizons.split(",")])
-    ratios: dict[str, list[float]] = {label: [] for label, _, _ in rules}
+    n = calibration.CALIBRATION_ENVS
+
+    def gain_rule(venv: LocalizeVectorEnv, gain: Gain,
+                  label: str) -> Callable[[float], PlannerBatch]:
+        return lambda knob: GainRule(venv, knob, gain, label)
+
+    def rules(venv: LocalizeVectorEnv) -> list[tuple[str, Sequence[float],
+                                                     Callable[[float], PlannerBatch]]]:
+        if args.rule == "gain":
+            return [("gain", GAINS, gain_rule(venv, route_gain, "gain"))]
+        if args.rule == "lookahead":
+            return [(f"lookahead h={h}", LOOKAHEAD_GAINS,
+                     gain_rule(venv, lookahead_gain(int(h)), f"lookahead h={h}"))
+                    for h in args.horizons.split(",")]
+        return [(f"pacing c={c}", PACING_SHARES,
+                 lambda k, c=float(c): Replicas([BudgetPacing(k, c) for _ in range(n)]))
+                for c in args.budgets.split(",")]
+
+    ratios: dict[str, list[float]] = {}
     for name in args.maps.split(","):
         config = make_config(map=name)
         tp = calibration.threshold_curve(config)
         model = calibration.robot_model(config)
-        venv = LocalizeVectorEnv.of([LocalizeEnv(model)
-                                     for _ in range(calibration.CALIBRATION_ENVS)])
-        for label, knobs, gain in rules:
-            curve = rule_curve(venv, knobs, gain, f"{name} {label}", seeds)
+        venv = LocalizeVectorEnv.of([LocalizeEnv(model) for _ in range(n)])
+        for label, knobs, batch_of in rules(venv):
+            curve = rule_curve(venv, knobs, batch_of, f"{name} {label}", seeds)
             for f, a, b in tp.matched(curve, failures):
-                ratios[label].append(b / a)
+                ratios.setdefault(label, []).append(b / a)
                 print(f"{name:10s} {label} failure {f:.2f}: threshold {a:5.1f}  rule {b:5.1f}  "
                       f"ratio {b / a:.3f}", flush=True)
         venv.close()
