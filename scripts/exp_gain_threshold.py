@@ -39,8 +39,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from uwloc.bitgen import generator_address
-from uwloc.estimation.particle_filter import ParticleBelief, advance, assess
+from uwloc.estimation.particle_filter import advance, assess
 from uwloc.planners import calibration
 from uwloc.planners.base import LOCALIZE, MOVE, PlannerBatch, Replicas
 from uwloc.planners.episode import run_batched
@@ -87,16 +86,6 @@ def route_gain(envs: list[LocalizeEnv], p_hat: np.ndarray) -> np.ndarray:
     return p_hat - np.array([env.next_fix_risk for env in envs])
 
 
-def _scratch(belief: ParticleBelief, seed: tuple[int, ...]) -> ParticleBelief:
-    """A belief with ``belief``'s models and state and a generator of its own."""
-    s = ParticleBelief(belief.field, belief.motion, belief.fix, belief.config)
-    s.positions, s.weights, s.ids = belief.positions, belief.weights, belief.ids
-    s._collapsed = belief._collapsed
-    s._rng = np.random.default_rng(seed)
-    s._generator = generator_address(s._rng)
-    return s
-
-
 def predicted_risk(envs: Sequence[LocalizeEnv], fix_now: bool, horizon: int) -> np.ndarray:
     """Summed ``p_hat`` of each env's next ``horizon`` moves along its path, and the final
     approach where the path ends first (the navigator's rule: straight for the goal from the
@@ -106,10 +95,11 @@ def predicted_risk(envs: Sequence[LocalizeEnv], fix_now: bool, horizon: int) -> 
     beliefs, paths = [], []
     for e, env in enumerate(envs):
         b, nav = env.belief, env.navigator
-        s = _scratch(b, (e, env.steps, int(fix_now)))
+        rng = np.random.default_rng((e, env.steps, int(fix_now)))
+        s = b.fork(rng)
         if fix_now:
             mean = b.mean.copy()
-            s._collapse(mean)
+            s.reset(mean, rng)  # an exact fix at the mean: every particle there
             assert nav.route is not None
             paths.append(np.diff(nav.planner.path(nav.route, mean)[: horizon + 1], axis=0))
         elif env._command[1]:  # on the final approach already

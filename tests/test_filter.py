@@ -259,6 +259,24 @@ def test_a_copied_or_unpickled_belief_draws_from_its_own_generator():
     assert np.array_equal(original.positions, reference.positions)
 
 
+def test_a_fork_predicts_ahead_and_leaves_the_belief_alone():
+    """A fork shares the models and starts in the belief's state; its draws come from its
+    own generator, so propagating it changes neither the belief nor the belief's stream."""
+    (original,), assets = _stepped_beliefs(1)
+    (reference,), _ = _stepped_beliefs(1)
+    u = np.array([assets.map.cell_size, 0.0])
+    fork = original.fork(np.random.default_rng(7))
+    assert fork.field is original.field and fork._generator != original._generator
+    assert np.array_equal(fork.mean, original.mean)
+    before = original.positions
+    for _ in range(3):
+        fork.predict(u)
+    assert original.positions is before and not np.array_equal(fork.positions, before)
+    original.predict(u)  # as if no fork had drawn
+    reference.predict(u)
+    assert np.array_equal(original.positions, reference.positions)
+
+
 def test_compiled_draws_are_the_generators_own():
     """The filter's kernels draw each belief's uniforms through its generator's C entry point
     (``uwloc.bitgen.generator_address``): the same numbers as ``rng.random`` and the

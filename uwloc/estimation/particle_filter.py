@@ -463,6 +463,18 @@ class ParticleBelief(CompiledDraws):
         self._last_move = None
         self._set_ids(self._zeros, collapsed=True)
 
+    def fork(self, rng: np.random.Generator) -> ParticleBelief:
+        """A belief in this one's state, with its models, drawing from ``rng``: predictions
+        (propagating it ahead) that leave this belief and its generator as they were. The
+        arrays are shared: beliefs replace theirs, never write them."""
+        other = ParticleBelief(self.field, self.motion, self.fix, self.config)
+        other.positions, other.weights, other.ids = self.positions, self.weights, self.ids
+        other.collided, other.reached = self.collided, self.reached
+        other.recovered, other._collapsed = self.recovered, self._collapsed
+        other._rng = rng
+        other._generator = generator_address(rng)
+        return other
+
     def outcome_sweeps(self, u: np.ndarray, goal: Goal | None = None,
                        final: bool | None = None) -> OutcomeSweeps:
         """Sweeps of all outcomes of command ``u`` from the distinct positions, with goal
