@@ -151,7 +151,10 @@ def test_quick_reproduction_runs_end_to_end_with_stand_ins(tmp_path: Path) -> No
            str(tmp_path / "s.json"), "--workers", "2", "--quiet"]
     subprocess.run(cmd, cwd=ROOT, check=True, env={"PYTHONPATH": str(ROOT), "PATH": ""})
     page = (tmp_path / "r.md").read_text()
-    assert "**DRAFT**" in page and rp.NOT_RUN not in page.split("## Summary")[1].split("\n## ")[0]
+    summary_rows = page.split("## Summary")[1].split("\n## ")[0]
+    # every claim ran but the opt-in one (the per-c_hat training, its own command)
+    assert "**DRAFT**" in page and f"**{rp.NOT_RUN}**" not in summary_rows
+    assert summary_rows.count(f"**{rp.OPT_IN}**") == 1
     assert all(p.stat().st_size < reproduce.IMAGE_LIMIT_BYTES
                for p in (tmp_path / "img").glob("*.png"))
     rebuilt = subprocess.run([*cmd[:2], "--report-only", "--summary", str(tmp_path / "s.json"),
