@@ -13,13 +13,21 @@ from uwloc.config import parse_override
 from uwloc.errors import UwlocError
 from uwloc.eval.plan import DEFAULT_C_HAT
 
+# What a planner spec or a map argument may be, said once for every subcommand's help.
+PLANNER_SPECS = ("riskrl[:c=0.2,shield=1,skip=0.002], riskrl:paper, "
+                 "riskrl:name=priced,c=0.2,calibrate=map, baserl, ctp:c=0.2, bp:2,c=0.2, "
+                 "tp:0.02, m2xl, m3xl, static:K, ccpomcp[:sims=N], never, always, or a "
+                 "checkpoint path")
+MAP_FORMS = ("train, chesapeake, st_thomas, a generated map gen:N or family gen:A-B, or a "
+             "map file")
+
 
 def add_env_args(parser: argparse.ArgumentParser, with_map: bool = True) -> None:
     """``--map`` (unless the command names its maps itself), ``--particles``, ``--max-steps``
     and repeatable ``--env KEY=VALUE`` overrides."""
     if with_map:
         parser.add_argument("--map", default="train",
-                            help="map name (train, chesapeake, st_thomas) or path to a map file")
+                            help=f"map: {MAP_FORMS}")
     parser.add_argument("--particles", type=int, default=100, help="particles in the filter")
     parser.add_argument("--max-steps", type=int, default=None, help="step limit per episode")
     parser.add_argument(
@@ -36,9 +44,8 @@ def add_eval_args(parser: argparse.ArgumentParser, planners: str | None, episode
     the output folder and how to run (workers, Ray, resume)."""
     if planners is not None:
         parser.add_argument("--planners", default=planners,
-                            help="comma-separated specs: names (riskrl, baserl, m2xl, m3xl, "
-                            "never, always, static:K, ccpomcp[:k=v]), heuristic parameters "
-                            f"(tp:0.05) or checkpoint paths (default: {planners})")
+                            help=f"comma-separated planner specs: {PLANNER_SPECS} "
+                            f"(default: {planners})")
     parser.add_argument("--episodes", type=int, default=episodes,
                         help="episodes per planner and map")
     parser.add_argument("--seed", type=int, default=0,

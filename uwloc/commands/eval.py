@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from uwloc.commands.common import (
+    MAP_FORMS,
     add_eval_args,
     check_at_least,
     check_writable,
@@ -33,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_eval_args(p, ",".join(DEFAULT_PLANNERS), DEFAULT_EPISODES, None,
                   "output folder (default: results/eval-YYYYmmdd-HHMMSS)")
     p.add_argument("--maps", default=",".join(DEFAULT_MAPS),
-                   help="comma-separated map names or map files")
+                   help=f"comma-separated maps: {MAP_FORMS}")
     p.add_argument("--record-episodes", default=None, metavar="LIST",
                    help="episode indices to record as Rerun .rrd files under OUT/recordings, or "
                    "'none' (default: episode 0 of the first planner on the first map)")

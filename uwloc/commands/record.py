@@ -8,14 +8,20 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from uwloc.commands.common import add_env_args, check_at_least, check_writable, env_kwargs
+from uwloc.commands.common import (
+    PLANNER_SPECS,
+    add_env_args,
+    check_at_least,
+    check_writable,
+    env_kwargs,
+)
 
 
 def add_episode_args(p: argparse.ArgumentParser, suffix: str) -> None:
     """The arguments that pick one episode (planner, map and env overrides, seed) and the
     ``--out`` file (ending in ``suffix``) it goes to."""
     p.add_argument("--planner", required=True, metavar="NAME_OR_CHECKPOINT",
-                   help="planner spec (riskrl, baserl, m3xl, tp:0.02, ...) or checkpoint path")
+                   help=f"planner spec: {PLANNER_SPECS}")
     add_env_args(p)
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     p.add_argument("--out", default=f"episode{suffix}", metavar=f"FILE{suffix}",

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from uwloc.commands.common import add_env_args, check_at_least, env_kwargs
+from uwloc.commands.common import PLANNER_SPECS, add_env_args, check_at_least, env_kwargs
 
 # what --json keeps under "timing"
 TIMING_KEYS = ("decision_ms_median", "decision_ms_p99", "decision_ms_shared")
@@ -20,9 +20,8 @@ TIMING_KEYS = ("decision_ms_median", "decision_ms_p99", "decision_ms_shared")
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("rollout", help="run a planner for some episodes and print metrics",
-                       description="Run a planner (never, always, m2xl, m3xl, tp:0.2, riskrl, "
-                       "baserl, ccpomcp, or a checkpoint path) on a map.")
-    p.add_argument("--planner", default="m3xl", help="planner name or checkpoint path")
+                       description="Run a planner on a map for some episodes.")
+    p.add_argument("--planner", default="m3xl", help=f"planner spec: {PLANNER_SPECS}")
     add_env_args(p)
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=0, help="first episode seed (then seed+1, ...)")
