@@ -154,6 +154,30 @@ def test_shipped_policies_load_as_planners(train_env) -> None:  # type: ignore[n
         make_planner("riskrl:nowhere")
 
 
+def test_train_command_records_into_its_run_folder_and_refuses_a_taken_one_first(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "run"
+    args = ["train", "--map", MAP, "--steps", "60", "--out", str(out), "--quiet", *SMALL]
+    # the recording inside --out is no earlier run's file
+    assert main([*args, "--rerun", str(out / "train.rrd")]) == 0
+    assert (out / "train.rrd").stat().st_size > 0 and (out / "best.pt").is_file()
+    capsys.readouterr()
+    import uwloc.sim.env
+
+    def no_env(*_: object, **__: object) -> None:
+        raise AssertionError("an env was built before the run folder was checked")
+
+    monkeypatch.setattr(uwloc.sim.env.LocalizeEnv, "__init__", no_env)
+    assert main(args) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    started = tmp_path / "started"  # killed before its first checkpoint
+    started.mkdir()
+    shutil.copy(out / "config.json", started / "config.json")
+    assert main(["train", "--out", str(started), "--resume"]) == 2
+    assert "last.pt does not exist" in capsys.readouterr().err
+
+
 def test_train_command_runs_resumes_and_refuses_config_changes(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run"

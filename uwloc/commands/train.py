@@ -161,11 +161,14 @@ def run(args: argparse.Namespace) -> int:
     if args.population > 1:
         return run_population(args)
     from uwloc.rl.population import export_policy
-    from uwloc.rl.trainer import Trainer
+    from uwloc.rl.trainer import Trainer, check_run_dir
     from uwloc.sim.env import LocalizeEnv
     from uwloc.sim.vector_env import LocalizeVectorEnv
 
-    config = build_config(args)
+    config = build_config(args)  # (on --resume, arguments that disagree with the run fail)
+    check_run_dir(Path(args.out), args.resume, args.overwrite)  # before the envs are built
+    if args.rerun:
+        check_writable(args.rerun, "--rerun")
     env_config = dict(config.env)
     for name in {env_config.get("map", "train"), *config.train.maps, *config.selection.maps}:
         LocalizeEnv(**{**env_config, "map": name})  # fail fast on a bad map or env override
@@ -173,19 +176,18 @@ def run(args: argparse.Namespace) -> int:
     def factory(map_name: str | None = None) -> LocalizeEnv:
         return LocalizeEnv(**{**env_config, **({"map": map_name} if map_name else {})})
 
-    sinks = []
-    if args.rerun:
-        from uwloc.record.training import TrainingRecorder
-
-        sinks.append(TrainingRecorder(args.rerun))
     final = None
     if config.constraint.prices is not None and config.selection.calibrated_maps:
         from uwloc.planners.calibrated_score import CalibratedChoice
 
         final = CalibratedChoice(config, Path(args.out))
-    trainer = Trainer(config, factory, Path(args.out), sinks=sinks, resume=args.resume,
+    trainer = Trainer(config, factory, Path(args.out), resume=args.resume,
                       overwrite=args.overwrite, progress=not args.quiet,
                       batch=LocalizeVectorEnv.of, final_choice=final)
+    if args.rerun:  # once the run folder is ready: the recording may go into it
+        from uwloc.record.training import TrainingRecorder
+
+        trainer.add_sink(TrainingRecorder(args.rerun))
     result = trainer.train()
     b, c = result.best, result.counters
     print(f"{config.algo}: {c.episodes} episodes, {c.env_steps} env steps, {c.updates} updates "

@@ -53,6 +53,22 @@ RUN_FILES = ("config.json", "episodes.csv", "updates.csv", "evals.csv", "last.pt
              "final.pt", "selection.csv")
 
 
+def check_run_dir(run_dir: Path, resume: bool, overwrite: bool) -> None:
+    """Can a run start (or, ``resume``, continue) in ``run_dir``? Raises the one-line reason,
+    before any env is built or step taken (``uwloc train`` calls it first thing)."""
+    d = Path(run_dir)
+    if d.exists() and not d.is_dir():
+        raise UwlocError(f"--out {d} exists and is not a folder")
+    if resume:
+        if not (d / "last.pt").is_file():
+            raise UwlocError(f"--resume: {d / 'last.pt'} does not exist (the run stopped "
+                             f"before its first checkpoint, or never started); start again "
+                             f"with --overwrite")
+    elif not overwrite and d.is_dir() and any(d.iterdir()):
+        raise UwlocError(f"{d} already holds a run; pass --resume to continue it, "
+                         f"--overwrite to start again, or choose another --out")
+
+
 @dataclass
 class Counters:
     env_steps: int = 0
@@ -352,15 +368,16 @@ class Trainer:
         return {"agent": self.agent, "dual": self.dual, "replay": self.replay,
                 "selection": self.selection}
 
+    def add_sink(self, sink: MetricsSink) -> None:
+        """Another metrics sink, made once the run folder is ready (a recording written into
+        it would otherwise count as an earlier run's file)."""
+        self.sinks.append(sink)
+
     def _fresh_directory(self, overwrite: bool) -> None:
         """An empty run directory (created if need be)."""
         d = self.run_dir
-        if d.exists() and not d.is_dir():
-            raise UwlocError(f"--out {d} exists and is not a folder")
+        check_run_dir(d, resume=False, overwrite=overwrite)
         if d.is_dir() and any(d.iterdir()):
-            if not overwrite:
-                raise UwlocError(f"{d} already holds a run; pass --resume to continue it, "
-                                 f"--overwrite to start again, or choose another --out")
             for name in RUN_FILES:
                 (d / name).unlink(missing_ok=True)
             self._remove_torn_writes()
@@ -374,10 +391,7 @@ class Trainer:
 
     def _restore(self) -> dict[str, int]:
         path = self.run_dir / "last.pt"
-        if not path.is_file():
-            raise UwlocError(f"--resume: {path} does not exist (the run stopped before its "
-                             f"first checkpoint, or never started); start again with "
-                             f"--overwrite")
+        check_run_dir(self.run_dir, resume=True, overwrite=False)
         data = checkpoint.load(path, kind="trainer")
         self._remove_torn_writes()
         if _fixed_part(_with_defaults(data.get("config"), path)) != _fixed_part(
