@@ -44,6 +44,7 @@ from uwloc.planners import calibration
 from uwloc.planners.base import LOCALIZE, MOVE, PlannerBatch, Replicas
 from uwloc.planners.episode import run_batched
 from uwloc.planners.heuristics import BudgetPacing
+from uwloc.planners.schedule import schedule_curve
 from uwloc.sim.env import LocalizeEnv, make_config
 from uwloc.sim.vector_env import LocalizeVectorEnv
 
@@ -158,10 +159,12 @@ def rule_curve(venv: LocalizeVectorEnv, knobs: Sequence[float],
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--maps", default="gen:1001,gen:1003,gen:1006")
-    p.add_argument("--rule", choices=("gain", "lookahead", "pacing"), default="gain")
+    p.add_argument("--rule", choices=("gain", "lookahead", "pacing", "schedule"),
+                   default="gain")
     p.add_argument("--horizons", default="1", help="the lookahead's H, comma-separated")
     p.add_argument("--budgets", default="0.2,0.4", help="pacing's budgets C, comma-separated")
     p.add_argument("--failures", default="0.15,0.2,0.25,0.3,0.35,0.4,0.5")
+    p.add_argument("--verbose", action="store_true", help="print each knob's point")
     args = p.parse_args()
     failures = [float(f) for f in args.failures.split(",")]
     seeds = [calibration.CALIBRATION_SEED + k for k in range(calibration.CALIBRATION_TASKS)]
@@ -189,8 +192,15 @@ def main() -> None:
         tp = calibration.threshold_curve(config)
         model = calibration.robot_model(config)
         venv = LocalizeVectorEnv.of([LocalizeEnv(model) for _ in range(n)])
-        for label, knobs, batch_of in rules(venv):
-            curve = rule_curve(venv, knobs, batch_of, f"{name} {label}", seeds)
+        plays = ([("schedule", None, None)] if args.rule == "schedule" else rules(venv))
+        for label, knobs, batch_of in plays:
+            curve = (schedule_curve(config, len(seeds)) if batch_of is None
+                     else rule_curve(venv, knobs, batch_of, f"{name} {label}", seeds))
+            if args.verbose:
+                for knob, f, n_loc in zip(curve.knobs, curve.failure, curve.localizations,
+                                          strict=True):
+                    print(f"  {label} {knob:g}: failure {f:.3f}, localizations {n_loc:.1f} "
+                          f"(threshold at that failure: {tp.localizations_at(f)})")
             for f, a, b in tp.matched(curve, failures):
                 ratios.setdefault(label, []).append(b / a)
                 print(f"{name:10s} {label} failure {f:.2f}: threshold {a:5.1f}  rule {b:5.1f}  "

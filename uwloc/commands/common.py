@@ -15,9 +15,9 @@ from uwloc.eval.plan import DEFAULT_C_HAT
 
 # What a planner spec or a map argument may be, said once for every subcommand's help.
 PLANNER_SPECS = ("riskrl[:c=0.2,shield=1,skip=0.002], riskrl:paper, "
-                 "riskrl:name=priced,c=0.2,calibrate=map, baserl, ctp:c=0.2, bp:2,c=0.2, "
-                 "tp:0.02, m2xl, m3xl, static:K, ccpomcp[:sims=N], never, always, or a "
-                 "checkpoint path")
+                 "riskrl:name=priced,c=0.2,calibrate=map, baserl, ctp:c=0.2, "
+                 "sched:c=0.2[,vs=ctp], bp:2,c=0.2, tp:0.02, m2xl, m3xl, static:K, "
+                 "ccpomcp[:sims=N], never, always, or a checkpoint path")
 MAP_FORMS = ("train, chesapeake, st_thomas, a generated map gen:N or family gen:A-B, or a "
              "map file")
 

@@ -88,6 +88,7 @@ _LAZY: dict[str, str] = {
     "rl": "uwloc.planners.rl_policy",
     "ccpomcp": "uwloc.planners.ccpomcp",
     "ctp": "uwloc.planners.calibration",
+    "sched": "uwloc.planners.schedule",
 }
 
 

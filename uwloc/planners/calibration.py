@@ -161,7 +161,8 @@ def imagined_curve(env_config: Any, label: str, knobs: Sequence[float],
                    batch_of: Callable[[float, int], PlannerBatch],
                    tasks: int = CALIBRATION_TASKS) -> Curve:
     """The :class:`Curve` of the planner family ``batch_of(knob, n)`` (``label`` names it in
-    the cache key) on ``env_config``'s map in the robot's model, cached on disk."""
+    the cache key) on ``env_config``'s map in the robot's model, cached on disk. A batch that
+    reads its envs has ``bind(envs)``, called with the imagined episodes' envs."""
     from uwloc.config import to_dict
 
     if env_config is None:
@@ -196,7 +197,11 @@ def _play(model: Any, knobs: Sequence[float], batch_of: Callable[[float, int], P
                disable=not sys.stderr.isatty(), dynamic_ncols=True)
     try:
         for knob in bar:
-            results = run_batched(venv, batch_of(float(knob), n), seeds)
+            planners = batch_of(float(knob), n)
+            bind = getattr(planners, "bind", None)
+            if bind is not None:  # a batch that reads its envs (sched)
+                bind(venv.envs)
+            results = run_batched(venv, planners, seeds)
             rows.append((np.mean([bool(r.failure) for r in results]),
                          np.mean([r.localizations for r in results]),
                          np.mean([r.risk_spent for r in results])))

@@ -1,0 +1,328 @@
+"""``sched``: plan where to localize, not when ``p_hat`` is high.
+
+With exact fixes the belief between two fixes depends only on where the last fix was and the
+moves since, so the best policy is a schedule: after a fix, move ``k`` times, then localize
+(``research/exp_schedule_bound.py`` found one on `train` below the threshold planner's
+frontier). This planner finds ``k`` on any map, online, from the robot's own model: after each
+fix (and at the start) it predicts, with a fork of its own filter along its planned path, the
+``p_hat`` of each of the next :data:`HORIZON` moves, and picks the gap that minimises ``fixes +
+price * P(failure)`` over the rest of the route, the later fixes' costs read from a table over
+cells (the same prediction from an exact fix at each cell's centre along the route's tree, a
+dynamic programme in which a fix lands in the cell the path nominally reaches). A fix taken at
+the right place, before a narrow passage, serves the whole passage; the threshold takes it once
+the drift has made a move risky already, which costs more fixes for the same risk.
+
+``sched:c=C`` sets the map's one price on its imagined episodes, as ``ctp`` sets its threshold
+(:mod:`uwloc.planners.calibration`); ``sched:price=P`` plays a price as given. The planner
+reads its env (belief, navigator, goal), so evaluation runs it episode by episode.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from uwloc.errors import UwlocError
+from uwloc.estimation.particle_filter import advance, assess
+from uwloc.planners.base import LOCALIZE, MOVE, kwarg_number, parse_kwargs, register
+from uwloc.planners.calibration import (
+    CALIBRATION_KEYS,
+    imagined_curve,
+    parse_calibration,
+    threshold_curve,
+)
+from uwloc.planners.heuristics import Threshold
+from uwloc.planners.shield import check_budget
+
+HORIZON = 80  # the most moves between two fixes a schedule plans
+# prices of a failure, in fixes: the calibration's grid, the most cautious first
+PRICES = (1000.0, 700.0, 450.0, 300.0, 200.0, 135.0, 90.0, 60.0, 40.0, 27.0, 18.0, 12.0, 8.0,
+          5.0, 3.0, 2.0)
+# route tables kept (per map and goal: a harbour draws a goal per episode, and calibration
+# plays its 200 tasks once per price); each is some 100 kB
+GOALS_KEPT = 256
+GAP_CHUNK = 8  # moves predicted at a time when planning a gap (most gaps are short)
+VERSION = "1"  # in the calibration cache's key: bump when the schedule's episodes change
+
+Row = tuple[np.ndarray, np.ndarray]  # predicted p_hat of the next moves, cells reached
+
+
+def predicted_moves(beliefs: list[Any], paths: list[np.ndarray], goals: list[Any],
+                    out: np.ndarray | None = None, moves: range = range(HORIZON)) -> np.ndarray:
+    """(beliefs, :data:`HORIZON`): the predicted ``p_hat`` of each move along each path
+    (waypoints), each belief conditioned on surviving each move; all beliefs in one batched
+    filter call per move. The beliefs advance (pass forks): a later call with the next
+    ``moves`` and the same ``out`` goes on from where the last one stopped."""
+    p = np.zeros((len(beliefs), HORIZON)) if out is None else out
+    for m in moves:
+        live = [j for j, w in enumerate(paths) if m + 1 < len(w)]
+        if not live:
+            break
+        bs = [beliefs[j] for j in live]
+        us = [paths[j][m + 1] - paths[j][m] for j in live]
+        gs = [goals[j] for j in live]
+        p[live, m] = assess(bs, us, gs, [False] * len(live))
+        advance(bs, us, gs, [True] * len(live))
+    return p
+
+
+class RouteRisks:
+    """Per map and goal, per cell: the :func:`predicted_moves` row of an exact fix at the
+    cell's centre along the path the navigator plans from there, and the cells that path
+    reaches. Filled a chain at a time (a cell and the cells its route runs through); each row
+    draws from a generator seeded by its goal and cell, so a row is the same whatever was
+    played before. Shared by every price."""
+
+    def __init__(self) -> None:
+        self.tables: OrderedDict[tuple[int, Any], dict[int, Row]] = OrderedDict()
+
+    def table(self, env: Any) -> dict[int, Row]:
+        key = (id(env.assets), env.navigator.route.goal)
+        table = self.tables.pop(key, None)
+        self.tables[key] = table = {} if table is None else table
+        while len(self.tables) > GOALS_KEPT:
+            self.tables.popitem(last=False)
+        return table
+
+    def row(self, env: Any, cell: int) -> Row:
+        table = self.table(env)
+        if cell not in table:
+            chain, c = [], cell
+            hops = env.navigator.route.next_hop
+            while c >= 0 and c not in table:
+                chain.append(c)
+                if hops[c] == c:
+                    break
+                c = hops[c]
+            self._fill(env, chain, table)
+        return table[cell]
+
+    @staticmethod
+    def _fill(env: Any, cells: list[int], table: dict[int, Row]) -> None:
+        nav = env.navigator
+        planner, goal = nav.planner, nav.route.goal
+        goal_index = goal[0] * planner.map.shape[1] + goal[1]
+        paths, beliefs = [], []
+        for c in cells:
+            centre = planner.centers[c]
+            paths.append(planner.path(nav.route, centre))
+            rng = np.random.default_rng((goal_index, c))
+            b = env.belief.fork(rng)
+            b.reset(centre, rng)  # an exact fix there
+            beliefs.append(b)
+        p = predicted_moves(beliefs, paths, [env.goal] * len(cells))
+        for j, c in enumerate(cells):
+            n = min(HORIZON, len(paths[j]) - 1)
+            lands = np.array([planner.node(paths[j][k]) for k in range(1, n + 1)],
+                             dtype=np.int64)
+            table[c] = (p[j, :n], lands)
+
+
+def best_gap(p: np.ndarray, lands: np.ndarray, price: float, values: dict[int, float],
+             here: int, ends: bool = True) -> tuple[float, int]:
+    """The gap ``k`` (moves before the next fix) that minimises ``price * P(failure within k)
+    + P(survive) * (1 + cost after a fix where the k-th move lands)``, and that cost; a gap
+    that reaches the path's end (within :data:`HORIZON`; ``ends``: ``p`` runs to it) needs
+    no further fix."""
+    if len(p) == 0:
+        return 0.0, 1
+    risk = 1.0 - np.cumprod(1.0 - p)
+    after = np.array([values[int(d)] if int(d) != here else 0.0 for d in lands]) + 1.0
+    if ends and len(p) < HORIZON:
+        after[-1] = 0.0  # the path ends: the final approach, no fix
+    cost = price * risk + (1.0 - risk) * after
+    k = int(np.argmin(cost))
+    return float(cost[k]), k + 1
+
+
+class ScheduleCore:
+    """The schedule at one price: the cells' costs (one table per map and goal, filled where
+    asked) and the next gap of envs that have just fixed."""
+
+    def __init__(self, price: float, risks: RouteRisks | None = None) -> None:
+        if not price > 0:
+            raise UwlocError(f"sched: the price of a failure must be positive, got {price}")
+        self.price = price
+        self.risks = risks or RouteRisks()
+        self._values: OrderedDict[tuple[int, Any], dict[int, float]] = OrderedDict()
+
+    def _table(self, env: Any) -> dict[int, float]:
+        key = (id(env.assets), env.navigator.route.goal)
+        values = self._values.pop(key, None)
+        self._values[key] = values = {} if values is None else values
+        while len(self._values) > GOALS_KEPT:
+            self._values.popitem(last=False)
+        return values
+
+    def value(self, env: Any, cell: int) -> float:
+        """The expected cost from an exact fix at ``cell`` to the goal (fixes + price *
+        failure), solved towards the goal first (an explicit stack: routes run long)."""
+        values = self._table(env)
+        stack = [cell]
+        while stack:
+            c = stack[-1]
+            if c in values:
+                stack.pop()
+                continue
+            p, lands = self.risks.row(env, c)
+            missing = [int(d) for d in lands if int(d) not in values and int(d) != c]
+            if missing:
+                stack.extend(dict.fromkeys(missing))
+                continue
+            values[c] = best_gap(p, lands, self.price, values, c)[0]
+            stack.pop()
+        return values[cell]
+
+    def gaps(self, envs: Sequence[Any]) -> list[int]:
+        """Each env's next gap from its belief now (a fork of it along its own path; the
+        fork draws from a generator seeded by the env's step), later fixes from the table."""
+        beliefs, paths = [], []
+        for env in envs:
+            beliefs.append(env.belief.fork(np.random.default_rng((env.steps, 7))))
+            nav = env.navigator
+            paths.append(nav.waypoints[nav.index:])
+        goals = [env.goal for env in envs]
+        p = np.zeros((len(envs), HORIZON))
+        gaps: list[int | None] = [None] * len(envs)
+        done = 0
+        while any(g is None for g in gaps):  # predict a chunk further where the gap may lie
+            todo = [j for j, g in enumerate(gaps) if g is None]
+            chunk = range(done, min(HORIZON, done + GAP_CHUNK))
+            sub = predicted_moves([beliefs[j] for j in todo], [paths[j] for j in todo],
+                                  [goals[j] for j in todo], p[todo], chunk)
+            p[todo] = sub
+            done = chunk.stop
+            for j, row in zip(todo, sub, strict=True):
+                gaps[j] = self._gap(envs[j], paths[j], row, done)
+        return [int(g) for g in gaps]  # type: ignore[arg-type]
+
+    def _gap(self, env: Any, path: np.ndarray, p: np.ndarray, known: int) -> int | None:
+        """The best gap from ``p``'s first ``known`` moves, or None while a longer one could
+        still be better (its failure alone, ``price * risk``, has not passed the best
+        cost found)."""
+        n = min(HORIZON, len(path) - 1)
+        seen = min(known, n)
+        planner = env.navigator.planner
+        lands = np.array([planner.node(path[k]) for k in range(1, seen + 1)], dtype=np.int64)
+        values = {int(d): self.value(env, int(d)) for d in lands}
+        if seen == n:  # the whole horizon (or the path's end) is known
+            return best_gap(p[:n], lands, self.price, values, -1)[1]
+        cost, k = best_gap(p[:seen], lands, self.price, values, -1, ends=False)
+        risk = 1.0 - float(np.prod(1.0 - p[:seen]))
+        return k if self.price * risk >= cost else None
+
+
+class Schedule:
+    """``sched``: after each fix (and at the start) move the planned gap, then localize."""
+
+    acts_on_observations = False  # reads its env: evaluation runs it episode by episode
+
+    def __init__(self, env: Any, price: float, name: str = "",
+                 risks: RouteRisks | None = None) -> None:
+        if env is None:
+            raise UwlocError("sched reads its env (belief, navigator): make_planner(..., env=...)"
+                             "; uwloc eval and rollout pass it")
+        self.env, self.core = env, ScheduleCore(price, risks)
+        self.name = name or f"sched:price={price:g}"
+        self._left, self._plan = 0, True
+
+    def reset(self, seed: int | None = None) -> None:
+        self._plan = True
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
+        env = self.env.unwrapped if hasattr(self.env, "unwrapped") else self.env
+        if self._plan:
+            self._left, self._plan = self.core.gaps([env])[0], False
+        if self._left <= 0:
+            self._plan = True
+            return LOCALIZE
+        self._left -= 1
+        return MOVE
+
+
+class ScheduleBatch:
+    """``n`` schedules at one price over a vector env's envs (:meth:`bind`), those that have
+    just fixed planned in one batched prediction: the calibration's imagined episodes."""
+
+    def __init__(self, price: float, n: int, risks: RouteRisks | None = None) -> None:
+        self.core = ScheduleCore(price, risks)
+        self.name, self.n = f"sched:price={price:g}", n
+        self.envs: list[Any] = []
+        self._left = np.zeros(n, dtype=np.int64)
+        self._plan = np.ones(n, dtype=bool)
+
+    def bind(self, envs: Sequence[Any]) -> None:
+        self.envs = list(envs)
+
+    def reset(self, slots: Sequence[int], seeds: Sequence[int | None]) -> None:
+        self._plan[list(slots)] = True
+
+    def act(self, slots: Sequence[int], obs: np.ndarray,
+            infos: Sequence[dict[str, Any]]) -> np.ndarray:
+        if not self.envs:
+            raise UwlocError("ScheduleBatch.act before bind(envs)")
+        index = list(slots)
+        planning = [k for k in index if self._plan[k]]
+        if planning:
+            self._left[planning] = self.core.gaps([self.envs[k] for k in planning])
+            self._plan[planning] = False
+        actions = np.where(self._left[index] <= 0, LOCALIZE, MOVE).astype(np.int64)
+        self._plan[index] |= actions == LOCALIZE
+        self._left[index] -= 1
+        return actions
+
+
+def schedule_curve(env_config: Any, tasks: int) -> Any:
+    """The schedule's curve over :data:`PRICES` on ``env_config``'s map (cached on disk)."""
+    risks = RouteRisks()  # one table for every price
+    return imagined_curve(env_config, f"sched:h={HORIZON}:v{VERSION}", PRICES,
+                          lambda price, n: ScheduleBatch(price, n, risks), tasks)
+
+
+SCHED_KEYS = (*CALIBRATION_KEYS, "price", "vs")
+
+
+@register("sched")
+def _sched(arg: str | None, ctx: dict[str, Any]) -> Schedule | Threshold:
+    """``sched[:c=C,margin=M,over=O,tasks=K,fit=max|iso,vs=ctp]``: the schedule at the price
+    its own map's imagined episodes give for budget C (the run's ``--c-hat``, else 0.4);
+    with ``vs=ctp``, the calibrated threshold instead where its imagined curve needs fewer
+    localizations at the same target (both curves on the same private tasks, no judged
+    episode). ``sched:price=P``: at price P."""
+    where = f"planner sched:{arg or ''}"
+    kwargs = parse_kwargs(arg, where)
+    unknown = sorted(set(kwargs) - set(SCHED_KEYS))
+    if unknown:
+        raise UwlocError(f"{where}: unknown key {unknown[0]!r} (keys: {', '.join(SCHED_KEYS)})")
+    name = "sched" if arg is None else f"sched:{arg}"
+    if "price" in kwargs:
+        if set(kwargs) != {"price"}:
+            raise UwlocError(f"{where}: price plays a price as given; it takes no other key")
+        return Schedule(ctx.get("env"), kwarg_number(kwargs, "price", where), name)
+    versus = kwargs.pop("vs", None)
+    if versus not in (None, "ctp"):
+        raise UwlocError(f"{where}: vs takes ctp (the calibrated threshold), got {versus!r}")
+    spec = parse_calibration(kwargs, where)
+    c = spec.c if spec.c is not None else check_budget(float(ctx.get("c_hat") or 0.4), where)
+    curve = schedule_curve(ctx.get("env_config"), spec.tasks)
+    target = curve.target(c, spec.margin, spec.over)
+    if versus is not None:
+        tp = threshold_curve(ctx.get("env_config"), spec.tasks)
+        theirs = tp.target(c, spec.margin, spec.over)
+        # where c_hat is infeasible the two aim above their own floors: the lower aim wins
+        if (theirs < target if theirs != target
+                else at_target(tp, theirs, spec.fit) < at_target(curve, target, spec.fit)):
+            planner = Threshold(tp.knob_for(tp.target(c, spec.margin, spec.over), spec.fit))
+            planner.name = name
+            return planner
+    return Schedule(ctx.get("env"), curve.knob_for(target, spec.fit), name)
+
+
+def at_target(curve: Any, target: float, fit: str) -> float:
+    """The localizations of ``curve``'s knob for ``target`` (interpolated as the knob is)."""
+    knob = curve.knob_for(target, fit)
+    order = np.argsort(curve.knobs)
+    return float(np.interp(knob, curve.knobs[order], curve.localizations[order]))
