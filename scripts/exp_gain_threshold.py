@@ -3,6 +3,7 @@
     python scripts/exp_gain_threshold.py --maps gen:1001,gen:1003,gen:1006
     python scripts/exp_gain_threshold.py --rule lookahead --horizons 1,2,5 --maps gen:1001
     python scripts/exp_gain_threshold.py --rule pacing --budgets 0.2,0.4 --maps gen:1001
+    python scripts/exp_gain_threshold.py --rule schedule --maps gen:1006 [--verbose]
 
 Two rules, each localizing when what a fix would buy exceeds its knob, never twice in a row:
 
@@ -15,6 +16,10 @@ Two rules, each localizing when what a fix would buy exceeds its knob, never twi
   from there). A fix before a long passage then counts for every move of it, one before a
   single narrow move for that move only. H = 1 is the gain rule with the fix taken at the
   belief mean instead of the route's waypoint.
+
+``schedule``: the ``sched`` planner (``uwloc.planners.schedule``) over its prices of failure,
+which plans where to fix rather than thresholding anything; its curve is the one ``sched:c=C``
+calibrates on (cached).
 
 And, for scale, ``pacing``: the budget-pacing baseline ``bp:K,c=C`` over its share K, one
 curve per budget C (the baseline that most often has fewer fixes than the calibrated
