@@ -113,12 +113,13 @@ class Curve:
         t = 0.0 if hi <= lo else (target - lo) / (hi - lo)
         return float(self.knobs[j] + t * (self.knobs[j + 1] - self.knobs[j]))
 
-    def localizations_at(self, failure: float) -> float | None:
-        """The localizations where the monotone failure reads ``failure`` (None: the curve
-        does not reach it): how curves of different planners are compared at matched failure
-        (``scripts/bench_frontier.py``). Where the running maximum holds a value over several
-        knobs (a dip of sampling noise), that value is read at the first of them."""
-        rising = self.rising()
+    def localizations_at(self, failure: float, fit: str = "max") -> float | None:
+        """The localizations where the monotone failure (:meth:`rising` by ``fit``) reads
+        ``failure`` (None: the curve does not reach it): how curves of different planners are
+        compared at matched failure (``scripts/bench_frontier.py``). Where the running maximum
+        holds a value over several knobs (a dip of sampling noise), that value is read at the
+        first of them."""
+        rising = self.rising(fit)
         if not rising[0] <= failure <= rising[-1]:
             return None
         order = rising + np.arange(len(rising)) * 1e-12  # strictly rising, for np.interp

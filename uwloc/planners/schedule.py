@@ -69,6 +69,17 @@ def predicted_moves(beliefs: list[Any], paths: list[np.ndarray], goals: list[Any
     return p
 
 
+def recent_table(tables: OrderedDict[tuple[int, Any], dict], env: Any) -> dict:
+    """The table of ``env``'s map and current goal in ``tables`` (made empty on first use),
+    now the most recent; the least recent dropped beyond :data:`GOALS_KEPT`."""
+    key = (id(env.assets), env.navigator.route.goal)
+    table = tables.pop(key, None)
+    tables[key] = table = {} if table is None else table
+    while len(tables) > GOALS_KEPT:
+        tables.popitem(last=False)
+    return table
+
+
 class RouteRisks:
     """Per map and goal, per cell: the :func:`predicted_moves` row of an exact fix at the
     cell's centre along the path the navigator plans from there, and the cells that path
@@ -79,16 +90,8 @@ class RouteRisks:
     def __init__(self) -> None:
         self.tables: OrderedDict[tuple[int, Any], dict[int, Row]] = OrderedDict()
 
-    def table(self, env: Any) -> dict[int, Row]:
-        key = (id(env.assets), env.navigator.route.goal)
-        table = self.tables.pop(key, None)
-        self.tables[key] = table = {} if table is None else table
-        while len(self.tables) > GOALS_KEPT:
-            self.tables.popitem(last=False)
-        return table
-
     def row(self, env: Any, cell: int) -> Row:
-        table = self.table(env)
+        table = recent_table(self.tables, env)
         if cell not in table:
             chain, c = [], cell
             hops = env.navigator.route.next_hop
@@ -149,18 +152,10 @@ class ScheduleCore:
         self.risks = risks or RouteRisks()
         self._values: OrderedDict[tuple[int, Any], dict[int, float]] = OrderedDict()
 
-    def _table(self, env: Any) -> dict[int, float]:
-        key = (id(env.assets), env.navigator.route.goal)
-        values = self._values.pop(key, None)
-        self._values[key] = values = {} if values is None else values
-        while len(self._values) > GOALS_KEPT:
-            self._values.popitem(last=False)
-        return values
-
     def value(self, env: Any, cell: int) -> float:
         """The expected cost from an exact fix at ``cell`` to the goal (fixes + price *
         failure), solved towards the goal first (an explicit stack: routes run long)."""
-        values = self._table(env)
+        values = recent_table(self._values, env)
         stack = [cell]
         while stack:
             c = stack[-1]
@@ -216,7 +211,8 @@ class ScheduleCore:
 
 
 class Schedule:
-    """``sched``: after each fix (and at the start) move the planned gap, then localize."""
+    """``sched``: after each fix (and at the start) move the planned gap, then localize; a
+    :class:`ScheduleBatch` of one env."""
 
     acts_on_observations = False  # reads its env: evaluation runs it episode by episode
 
@@ -225,22 +221,17 @@ class Schedule:
         if env is None:
             raise UwlocError("sched reads its env (belief, navigator): make_planner(..., env=...)"
                              "; uwloc eval and rollout pass it")
-        self.env, self.core = env, ScheduleCore(price, risks)
-        self.name = name or f"sched:price={price:g}"
-        self._left, self._plan = 0, True
+        self.env = env.unwrapped if hasattr(env, "unwrapped") else env
+        self._batch = ScheduleBatch(price, 1, risks)
+        self._batch.bind([self.env])
+        self.core = self._batch.core
+        self.name = name or self._batch.name
 
     def reset(self, seed: int | None = None) -> None:
-        self._plan = True
+        self._batch.reset([0], [seed])
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
-        env = self.env.unwrapped if hasattr(self.env, "unwrapped") else self.env
-        if self._plan:
-            self._left, self._plan = self.core.gaps([env])[0], False
-        if self._left <= 0:
-            self._plan = True
-            return LOCALIZE
-        self._left -= 1
-        return MOVE
+        return int(self._batch.act([0], np.asarray(obs)[None], [info])[0])
 
 
 class ScheduleBatch:
@@ -322,7 +313,10 @@ def _sched(arg: str | None, ctx: dict[str, Any]) -> Schedule | Threshold:
 
 
 def at_target(curve: Any, target: float, fit: str) -> float:
-    """The localizations of ``curve``'s knob for ``target`` (interpolated as the knob is)."""
-    knob = curve.knob_for(target, fit)
-    order = np.argsort(curve.knobs)
-    return float(np.interp(knob, curve.knobs[order], curve.localizations[order]))
+    """The localizations of ``curve``'s knob for ``target``: where the curve reaches it, else
+    at the end knob :meth:`Curve.knob_for` then returns."""
+    reached = curve.localizations_at(target, fit)
+    if reached is not None:
+        return reached
+    below = target < curve.rising(fit)[0]  # the most cautious knob, else the least
+    return float(curve.localizations[0 if below else -1])
