@@ -197,10 +197,11 @@ def main() -> None:
         tp = calibration.threshold_curve(config)
         model = calibration.robot_model(config)
         venv = LocalizeVectorEnv.of([LocalizeEnv(model) for _ in range(n)])
-        plays = ([("schedule", None, None)] if args.rule == "schedule" else rules(venv))
-        for label, knobs, batch_of in plays:
-            curve = (schedule_curve(config, len(seeds)) if batch_of is None
-                     else rule_curve(venv, knobs, batch_of, f"{name} {label}", seeds))
+        curves = ([("schedule", schedule_curve(config, len(seeds)))]  # its own, cached
+                  if args.rule == "schedule" else
+                  [(label, rule_curve(venv, knobs, batch_of, f"{name} {label}", seeds))
+                   for label, knobs, batch_of in rules(venv)])
+        for label, curve in curves:
             if args.verbose:
                 for knob, f, n_loc in zip(curve.knobs, curve.failure, curve.localizations,
                                           strict=True):
