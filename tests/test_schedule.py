@@ -33,6 +33,25 @@ def test_the_gap_ends_before_the_risky_move_when_failure_is_dear() -> None:
                     {d: 0.0 for d in range(1, HORIZON + 1)}, 0)[0] == pytest.approx(1.0)
 
 
+def test_the_predicting_fork_widens_the_belief_and_leaves_it_untouched() -> None:
+    env = LocalizeEnv(map="train")
+    env.reset(seed=1)
+    for _ in range(5):  # a belief spread over several positions
+        env.step(0)
+    b = env.belief
+    before = (b.positions.copy(), b.weights.copy(), b._rng.bit_generator.state)
+    fork = schedule.widened(b, np.random.default_rng(0))
+    k = schedule.SPREAD
+    assert fork.n == k * b.n and fork.weights.sum() == pytest.approx(1.0)
+    assert np.allclose(fork.mean, b.mean)  # the same distribution, more particles
+    assert fork.config.propagation == ("stratified" if schedule.STRATIFIED else
+                                       b.config.propagation)
+    path = env.navigator.waypoints[env.navigator.index:]
+    schedule.predicted_moves([fork], [path], [env.goal])
+    assert np.array_equal(b.positions, before[0]) and np.array_equal(b.weights, before[1])
+    assert b._rng.bit_generator.state == before[2]  # the robot's draws are its own
+
+
 def play(env: LocalizeEnv, planner: Schedule, seed: int) -> list[int]:
     obs, info = env.reset(seed=seed)
     planner.reset(seed)

@@ -21,12 +21,13 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from uwloc.errors import UwlocError
-from uwloc.estimation.particle_filter import advance, assess
+from uwloc.estimation.particle_filter import ParticleBelief, advance, assess
 from uwloc.planners.base import LOCALIZE, MOVE, kwarg_number, parse_kwargs, register
 from uwloc.planners.calibration import (
     CALIBRATION_KEYS,
@@ -46,6 +47,13 @@ PRICES = (1000.0, 700.0, 450.0, 300.0, 200.0, 135.0, 90.0, 60.0, 40.0, 27.0, 18.
 GOALS_KEPT = 256
 GAP_CHUNK = 8  # moves predicted at a time when planning a gap (most gaps are short)
 VERSION = "1"  # in the calibration cache's key: bump when the schedule's episodes change
+# The forks that predict: SPREAD times the belief's particles, their moves drawn stratified
+# (where the motion model is discrete). A gap is the argmin of predicted costs, so noise in
+# the predictions is a winner's curse: on the belief's own 100 independent particles the
+# schedule chose gaps where p_hat happened to read low, and lost to the threshold on routes of
+# few fixes (BENCHMARKS.md, "sched's predictions").
+SPREAD = 4
+STRATIFIED = True
 
 Row = tuple[np.ndarray, np.ndarray]  # predicted p_hat of the next moves, cells reached
 
@@ -67,6 +75,27 @@ def predicted_moves(beliefs: list[Any], paths: list[np.ndarray], goals: list[Any
         p[live, m] = assess(bs, us, gs, [False] * len(live))
         advance(bs, us, gs, [True] * len(live))
     return p
+
+
+def widened(belief: Any, rng: np.random.Generator) -> ParticleBelief:
+    """A fork of ``belief`` that predicts: :data:`SPREAD` times its particles (each repeated,
+    the weights shared out: the same distribution, each copy drawing its own moves), drawn
+    stratified where the motion model allows (:data:`STRATIFIED`); ``belief`` is untouched."""
+    fork = belief.fork(rng)
+    k = SPREAD
+    stratify = STRATIFIED and belief.motion.discrete
+    if k == 1 and not stratify:
+        return fork
+    config = replace(belief.config, n_particles=belief.n * k,
+                     propagation="stratified" if stratify else belief.config.propagation)
+    other = ParticleBelief(belief.field, belief.motion, belief.fix, config)
+    other.positions = np.tile(fork.positions, (k, 1))
+    other.weights = np.tile(fork.weights, k) / k
+    other.ids = np.tile(fork.ids, k)
+    other.collided, other.reached = np.tile(fork.collided, k), np.tile(fork.reached, k)
+    other.recovered, other._collapsed = fork.recovered, fork._collapsed
+    other._rng, other._generator = fork._rng, fork._generator
+    return other
 
 
 def recent_table(tables: OrderedDict[tuple[int, Any], dict], env: Any) -> dict:
@@ -113,7 +142,7 @@ class RouteRisks:
             centre = planner.centers[c]
             paths.append(planner.path(nav.route, centre))
             rng = np.random.default_rng((goal_index, c))
-            b = env.belief.fork(rng)
+            b = widened(env.belief, rng)
             b.reset(centre, rng)  # an exact fix there
             beliefs.append(b)
         p = predicted_moves(beliefs, paths, [env.goal] * len(cells))
@@ -176,7 +205,7 @@ class ScheduleCore:
         fork draws from a generator seeded by the env's step), later fixes from the table."""
         beliefs, paths = [], []
         for env in envs:
-            beliefs.append(env.belief.fork(np.random.default_rng((env.steps, 7))))
+            beliefs.append(widened(env.belief, np.random.default_rng((env.steps, 7))))
             nav = env.navigator
             paths.append(nav.waypoints[nav.index:])
         goals = [env.goal for env in envs]
@@ -269,7 +298,8 @@ class ScheduleBatch:
 def schedule_curve(env_config: Any, tasks: int) -> Any:
     """The schedule's curve over :data:`PRICES` on ``env_config``'s map (cached on disk)."""
     risks = RouteRisks()  # one table for every price
-    return imagined_curve(env_config, f"sched:h={HORIZON}:v{VERSION}", PRICES,
+    return imagined_curve(env_config, f"sched:h={HORIZON}:v{VERSION}:x{SPREAD}"
+                         + (":strat" if STRATIFIED else ""), PRICES,
                           lambda price, n: ScheduleBatch(price, n, risks), tasks)
 
 
