@@ -4,6 +4,7 @@
     python scripts/exp_gain_threshold.py --rule lookahead --horizons 1,2,5 --maps gen:1001
     python scripts/exp_gain_threshold.py --rule pacing --budgets 0.2,0.4 --maps gen:1001
     python scripts/exp_gain_threshold.py --rule schedule --maps gen:1006 [--verbose]
+                                         [--at-targets]
 
 Two rules, each localizing when what a fix would buy exceeds its knob, never twice in a row:
 
@@ -161,6 +162,41 @@ def rule_curve(venv: LocalizeVectorEnv, knobs: Sequence[float],
                              np.array([n for _, n in rows]), np.zeros(len(knobs)), len(seeds))
 
 
+def raw_minus_target(curve: calibration.Curve, c_hat: float) -> float:
+    """The curve's own failure (linear between knobs) at the knob calibration picks for
+    ``c_hat`` (default margin and over), minus the target it aims for: zero where the
+    monotone fit reads the curve as it is."""
+    target = curve.target(c_hat, calibration.CALIBRATION_MARGIN, calibration.CALIBRATION_OVER)
+    knob = curve.knob_for(target)
+    order = np.argsort(curve.knobs)
+    return float(np.interp(knob, curve.knobs[order], curve.failure[order])) - target
+
+
+FRESH_SEED = calibration.CALIBRATION_SEED + 100_000  # other private tasks, never judged
+
+
+def fresh_minus_target(config: Any, curve: calibration.Curve, label: str,
+                       tasks: int) -> list[float]:
+    """The knobs ``curve`` picks for c_hat 0.1-0.4 replayed on ``tasks`` private tasks it was
+    not read on: their failure minus the target (the calibration's own sampling error)."""
+    from uwloc.planners.heuristics import Threshold
+    from uwloc.planners.schedule import RouteRisks, ScheduleBatch
+
+    margin, over = calibration.CALIBRATION_MARGIN, calibration.CALIBRATION_OVER
+    targets = [curve.target(c, margin, over) for c in (0.1, 0.2, 0.3, 0.4)]
+    knobs = [curve.knob_for(t) for t in targets]
+    risks = RouteRisks()
+
+    def batch_of(knob: float, n: int) -> PlannerBatch:
+        if label == "threshold":
+            return Replicas([Threshold(knob) for _ in range(n)])
+        return ScheduleBatch(knob, n, risks)
+
+    fresh = calibration._play(calibration.robot_model(config), knobs, batch_of, tasks,
+                              FRESH_SEED)
+    return [float(f - t) for f, t in zip(fresh.failure, targets, strict=True)]
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--maps", default="gen:1001,gen:1003,gen:1006")
@@ -170,6 +206,12 @@ def main() -> None:
     p.add_argument("--budgets", default="0.2,0.4", help="pacing's budgets C, comma-separated")
     p.add_argument("--failures", default="0.15,0.2,0.25,0.3,0.35,0.4,0.5")
     p.add_argument("--verbose", action="store_true", help="print each knob's point")
+    p.add_argument("--fresh-tasks", type=int, default=0,
+                   help="with --at-targets: replay each curve's picked knobs on this many "
+                        "other private tasks (seeds from 2**41 + 100000) in the robot's model")
+    p.add_argument("--at-targets", action="store_true",
+                   help="per budget 0.1-0.4: each curve's raw failure at the knob its "
+                        "calibration picks, minus the target (does the monotone fit err?)")
     args = p.parse_args()
     failures = [float(f) for f in args.failures.split(",")]
     seeds = [calibration.CALIBRATION_SEED + k for k in range(calibration.CALIBRATION_TASKS)]
@@ -201,6 +243,16 @@ def main() -> None:
                   if args.rule == "schedule" else
                   [(label, rule_curve(venv, knobs, batch_of, f"{name} {label}", seeds))
                    for label, knobs, batch_of in rules(venv)])
+        if args.at_targets:
+            for label, curve in (("threshold", tp), *curves):
+                print(f"{name:10s} {label} raw failure - target at c_hat 0.1-0.4: "
+                      + " ".join(f"{raw_minus_target(curve, c):+.3f}"
+                                 for c in (0.1, 0.2, 0.3, 0.4)))
+                if args.fresh_tasks:
+                    print(f"{name:10s} {label} on {args.fresh_tasks} fresh tasks, failure - "
+                          "target at c_hat 0.1-0.4: " + " ".join(
+                              f"{f:+.3f}" for f in fresh_minus_target(
+                                  config, curve, label, args.fresh_tasks)), flush=True)
         for label, curve in curves:
             if args.verbose:
                 for knob, f, n_loc in zip(curve.knobs, curve.failure, curve.localizations,

@@ -185,7 +185,7 @@ def imagined_curve(env_config: Any, label: str, knobs: Sequence[float],
 
 
 def _play(model: Any, knobs: Sequence[float], batch_of: Callable[[float, int], PlannerBatch],
-          tasks: int) -> Curve:
+          tasks: int, first_seed: int = CALIBRATION_SEED) -> Curve:
     from uwloc.planners.episode import run_batched
     from uwloc.sim.env import LocalizeEnv
     from uwloc.sim.vector_env import LocalizeVectorEnv
