@@ -192,8 +192,8 @@ def fresh_minus_target(config: Any, curve: calibration.Curve, label: str,
             return Replicas([Threshold(knob) for _ in range(n)])
         return ScheduleBatch(knob, n, risks)
 
-    fresh = calibration._play(calibration.robot_model(config), knobs, batch_of, tasks,
-                              FRESH_SEED)
+    fresh = calibration.play_knobs(calibration.robot_model(config), knobs, batch_of, tasks,
+                                   FRESH_SEED)
     return [float(f - t) for f, t in zip(fresh.failure, targets, strict=True)]
 
 
@@ -213,6 +213,9 @@ def main() -> None:
                    help="per budget 0.1-0.4: each curve's raw failure at the knob its "
                         "calibration picks, minus the target (does the monotone fit err?)")
     args = p.parse_args()
+    if args.fresh_tasks and not (args.at_targets and args.rule == "schedule"):
+        p.error("--fresh-tasks replays the threshold's and the schedule's knobs: it needs "
+                "--at-targets and --rule schedule")
     failures = [float(f) for f in args.failures.split(",")]
     seeds = [calibration.CALIBRATION_SEED + k for k in range(calibration.CALIBRATION_TASKS)]
     n = calibration.CALIBRATION_ENVS

@@ -178,14 +178,18 @@ def imagined_curve(env_config: Any, label: str, knobs: Sequence[float],
     path = cache_dir() / "calibration" / f"{key}.json"
     if path.is_file():
         return Curve.from_json(path.read_text())
-    curve = _play(model, knobs, batch_of, tasks)
+    curve = play_knobs(model, knobs, batch_of, tasks)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, curve.to_json())
     return curve
 
 
-def _play(model: Any, knobs: Sequence[float], batch_of: Callable[[float, int], PlannerBatch],
-          tasks: int, first_seed: int = CALIBRATION_SEED) -> Curve:
+def play_knobs(model: Any, knobs: Sequence[float],
+               batch_of: Callable[[float, int], PlannerBatch], tasks: int,
+               first_seed: int = CALIBRATION_SEED) -> Curve:
+    """The uncached :class:`Curve` of ``batch_of`` over ``knobs`` on ``model``'s map: ``tasks``
+    episodes per knob, seeds ``first_seed + k`` (other private seeds check a curve's knobs on
+    tasks it was not read on)."""
     from uwloc.planners.episode import run_batched
     from uwloc.sim.env import LocalizeEnv
     from uwloc.sim.vector_env import LocalizeVectorEnv
