@@ -4,9 +4,10 @@ With exact fixes the belief between two fixes depends only on where the last fix
 moves since, so the best policy is a schedule: after a fix, move ``k`` times, then localize
 (``research/exp_schedule_bound.py`` found one on `train` below the threshold planner's
 frontier). This planner finds ``k`` on any map, online, from the robot's own model: after each
-fix (and at the start) it predicts, with a fork of its own filter along its planned path, the
-``p_hat`` of each of the next :data:`HORIZON` moves, and picks the gap that minimises ``fixes +
-price * P(failure)`` over the rest of the route, the later fixes' costs read from a table over
+fix (and at the start) it predicts, with a fork of its own filter along its planned path (four
+times its particles, drawn stratified: :func:`widened`), the ``p_hat`` of each of the next
+:data:`HORIZON` moves, and picks the gap that minimises ``fixes + price * P(failure)``
+over the rest of the route, the later fixes' costs read from a table over
 cells (the same prediction from an exact fix at each cell's centre along the route's tree, a
 dynamic programme in which a fix lands in the cell the path nominally reaches). A fix taken at
 the right place, before a narrow passage, serves the whole passage; the threshold takes it once
