@@ -50,7 +50,7 @@ from uwloc.planners import calibration
 from uwloc.planners.base import LOCALIZE, MOVE, PlannerBatch, Replicas
 from uwloc.planners.episode import run_batched
 from uwloc.planners.heuristics import BudgetPacing
-from uwloc.planners.schedule import schedule_curve
+from uwloc.planners.schedule import schedule_batches, schedule_curve
 from uwloc.sim.env import LocalizeEnv, make_config
 from uwloc.sim.vector_env import LocalizeVectorEnv
 
@@ -173,26 +173,19 @@ def raw_minus_target(curve: calibration.Curve, c_hat: float) -> float:
 
 
 FRESH_SEED = calibration.CALIBRATION_SEED + 100_000  # other private tasks, never judged
+BUDGETS = (0.1, 0.2, 0.3, 0.4)  # the c_hat of --at-targets
 
 
-def fresh_minus_target(config: Any, curve: calibration.Curve, label: str,
+def fresh_minus_target(config: Any, curve: calibration.Curve,
+                       batch_of: Callable[[float, int], PlannerBatch],
                        tasks: int) -> list[float]:
-    """The knobs ``curve`` picks for c_hat 0.1-0.4 replayed on ``tasks`` private tasks it was
-    not read on: their failure minus the target (the calibration's own sampling error)."""
-    from uwloc.planners.heuristics import Threshold
-    from uwloc.planners.schedule import RouteRisks, ScheduleBatch
-
+    """The knobs ``curve`` picks for :data:`BUDGETS`, its family ``batch_of`` replayed at them
+    on ``tasks`` private tasks it was not read on: their failure minus the target (the
+    calibration's own sampling error)."""
     margin, over = calibration.CALIBRATION_MARGIN, calibration.CALIBRATION_OVER
-    targets = [curve.target(c, margin, over) for c in (0.1, 0.2, 0.3, 0.4)]
-    knobs = [curve.knob_for(t) for t in targets]
-    risks = RouteRisks()
-
-    def batch_of(knob: float, n: int) -> PlannerBatch:
-        if label == "threshold":
-            return Replicas([Threshold(knob) for _ in range(n)])
-        return ScheduleBatch(knob, n, risks)
-
-    fresh = calibration.play_knobs(calibration.robot_model(config), knobs, batch_of, tasks,
+    targets = [curve.target(c, margin, over) for c in BUDGETS]
+    fresh = calibration.play_knobs(calibration.robot_model(config),
+                                   [curve.knob_for(t) for t in targets], batch_of, tasks,
                                    FRESH_SEED)
     return [float(f - t) for f, t in zip(fresh.failure, targets, strict=True)]
 
@@ -246,16 +239,17 @@ def main() -> None:
                   if args.rule == "schedule" else
                   [(label, rule_curve(venv, knobs, batch_of, f"{name} {label}", seeds))
                    for label, knobs, batch_of in rules(venv)])
-        if args.at_targets:
+        if args.at_targets:  # with --rule schedule (--fresh-tasks): both families known
+            families = {"threshold": calibration.threshold_batch, "schedule": schedule_batches()}
             for label, curve in (("threshold", tp), *curves):
                 print(f"{name:10s} {label} raw failure - target at c_hat 0.1-0.4: "
-                      + " ".join(f"{raw_minus_target(curve, c):+.3f}"
-                                 for c in (0.1, 0.2, 0.3, 0.4)))
+                      + " ".join(f"{raw_minus_target(curve, c):+.3f}" for c in BUDGETS))
                 if args.fresh_tasks:
                     print(f"{name:10s} {label} on {args.fresh_tasks} fresh tasks, failure - "
                           "target at c_hat 0.1-0.4: " + " ".join(
                               f"{f:+.3f}" for f in fresh_minus_target(
-                                  config, curve, label, args.fresh_tasks)), flush=True)
+                                  config, curve, families[label], args.fresh_tasks)),
+                          flush=True)
         for label, curve in curves:
             if args.verbose:
                 for knob, f, n_loc in zip(curve.knobs, curve.failure, curve.localizations,

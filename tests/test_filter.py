@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from uwloc.errors import UwlocError
 from uwloc.estimation.features import failure_probability
 from uwloc.estimation.noise import FixModel, FixNoise, MotionModel, MotionNoise
 from uwloc.estimation.particle_filter import (
@@ -275,6 +276,18 @@ def test_a_fork_predicts_ahead_and_leaves_the_belief_alone():
     original.predict(u)  # as if no fork had drawn
     reference.predict(u)
     assert np.array_equal(original.positions, reference.positions)
+
+
+def test_a_wider_fork_holds_the_same_distribution_and_refuses_a_bad_spread():
+    (original,), _ = _stepped_beliefs(1)
+    wide = original.fork(np.random.default_rng(7), spread=3, propagation="stratified")
+    assert wide.n == 3 * original.n and wide.config.propagation == "stratified"
+    assert wide.weights.sum() == pytest.approx(1.0)
+    assert np.allclose(wide.mean, original.mean)
+    assert original.config.n_particles == original.n  # the belief's own setting untouched
+    for bad in (0, -1, 1.5):
+        with pytest.raises(UwlocError, match="spread"):
+            original.fork(np.random.default_rng(7), spread=bad)
 
 
 def test_compiled_draws_are_the_generators_own():

@@ -21,7 +21,7 @@ contract). :class:`ParticleBelief`'s methods are those calls with one belief.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
@@ -463,13 +463,29 @@ class ParticleBelief(CompiledDraws):
         self._last_move = None
         self._set_ids(self._zeros, collapsed=True)
 
-    def fork(self, rng: np.random.Generator) -> ParticleBelief:
+    def fork(self, rng: np.random.Generator, spread: int = 1,
+             propagation: str | None = None) -> ParticleBelief:
         """A belief in this one's state, with its models, drawing from ``rng``: predictions
         (propagating it ahead) that leave this belief and its generator as they were. The
-        arrays are shared: beliefs replace theirs, never write them."""
-        other = ParticleBelief(self.field, self.motion, self.fix, self.config)
-        other.positions, other.weights, other.ids = self.positions, self.weights, self.ids
-        other.collided, other.reached = self.collided, self.reached
+        arrays are shared: beliefs replace theirs, never write them. ``spread`` > 1 gives the
+        fork that many times the particles (each repeated, the weights shared out: the same
+        distribution, each copy drawing its own moves); ``propagation`` its own draws."""
+        if not isinstance(spread, int) or spread < 1:
+            raise UwlocError(f"fork: spread must be a positive integer, got {spread!r}")
+        config = self.config
+        if spread != 1 or propagation not in (None, config.propagation):
+            config = replace(config, n_particles=self.n * spread,
+                             propagation=propagation or config.propagation)
+        other = ParticleBelief(self.field, self.motion, self.fix, config)
+        if spread == 1:
+            other.positions, other.weights, other.ids = self.positions, self.weights, self.ids
+            other.collided, other.reached = self.collided, self.reached
+        else:
+            other.positions = np.tile(self.positions, (spread, 1))
+            other.weights = np.tile(self.weights, spread) / spread
+            other.ids = np.tile(self.ids, spread)
+            other.collided = np.tile(self.collided, spread)
+            other.reached = np.tile(self.reached, spread)
         other.recovered, other._collapsed = self.recovered, self._collapsed
         other._rng = rng
         other._generator = generator_address(rng)

@@ -217,10 +217,14 @@ def play_knobs(model: Any, knobs: Sequence[float],
     return Curve(np.array(knobs, dtype=np.float64), failure, locs, ledger, tasks)
 
 
+def threshold_batch(threshold: float, n: int) -> Replicas:
+    """``n`` threshold planners at ``threshold``: the family :func:`threshold_curve` plays."""
+    return Replicas([Threshold(threshold) for _ in range(n)])
+
+
 def threshold_curve(env_config: Any, tasks: int = CALIBRATION_TASKS) -> Curve:
     """The threshold planner's curve over :data:`THRESHOLDS` on ``env_config``'s map."""
-    return imagined_curve(env_config, "tp", THRESHOLDS,
-                          lambda t, n: Replicas([Threshold(t) for _ in range(n)]), tasks)
+    return imagined_curve(env_config, "tp", THRESHOLDS, threshold_batch, tasks)
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,7 @@ reads its env (belief, navigator, goal), so evaluation runs it episode by episod
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Sequence
-from dataclasses import replace
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -79,24 +78,10 @@ def predicted_moves(beliefs: list[Any], paths: list[np.ndarray], goals: list[Any
 
 
 def widened(belief: Any, rng: np.random.Generator) -> ParticleBelief:
-    """A fork of ``belief`` that predicts: :data:`SPREAD` times its particles (each repeated,
-    the weights shared out: the same distribution, each copy drawing its own moves), drawn
+    """A fork of ``belief`` that predicts: :data:`SPREAD` times its particles, drawn
     stratified where the motion model allows (:data:`STRATIFIED`); ``belief`` is untouched."""
-    fork = belief.fork(rng)
-    k = SPREAD
     stratify = STRATIFIED and belief.motion.discrete
-    if k == 1 and not stratify:
-        return fork
-    config = replace(belief.config, n_particles=belief.n * k,
-                     propagation="stratified" if stratify else belief.config.propagation)
-    other = ParticleBelief(belief.field, belief.motion, belief.fix, config)
-    other.positions = np.tile(fork.positions, (k, 1))
-    other.weights = np.tile(fork.weights, k) / k
-    other.ids = np.tile(fork.ids, k)
-    other.collided, other.reached = np.tile(fork.collided, k), np.tile(fork.reached, k)
-    other.recovered, other._collapsed = fork.recovered, fork._collapsed
-    other._rng, other._generator = fork._rng, fork._generator
-    return other
+    return belief.fork(rng, SPREAD, "stratified" if stratify else None)
 
 
 def recent_table(tables: OrderedDict[tuple[int, Any], dict], env: Any) -> dict:
@@ -296,12 +281,17 @@ class ScheduleBatch:
         return actions
 
 
+def schedule_batches() -> Callable[[float, int], ScheduleBatch]:
+    """``(price, n) -> ScheduleBatch``, every price sharing one route table: the family
+    :func:`schedule_curve` plays."""
+    risks = RouteRisks()
+    return lambda price, n: ScheduleBatch(price, n, risks)
+
+
 def schedule_curve(env_config: Any, tasks: int) -> Any:
     """The schedule's curve over :data:`PRICES` on ``env_config``'s map (cached on disk)."""
-    risks = RouteRisks()  # one table for every price
     return imagined_curve(env_config, f"sched:h={HORIZON}:v{VERSION}:x{SPREAD}"
-                         + (":strat" if STRATIFIED else ""), PRICES,
-                          lambda price, n: ScheduleBatch(price, n, risks), tasks)
+                         + (":strat" if STRATIFIED else ""), PRICES, schedule_batches(), tasks)
 
 
 SCHED_KEYS = (*CALIBRATION_KEYS, "price", "vs")
