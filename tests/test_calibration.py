@@ -102,6 +102,22 @@ def test_a_curve_is_deterministic_cached_and_rises_with_the_threshold(
     assert np.mean([bool(r.failure) for r in results]) == first.failure[1]
 
 
+def test_a_replay_plays_the_private_seeds_it_is_given() -> None:
+    """``play_knobs(..., first_seed=S)`` plays seeds S, S + 1, ...: a replay on other private
+    tasks checks a curve's knobs on episodes it was not read on."""
+    played: list[int] = []
+
+    class Recorded(Replicas):
+        def reset(self, slots, seeds):  # type: ignore[no-untyped-def]
+            played.extend(seeds)
+            super().reset(slots, seeds)
+
+    config = robot_model(make_config(map="train"))
+    fresh = CALIBRATION_SEED + 1000
+    calibration.play_knobs(config, [0.1], lambda t, n: Recorded([Threshold(t)] * n), 6, fresh)
+    assert sorted(played) == [fresh + k for k in range(6)]
+
+
 def test_a_calibrated_threshold_keeps_its_budget_on_episodes_it_never_played(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """``ctp:c=0.2`` on ``train``: calibrated on 100 private tasks, judged on 100 others.

@@ -196,7 +196,7 @@ def play_knobs(model: Any, knobs: Sequence[float],
 
     n = min(CALIBRATION_ENVS, tasks)
     venv = LocalizeVectorEnv.of([LocalizeEnv(model) for _ in range(n)])
-    seeds = [CALIBRATION_SEED + k for k in range(tasks)]
+    seeds = [first_seed + k for k in range(tasks)]
     rows = []
     bar = tqdm(knobs, desc=f"calibrating on {model.map}", unit="knob", leave=False,
                disable=not sys.stderr.isatty(), dynamic_ncols=True)
