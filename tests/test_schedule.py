@@ -14,7 +14,14 @@ from uwloc.planners.base import LOCALIZE, make_planner
 from uwloc.planners.calibration import Curve
 from uwloc.planners.episode import run_batched
 from uwloc.planners.heuristics import Threshold
-from uwloc.planners.schedule import HORIZON, RouteRisks, Schedule, ScheduleBatch, best_gap
+from uwloc.planners.schedule import (
+    HORIZON,
+    RouteRisks,
+    Schedule,
+    ScheduleBatch,
+    ScheduleCore,
+    best_gap,
+)
 from uwloc.sim.env import LocalizeEnv
 from uwloc.sim.vector_env import LocalizeVectorEnv
 
@@ -91,6 +98,30 @@ def test_the_batch_plays_the_single_planners_episodes() -> None:
     alone = [play(env, Schedule(env, 40.0), s) for s in (5, 6, 7)]
     assert [r.localizations for r in results] == [sum(a) for a in alone]
     assert [r.steps for r in results] == [len(a) for a in alone]
+
+
+@pytest.mark.parametrize("forks_kept", [schedule.FORKS_KEPT, 0])
+def test_rows_grown_as_a_price_asks_cost_what_whole_rows_cost(
+        monkeypatch: pytest.MonkeyPatch, forks_kept: int) -> None:
+    """A row predicted only as far as its price reads it (a dear failure ends every gap
+    early) gives every cell the cost whole rows give; with its fork dropped (0 kept) the row
+    is played again from the fix, the same draws."""
+    monkeypatch.setattr(schedule, "FORKS_KEPT", forks_kept)
+    env = LocalizeEnv(map="gen:1006")
+    env.reset(seed=3)
+    nav = env.navigator
+    start = nav.planner.node(nav.waypoints[0])
+    for price in (1000.0, 60.0, 5.0) if forks_kept else (60.0,):
+        lazy, whole = RouteRisks(), RouteRisks(first=HORIZON)
+        a, b = ScheduleCore(price, lazy), ScheduleCore(price, whole)
+        assert a.value(env, start) == b.value(env, start)
+        (rows,), (full,) = lazy.tables.values(), whole.tables.values()
+        assert rows.keys() <= full.keys()
+        assert all(r.complete for r in full.values())
+        assert all(np.array_equal(r.p[:r.known], full[c].p[:r.known]) for c, r in rows.items())
+        predicted = sum(r.known for r in rows.values())
+        if price == 1000.0:  # most rows read a chunk or two
+            assert predicted < 0.5 * sum(full[c].n for c in rows)
 
 
 def test_bad_specs_fail_clearly() -> None:

@@ -9,13 +9,15 @@ times its particles, drawn stratified: :func:`widened`), the ``p_hat`` of each o
 :data:`HORIZON` moves, and picks the gap that minimises ``fixes + price * P(failure)``
 over the rest of the route, the later fixes' costs read from a table over
 cells (the same prediction from an exact fix at each cell's centre along the route's tree, a
-dynamic programme in which a fix lands in the cell the path nominally reaches). A fix taken at
+dynamic programme in which a fix lands in the cell the path nominally reaches; each row
+predicted only as far as the price reads it). A fix taken at
 the right place, before a narrow passage, serves the whole passage; the threshold takes it once
 the drift has made a move risky already, which costs more fixes for the same risk.
 
 ``sched:c=C`` sets the map's one price on its imagined episodes, as ``ctp`` sets its threshold
 (:mod:`uwloc.planners.calibration`); ``sched:price=P`` plays a price as given. The planner
-reads its env (belief, navigator, goal), so evaluation runs it episode by episode.
+reads its env (belief, navigator, goal); for many envs its batch is bound to them
+(:meth:`Schedule.batch`), the gaps of envs that fix at the same step planned together.
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ PRICES = (1000.0, 700.0, 450.0, 300.0, 200.0, 135.0, 90.0, 60.0, 40.0, 27.0, 18.
 # plays its 200 tasks once per price); each is some 100 kB
 GOALS_KEPT = 256
 GAP_CHUNK = 8  # moves predicted at a time when planning a gap (most gaps are short)
+ROW_CHUNK = 16  # moves a table row is predicted ahead at a time
+FORKS_KEPT = 4  # tables (per map and goal) whose unfinished rows keep their forks
 VERSION = "1"  # in the calibration cache's key: bump when the schedule's episodes change
 # The forks that predict: SPREAD times the belief's particles, their moves drawn stratified
 # (where the motion model is discrete). A gap is the argmin of predicted costs, so noise in
@@ -54,8 +58,6 @@ VERSION = "1"  # in the calibration cache's key: bump when the schedule's episod
 # few fixes (BENCHMARKS.md, "sched's predictions").
 SPREAD = 4
 STRATIFIED = True
-
-Row = tuple[np.ndarray, np.ndarray]  # predicted p_hat of the next moves, cells reached
 
 
 def predicted_moves(beliefs: list[Any], paths: list[np.ndarray], goals: list[Any],
@@ -95,17 +97,55 @@ def recent_table(tables: OrderedDict[tuple[int, Any], dict], env: Any) -> dict:
     return table
 
 
+class RouteRow:
+    """One cell's row of :class:`RouteRisks`: the predicted ``p_hat`` of the ``n`` moves after
+    an exact fix at the cell's centre along the path from there (the first ``known`` of them
+    predicted so far) and the cells they reach. The fork that predicts is kept until the row
+    is complete (a dropped one is rebuilt from the row's seed and played again from the fix:
+    the same draws)."""
+
+    __slots__ = ("fork", "known", "lands", "n", "p", "path", "siblings")
+
+    def __init__(self, path: np.ndarray, lands: np.ndarray, fork: ParticleBelief) -> None:
+        self.path, self.lands, self.fork = path, lands, fork
+        self.n = len(lands)
+        self.p = np.zeros(HORIZON)
+        self.known = 0
+        self.siblings: list[RouteRow] = []  # the rows filled with it (its chain)
+
+    @property
+    def complete(self) -> bool:
+        return self.known >= self.n
+
+    def must_grow(self, price: float) -> bool:
+        """Must this unfinished row be predicted further for ``price``, whatever the cells it
+        reaches cost? Yes where its failure so far costs less than the cheapest gap could
+        (each costs at least ``price * risk + (1 - risk)``: a fix, or the end, after it)."""
+        risk = 1.0 - np.cumprod(1.0 - self.p[: self.known])
+        return bool(price * risk[-1] < (price * risk + (1.0 - risk)).min())
+
+
 class RouteRisks:
     """Per map and goal, per cell: the :func:`predicted_moves` row of an exact fix at the
     cell's centre along the path the navigator plans from there, and the cells that path
-    reaches. Filled a chain at a time (a cell and the cells its route runs through); each row
-    draws from a generator seeded by its goal and cell, so a row is the same whatever was
-    played before. Shared by every price."""
+    reaches (:class:`RouteRow`). A row is predicted only as far ahead as a price asks
+    (:data:`ROW_CHUNK` moves at a time: a dear failure ends every gap early), new rows a
+    chain at a time (a cell and the cells its route runs through) in one batched prediction.
+    Each row draws from a generator seeded by its goal and cell, so a row is the same however
+    far and in whatever company it was predicted, and whatever was played before. Shared by
+    every price. ``first``: the moves a new row is predicted at once (:data:`HORIZON`: whole
+    rows, for a family of prices that will read them whole, as calibration's does)."""
 
-    def __init__(self) -> None:
-        self.tables: OrderedDict[tuple[int, Any], dict[int, Row]] = OrderedDict()
+    def __init__(self, first: int = ROW_CHUNK) -> None:
+        self.first = first
+        self.tables: OrderedDict[tuple[int, Any], dict[int, RouteRow]] = OrderedDict()
+        # the tables whose unfinished rows keep their forks, the most recently grown last
+        self._holding: OrderedDict[int, dict[int, RouteRow]] = OrderedDict()
 
-    def row(self, env: Any, cell: int) -> Row:
+    def row(self, env: Any, cell: int, upto: int, price: float | None = None) -> RouteRow:
+        """``cell``'s row, predicted at least ``upto`` moves ahead (or complete); with
+        ``price``, the row's chain that must grow for it too (:meth:`RouteRow.must_grow`),
+        in the same batched prediction."""
         table = recent_table(self.tables, env)
         if cell not in table:
             chain, c = [], cell
@@ -116,27 +156,65 @@ class RouteRisks:
                     break
                 c = hops[c]
             self._fill(env, chain, table)
-        return table[cell]
+        row = table[cell]
+        if row.known < min(upto, row.n):
+            if row.fork is None:  # dropped: the same draws again from the fix
+                row.fork, row.known = self._fork(env, cell), 0
+            grow = [row]
+            if price is not None and row.known > 0:
+                grow += [r for r in row.siblings if r is not row and r.fork is not None
+                         and r.known == row.known and not r.complete]
+            self._predict(env, grow, upto)
+            self._hold(table)
+        return row
 
     @staticmethod
-    def _fill(env: Any, cells: list[int], table: dict[int, Row]) -> None:
+    def _fork(env: Any, cell: int) -> ParticleBelief:
+        """The prediction's fork for an exact fix at ``cell``: its generator seeded by the
+        goal and the cell."""
+        planner, goal = env.navigator.planner, env.navigator.route.goal
+        rng = np.random.default_rng((goal[0] * planner.map.shape[1] + goal[1], cell))
+        b = widened(env.belief, rng)
+        b.reset(planner.centers[cell], rng)
+        return b
+
+    def _fill(self, env: Any, cells: list[int], table: dict[int, RouteRow]) -> None:
         nav = env.navigator
-        planner, goal = nav.planner, nav.route.goal
-        goal_index = goal[0] * planner.map.shape[1] + goal[1]
-        paths, beliefs = [], []
+        planner = nav.planner
+        rows = []
         for c in cells:
-            centre = planner.centers[c]
-            paths.append(planner.path(nav.route, centre))
-            rng = np.random.default_rng((goal_index, c))
-            b = widened(env.belief, rng)
-            b.reset(centre, rng)  # an exact fix there
-            beliefs.append(b)
-        p = predicted_moves(beliefs, paths, [env.goal] * len(cells))
-        for j, c in enumerate(cells):
-            n = min(HORIZON, len(paths[j]) - 1)
-            lands = np.array([planner.node(paths[j][k]) for k in range(1, n + 1)],
-                             dtype=np.int64)
-            table[c] = (p[j, :n], lands)
+            path = planner.path(nav.route, planner.centers[c])
+            n = min(HORIZON, len(path) - 1)
+            lands = np.array([planner.node(path[k]) for k in range(1, n + 1)], dtype=np.int64)
+            rows.append(RouteRow(path, lands, self._fork(env, c)))
+        for r in rows:
+            r.siblings = rows
+        self._predict(env, rows, self.first)
+        table.update(zip(cells, rows, strict=True))
+        self._hold(table)
+
+    @staticmethod
+    def _predict(env: Any, rows: list[RouteRow], upto: int) -> None:
+        """Predict ``rows`` (all ``known`` alike) on to ``upto`` moves, in one batched call
+        per move; a row that completes lets its fork go."""
+        start = rows[0].known
+        out = np.stack([r.p for r in rows])
+        predicted_moves([r.fork for r in rows], [r.path for r in rows], [env.goal] * len(rows),
+                        out, range(start, min(upto, HORIZON)))
+        for r, p in zip(rows, out, strict=True):
+            r.p, r.known = p, min(upto, r.n)
+            if r.complete:
+                r.fork = None
+
+    def _hold(self, table: dict[int, RouteRow]) -> None:
+        """``table`` has just grown: its forks are kept, those of all but the
+        :data:`FORKS_KEPT` tables grown most recently dropped (a table of many cells keeps
+        some MB of them; a row that needs its fork again rebuilds it)."""
+        self._holding.pop(id(table), None)
+        self._holding[id(table)] = table
+        while len(self._holding) > FORKS_KEPT:
+            for r in self._holding.popitem(last=False)[1].values():
+                r.fork = None
 
 
 def best_gap(p: np.ndarray, lands: np.ndarray, price: float, values: dict[int, float],
@@ -166,24 +244,33 @@ class ScheduleCore:
         self.price = price
         self.risks = risks or RouteRisks()
         self._values: OrderedDict[tuple[int, Any], dict[int, float]] = OrderedDict()
+        self._ahead: OrderedDict[tuple[int, Any], dict[int, int]] = OrderedDict()
 
     def value(self, env: Any, cell: int) -> float:
         """The expected cost from an exact fix at ``cell`` to the goal (fixes + price *
         failure), solved towards the goal first (an explicit stack: routes run long)."""
         values = recent_table(self._values, env)
+        ahead = recent_table(self._ahead, env)  # how far each row is read at this price
         stack = [cell]
         while stack:
             c = stack[-1]
             if c in values:
                 stack.pop()
                 continue
-            p, lands = self.risks.row(env, c)
+            row = self.risks.row(env, c, ahead.get(c, ROW_CHUNK), self.price)
+            p, lands = row.p[:row.known], row.lands[:row.known]
             missing = [int(d) for d in lands if int(d) not in values and int(d) != c]
             if missing:
                 stack.extend(dict.fromkeys(missing))
                 continue
-            values[c] = best_gap(p, lands, self.price, values, c)[0]
-            stack.pop()
+            cost = best_gap(p, lands, self.price, values, c, ends=row.complete)[0]
+            if row.complete or self.price * (1.0 - np.cumprod(1.0 - p)[-1]) >= cost:
+                # no longer gap can cost less: its failure alone costs more (the floats as
+                # best_gap's, which only grow along the row)
+                values[c] = cost
+                stack.pop()
+            else:
+                ahead[c] = 2 * row.known  # doubled: a cheap failure reads whole rows
         return values[cell]
 
     def gaps(self, envs: Sequence[Any]) -> list[int]:
@@ -229,7 +316,7 @@ class Schedule:
     """``sched``: after each fix (and at the start) move the planned gap, then localize; a
     :class:`ScheduleBatch` of one env."""
 
-    acts_on_observations = False  # reads its env: evaluation runs it episode by episode
+    acts_on_observations = False  # reads its env: evaluation binds its batch to the envs
 
     def __init__(self, env: Any, price: float, name: str = "",
                  risks: RouteRisks | None = None) -> None:
@@ -248,14 +335,21 @@ class Schedule:
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
         return int(self._batch.act([0], np.asarray(obs)[None], [info])[0])
 
+    def batch(self, n: int) -> ScheduleBatch:
+        """This schedule for ``n`` envs (bound by :func:`~uwloc.planners.episode.run_batched`),
+        its route table shared: the gaps of envs that fix at the same step planned in one
+        batched prediction, the episodes this planner plays alone (tested)."""
+        return ScheduleBatch(self.core.price, n, self.core.risks, self.name)
+
 
 class ScheduleBatch:
     """``n`` schedules at one price over a vector env's envs (:meth:`bind`), those that have
     just fixed planned in one batched prediction: the calibration's imagined episodes."""
 
-    def __init__(self, price: float, n: int, risks: RouteRisks | None = None) -> None:
+    def __init__(self, price: float, n: int, risks: RouteRisks | None = None,
+                 name: str = "") -> None:
         self.core = ScheduleCore(price, risks)
-        self.name, self.n = f"sched:price={price:g}", n
+        self.name, self.n = name or f"sched:price={price:g}", n
         self.envs: list[Any] = []
         self._left = np.zeros(n, dtype=np.int64)
         self._plan = np.ones(n, dtype=bool)
@@ -283,8 +377,9 @@ class ScheduleBatch:
 
 def schedule_batches() -> Callable[[float, int], ScheduleBatch]:
     """``(price, n) -> ScheduleBatch``, every price sharing one route table: the family
-    :func:`schedule_curve` plays."""
-    risks = RouteRisks()
+    :func:`schedule_curve` plays. Its rows are predicted whole at once: the cheap prices read
+    them to the end, and grown a chunk at a time they cost half as much again."""
+    risks = RouteRisks(first=HORIZON)
     return lambda price, n: ScheduleBatch(price, n, risks)
 
 
