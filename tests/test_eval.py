@@ -297,6 +297,17 @@ def test_batched_chunks_give_the_per_episode_rows(setting: Setting) -> None:
         assert len({r["steps"] for r in batched}) > 1
 
 
+def test_the_schedule_batched_on_its_envs_gives_the_per_episode_rows() -> None:
+    """``sched`` reads its env, yet batches: bound to the chunk's envs, the gaps of envs that
+    fix at the same step planned in one call, the rows those of its episodes one by one."""
+    plan = grid_plan(["sched:price=40"], [TRAIN], 6, seed=11)
+    batched = worker.run_chunk(plan.tasks())
+    alone = worker.run_chunk(plan.tasks(), batched=False)
+    assert _untimed(batched) == _untimed(alone)
+    assert all(r["decision_ms_shared"] > 1 for r in batched)
+    assert {r["planner"] for r in batched} == {"sched:price=40"}
+
+
 def test_planners_that_read_the_env_keep_the_per_episode_path() -> None:
     from uwloc.planners.base import Replicas, make_batch
     from uwloc.sim.env import LocalizeEnv

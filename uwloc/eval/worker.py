@@ -6,7 +6,8 @@ milliseconds. Reuse is safe because ``env.reset(seed)`` reseeds every noise stre
 ``planner.reset(seed)`` forgets the previous episode, so a row depends only on its task.
 
 A chunk of several episodes whose planner acts on observations alone (heuristics, the RL
-adapter, shields; :func:`uwloc.planners.base.make_batch`) runs all at once on a vector env
+adapter, shields; :func:`uwloc.planners.base.make_batch`), or has a batch bound to the envs
+it reads (``sched``), runs all at once on a vector env
 (:func:`uwloc.planners.episode.run_batched`), which gives the same rows, timing aside; the
 others (CC-POMCP, which reads the env) and chunks that count cells run episode by episode.
 """

@@ -34,7 +34,9 @@ class Planner(Protocol):
 
 class PlannerBatch(Protocol):
     """One planner spec acting for ``n`` envs at once; env ``k``'s episode is the one the
-    planner alone would play in it. ``slots`` name the envs of a call (distinct, < ``n``)."""
+    planner alone would play in it. ``slots`` name the envs of a call (distinct, < ``n``).
+    A batch of a planner that reads its env (``sched``) also has ``bind(envs)``: the
+    vector env's envs, slot ``k`` acting for ``envs[k]`` (:func:`run_batched` binds it)."""
 
     name: str
     n: int
@@ -69,13 +71,14 @@ class Replicas:
 
 def make_batch(spec: str, n: int, **context: Any) -> PlannerBatch | None:
     """A :class:`PlannerBatch` of ``spec`` for ``n`` envs, or None where the planner does not
-    act on ``(obs, info)`` alone (it reads the env: run it episode by episode)."""
+    act on ``(obs, info)`` alone and offers no batch that reads the envs it is bound to
+    (CC-POMCP: run it episode by episode)."""
     planner = make_planner(spec, **context)
-    if not getattr(planner, "acts_on_observations", False):
-        return None
     batch = getattr(planner, "batch", None)
     if batch is not None:
         return batch(n)  # type: ignore[no-any-return]
+    if not getattr(planner, "acts_on_observations", False):
+        return None
     return Replicas([planner, *(make_planner(spec, **context) for _ in range(n - 1))])
 
 

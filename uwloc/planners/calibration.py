@@ -202,11 +202,7 @@ def play_knobs(model: Any, knobs: Sequence[float],
                disable=not sys.stderr.isatty(), dynamic_ncols=True)
     try:
         for knob in bar:
-            planners = batch_of(float(knob), n)
-            bind = getattr(planners, "bind", None)
-            if bind is not None:  # a batch that reads its envs (sched)
-                bind(venv.envs)
-            results = run_batched(venv, planners, seeds)
+            results = run_batched(venv, batch_of(float(knob), n), seeds)  # (binds sched's)
             rows.append((np.mean([bool(r.failure) for r in results]),
                          np.mean([r.localizations for r in results]),
                          np.mean([r.risk_spent for r in results])))

@@ -119,6 +119,9 @@ def run_batched(venv: LocalizeVectorEnv, planners: PlannerBatch, seeds: Sequence
     """One episode per seed (results in seed order), up to ``min(venv.num_envs,
     planners.n)`` at a time, all running envs decided for in one call per step."""
     n = min(venv.num_envs, planners.n, len(seeds))
+    bind = getattr(planners, "bind", None)
+    if bind is not None:  # a batch that reads its envs (sched)
+        bind(venv.envs)
     running: list[_Running | None] = [None] * n
     results: dict[int, EpisodeResult] = {}
     queue = iter(range(len(seeds)))
