@@ -48,7 +48,7 @@ PRICES = (1000.0, 700.0, 450.0, 300.0, 200.0, 135.0, 90.0, 60.0, 40.0, 27.0, 18.
 # plays its 200 tasks once per price); each is some 100 kB
 GOALS_KEPT = 256
 GAP_CHUNK = 8  # moves predicted at a time when planning a gap (most gaps are short)
-ROW_CHUNK = 16  # moves a table row is predicted ahead at a time
+ROW_CHUNK = 16  # moves a new table row is predicted ahead (then doubled as a price asks)
 FORKS_KEPT = 4  # tables (per map and goal) whose unfinished rows keep their forks
 VERSION = "1"  # in the calibration cache's key: bump when the schedule's episodes change
 # The forks that predict: SPREAD times the belief's particles, their moves drawn stratified
@@ -117,19 +117,12 @@ class RouteRow:
     def complete(self) -> bool:
         return self.known >= self.n
 
-    def must_grow(self, price: float) -> bool:
-        """Must this unfinished row be predicted further for ``price``, whatever the cells it
-        reaches cost? Yes where its failure so far costs less than the cheapest gap could
-        (each costs at least ``price * risk + (1 - risk)``: a fix, or the end, after it)."""
-        risk = 1.0 - np.cumprod(1.0 - self.p[: self.known])
-        return bool(price * risk[-1] < (price * risk + (1.0 - risk)).min())
-
 
 class RouteRisks:
     """Per map and goal, per cell: the :func:`predicted_moves` row of an exact fix at the
     cell's centre along the path the navigator plans from there, and the cells that path
     reaches (:class:`RouteRow`). A row is predicted only as far ahead as a price asks
-    (:data:`ROW_CHUNK` moves at a time: a dear failure ends every gap early), new rows a
+    (:data:`ROW_CHUNK` moves, then doubled: a dear failure ends every gap early), new rows a
     chain at a time (a cell and the cells its route runs through) in one batched prediction.
     Each row draws from a generator seeded by its goal and cell, so a row is the same however
     far and in whatever company it was predicted, and whatever was played before. Shared by
@@ -142,10 +135,12 @@ class RouteRisks:
         # the tables whose unfinished rows keep their forks, the most recently grown last
         self._holding: OrderedDict[int, dict[int, RouteRow]] = OrderedDict()
 
-    def row(self, env: Any, cell: int, upto: int, price: float | None = None) -> RouteRow:
+    def row(self, env: Any, cell: int, upto: int, with_chain: bool = False) -> RouteRow:
         """``cell``'s row, predicted at least ``upto`` moves ahead (or complete); with
-        ``price``, the row's chain that must grow for it too (:meth:`RouteRow.must_grow`),
-        in the same batched prediction."""
+        ``with_chain``, the unfinished rows filled with it and predicted as far grow with it,
+        in the same batched prediction (a price that reads one row further reads its
+        neighbours' further too: grown one by one, a cheap price's rows cost half as much
+        again)."""
         table = recent_table(self.tables, env)
         if cell not in table:
             chain, c = [], cell
@@ -161,7 +156,7 @@ class RouteRisks:
             if row.fork is None:  # dropped: the same draws again from the fix
                 row.fork, row.known = self._fork(env, cell), 0
             grow = [row]
-            if price is not None and row.known > 0:
+            if with_chain and row.known > 0:
                 grow += [r for r in row.siblings if r is not row and r.fork is not None
                          and r.known == row.known and not r.complete]
             self._predict(env, grow, upto)
@@ -257,7 +252,7 @@ class ScheduleCore:
             if c in values:
                 stack.pop()
                 continue
-            row = self.risks.row(env, c, ahead.get(c, ROW_CHUNK), self.price)
+            row = self.risks.row(env, c, ahead.get(c, ROW_CHUNK), with_chain=True)
             p, lands = row.p[:row.known], row.lands[:row.known]
             missing = [int(d) for d in lands if int(d) not in values and int(d) != c]
             if missing:
