@@ -143,9 +143,12 @@ def test_resuming_a_spent_budget_finishes_only_what_is_unfinished(tmp_path: Path
     third.train()
     assert third.counters.rounds == done.counters.rounds and (tmp_path / "selection.csv").exists()
     # a larger budget trains on, and the choice is made again from the pool as it is now
+    # (larger than what the first run spent, however loaded the machine: a budget of minutes
+    # is wall time, and a round on a busy CI core can overrun the first one's twice over)
     chosen_before = (tmp_path / "selection.csv").stat().st_mtime_ns
-    more = Trainer(toy_config(**{"train.steps": None, "train.minutes": 0.08, **QUICK}), Corridor,
-                   tmp_path, resume=True, progress=False)
+    larger = 2 * done.counters.wall_time / 60 + 0.04
+    more = Trainer(toy_config(**{"train.steps": None, "train.minutes": larger, **QUICK}),
+                   Corridor, tmp_path, resume=True, progress=False)
     result = more.train()
     assert more.counters.rounds > done.counters.rounds and more.counters.evals > done.counters.evals
     chosen = [r for r in rows(tmp_path / "selection.csv") if r["chosen"] == "True"]
