@@ -34,6 +34,20 @@ def test_path_is_hazard_free_and_one_step_apart():
     assert 45 <= nav.path_steps <= 65  # "about 55 steps"
 
 
+def test_the_cells_of_many_points_are_each_points_cell() -> None:
+    """``nodes`` (one pass over a path) gives ``node`` of every point: cell borders, rock
+    (its nearest open cell) and points off the map included."""
+    nav, assets, _ = _planned()
+    planner, step = nav.planner, assets.map.cell_size
+    w, h = assets.map.size_m
+    rng = np.random.default_rng(0)
+    points = np.concatenate([rng.uniform([-2 * step, -2 * step], [w + 2 * step, h + 2 * step],
+                                         (500, 2)),
+                             step * rng.integers(0, 20, (100, 2)).astype(float),  # borders
+                             nav.waypoints])
+    assert planner.nodes(points).tolist() == [planner.node(p) for p in points]
+
+
 def test_replanning_from_a_fix_and_steps_to_goal():
     nav, _, start = _planned()
     full = nav.steps_to_goal(start)

@@ -180,7 +180,7 @@ class RouteRisks:
         for c in cells:
             path = planner.path(nav.route, planner.centers[c])
             n = min(HORIZON, len(path) - 1)
-            lands = np.array([planner.node(path[k]) for k in range(1, n + 1)], dtype=np.int64)
+            lands = planner.nodes(path[1: n + 1])
             rows.append(RouteRow(path, lands, self._fork(env, c)))
         for r in rows:
             r.siblings = rows
@@ -221,7 +221,7 @@ def best_gap(p: np.ndarray, lands: np.ndarray, price: float, values: dict[int, f
     if len(p) == 0:
         return 0.0, 1
     risk = 1.0 - np.cumprod(1.0 - p)
-    after = np.array([values[int(d)] if int(d) != here else 0.0 for d in lands]) + 1.0
+    after = np.array([values[d] if d != here else 0.0 for d in lands.tolist()]) + 1.0
     if ends and len(p) < HORIZON:
         after[-1] = 0.0  # the path ends: the final approach, no fix
     cost = price * risk + (1.0 - risk) * after
@@ -254,7 +254,7 @@ class ScheduleCore:
                 continue
             row = self.risks.row(env, c, ahead.get(c, ROW_CHUNK), with_chain=True)
             p, lands = row.p[:row.known], row.lands[:row.known]
-            missing = [int(d) for d in lands if int(d) not in values and int(d) != c]
+            missing = [d for d in lands.tolist() if d not in values and d != c]
             if missing:
                 stack.extend(dict.fromkeys(missing))
                 continue
@@ -297,9 +297,11 @@ class ScheduleCore:
         cost found)."""
         n = min(HORIZON, len(path) - 1)
         seen = min(known, n)
-        planner = env.navigator.planner
-        lands = np.array([planner.node(path[k]) for k in range(1, seen + 1)], dtype=np.int64)
-        values = {int(d): self.value(env, int(d)) for d in lands}
+        lands = env.navigator.planner.nodes(path[1: seen + 1])
+        values = recent_table(self._values, env)  # every cell's cost solved so far
+        for d in dict.fromkeys(lands.tolist()):
+            if d not in values:
+                self.value(env, d)  # (fills ``values``)
         if seen == n:  # the whole horizon (or the path's end) is known
             return best_gap(p[:n], lands, self.price, values, -1)[1]
         cost, k = best_gap(p[:seen], lands, self.price, values, -1, ends=False)

@@ -146,6 +146,14 @@ class RoutePlanner:
         """Flat index of the traversable cell at, or nearest to, ``xy`` (plain Python: hot)."""
         return self._node(*_floats(xy))
 
+    def nodes(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`node` of each point of ``xy`` (k, 2), in one pass (the same floors and
+        clamps: a path's cells, where a schedule reads them by the dozen)."""
+        rows, cols = self._rows, self._cols
+        col = np.clip(np.floor(xy[:, 0] / self.step), 0, cols - 1).astype(np.int64)
+        row = np.clip(rows - 1 - np.floor(xy[:, 1] / self.step), 0, rows - 1).astype(np.int64)
+        return self.nearest[row * cols + col]
+
     def _node(self, x: float, y: float) -> int:
         """:meth:`node` of (x, y): the grid cell clamped to the map (the clamps as
         comparisons: ``min``/``max`` calls cost d_hat a microsecond per step)."""
