@@ -337,7 +337,9 @@ def main() -> None:
     p.add_argument("--ceiling-episodes", type=int, default=1000,
                    help="with --ceiling-seed: the fresh episodes per threshold and map")
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
-    p.add_argument("--plot", type=Path, default=Path("docs/images/transfer_failure_vs_budget.png"))
+    p.add_argument("--plot", type=Path, default=None,
+                   help="where the failure-against-c_hat plot goes (default: in --out; the "
+                   "README's figures are written with an explicit path into docs/images)")
     p.add_argument("--plot-shields", type=Path, default=None, metavar="PNG",
                    help="with --shields-only and one mode: plot its failure against c_hat")
     args = p.parse_args()
@@ -382,7 +384,7 @@ def main() -> None:
                "all_kept": all(r["budget_kept"] for r in rows)}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     (args.out / "summary.md").write_text(table + "\n")
-    plot(rows, args.plot)
+    plot(rows, args.plot or args.out / "failure_vs_budget.png")
     print(f"budget kept in {sum(r['budget_kept'] for r in rows)} of {len(rows)} (map, c_hat)")
 
 
