@@ -80,6 +80,27 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path: Path) -> None:
                      for a in two.aggregates]
 
 
+def test_calibrations_run_in_the_workers_one_map_each(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """With two workers, a new map's calibration runs in the pool, not in the process that
+    checks the plan (it only reads the curves back), each map's curve once."""
+    from uwloc.eval.evaluate import check_plan
+    from uwloc.planners import calibration
+
+    monkeypatch.setenv("UWLOC_CACHE_DIR", str(tmp_path))  # the spawned workers inherit it
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("calibrated in the parent")
+
+    monkeypatch.setattr(calibration, "play_knobs", refuse)
+    settings = [TRAIN, Setting("gen0", {"map": "gen:0", "n_particles": 50})]
+    plan = small_plan(["ctp:c=0.3,tasks=4", "ctp:c=0.2,tasks=4"], 2, settings)
+    check_plan(plan, workers=2)
+    assert len(list((tmp_path / "calibration").glob("*.json"))) == 2
+    with pytest.raises(AssertionError, match="in the parent"):  # one worker: here, as before
+        check_plan(small_plan(["ctp:c=0.3,tasks=5"], 2, settings), workers=1)
+
+
 def test_a_reused_env_gives_the_same_episode_as_a_fresh_one() -> None:
     # workers keep envs across tasks: episode order must not matter
     tasks = small_plan(["m2xl"], episodes=3).tasks()

@@ -14,8 +14,8 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
 from uwloc.errors import UwlocError
-from uwloc.eval.plan import Task
-from uwloc.eval.worker import init_pool_worker, run_chunk
+from uwloc.eval.plan import Setting, Task
+from uwloc.eval.worker import init_pool_worker, prepare, run_chunk
 
 OnRows = Callable[[list[dict[str, Any]]], None]
 BACKENDS = ("local", "ray")
@@ -26,12 +26,30 @@ def run_inline(chunks: list[list[Task]], on_rows: OnRows, batched: bool = True) 
         on_rows(run_chunk(chunk, batched))
 
 
+def _pool(workers: int) -> ProcessPoolExecutor:
+    """``workers`` fresh processes (spawned: no inherited MuJoCo or torch state), each ending
+    with this one."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(
+        "spawn"), initializer=init_pool_worker, initargs=(os.getpid(),))
+
+
+def prepare_in_pool(groups: list[tuple[Setting, list[tuple[str, float]]]],
+                    workers: int) -> None:
+    """:func:`~uwloc.eval.worker.prepare` of each setting's planners, the settings spread
+    over a pool of ``workers``: a calibration per map, the maps in parallel. The first error
+    is raised as it was (a bad spec fails as it would in this process)."""
+    pool = _pool(min(workers, len(groups)))
+    try:
+        for future in [pool.submit(prepare, setting, cells) for setting, cells in groups]:
+            future.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 def run_pool(chunks: list[list[Task]], workers: int, on_rows: OnRows,
              batched: bool = True) -> None:
-    """A pool of ``workers`` fresh processes (spawned: no inherited MuJoCo or torch state)."""
-    ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_pool_worker,
-                               initargs=(os.getpid(),))
+    """A pool of ``workers`` fresh processes (:func:`_pool`) running the chunks."""
+    pool = _pool(workers)
     try:
         pending = {pool.submit(run_chunk, chunk, batched) for chunk in chunks}
         while pending:

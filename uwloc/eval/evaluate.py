@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from uwloc.atomic import atomic_write_text
 from uwloc.errors import UwlocError
-from uwloc.eval.backends import import_ray, run_chunks
+from uwloc.eval.backends import import_ray, prepare_in_pool, run_chunks
 from uwloc.eval.metrics import (
     AGGREGATE_COLUMNS,
     EPISODE_COLUMNS,
@@ -47,8 +47,19 @@ class EvalReport:
     wall_s: float
 
 
-def check_plan(plan: EvalPlan) -> None:
-    """Build every env once and every planner on it, so bad input fails here, not in a worker."""
+# planner families that calibrate per map on first use (minutes for sched, cached on disk)
+CALIBRATING = ("ctp", "sched")
+
+
+def calibrates(spec: str) -> bool:
+    """Does ``spec`` read a curve of its map's imagined episodes when it is built?"""
+    return spec.partition(":")[0].strip().lower() in CALIBRATING or "calibrate=" in spec
+
+
+def check_plan(plan: EvalPlan, workers: int = 1) -> None:
+    """Build every env once and every planner on it, so bad input fails here, not in a worker.
+    With ``workers`` > 1 the planners that calibrate are built first in a pool, one map per
+    worker (each map's calibration once, cached; the loop below then reads them back)."""
     from uwloc.planners.base import _looks_like_path, make_planner, planner_names
     from uwloc.sim.env import LocalizeEnv
 
@@ -63,6 +74,13 @@ def check_plan(plan: EvalPlan) -> None:
             envs[setting.name] = LocalizeEnv(**setting.env)
         except TypeError as exc:
             raise UwlocError(f"setting {setting.name!r}: {exc}") from None
+    groups: dict[str, list[tuple[str, float]]] = {}
+    for cell in plan.cells:
+        if calibrates(cell.planner):
+            groups.setdefault(cell.setting.name, []).append((cell.planner, cell.c_hat))
+    if workers > 1 and len(groups) > 1:
+        by_name = {s.name: s for s in plan.settings}
+        prepare_in_pool([(by_name[name], cells) for name, cells in groups.items()], workers)
     for cell in plan.cells:
         env = envs[cell.setting.name]
         make_planner(cell.planner, env_config=env.config, env=env, c_hat=cell.c_hat)
@@ -98,7 +116,7 @@ def evaluate(plan: EvalPlan, out: str | Path, workers: int = 1, backend: str = "
     if backend == "ray":
         import_ray()  # fail before any work if Ray is missing
     if check:
-        check_plan(plan)
+        check_plan(plan, workers if backend == "local" else 1)
     store = ResultStore(out)
     wanted = {t.key for t in plan.tasks()}
     rows = {_key(r): r for r in store.open(plan, resume, overwrite) if _key(r) in wanted}

@@ -89,6 +89,15 @@ def _one_thread() -> None:
         sys.modules["torch"].set_num_threads(1)
 
 
+def prepare(setting: Setting, cells: list[tuple[str, float]]) -> None:
+    """Build the planners ``(spec, c_hat)`` on ``setting``'s env, for their calibrations
+    (``ctp``, ``sched``, ``calibrate=map``): computed here and cached on disk, where the
+    parent reads them back (:func:`uwloc.eval.evaluate.check_plan`, one map per worker)."""
+    env = _setting(setting).env
+    for spec, c_hat in cells:
+        make_planner(spec, env_config=env.config, env=env, c_hat=c_hat)
+
+
 def init_pool_worker(parent: int | None = None) -> None:
     """Initializer of pool processes: each is one core's worth of work, and each exits when
     the process that started it dies. A pool worker waits on a task queue whose write end it
