@@ -47,20 +47,12 @@ class EvalReport:
     wall_s: float
 
 
-# planner families that calibrate per map on first use (minutes for sched, cached on disk)
-CALIBRATING = ("ctp", "sched")
-
-
-def calibrates(spec: str) -> bool:
-    """Does ``spec`` read a curve of its map's imagined episodes when it is built?"""
-    return spec.partition(":")[0].strip().lower() in CALIBRATING or "calibrate=" in spec
-
-
 def check_plan(plan: EvalPlan, workers: int = 1) -> None:
     """Build every env once and every planner on it, so bad input fails here, not in a worker.
     With ``workers`` > 1 the planners that calibrate are built first in a pool, one map per
     worker (each map's calibration once, cached; the loop below then reads them back)."""
     from uwloc.planners.base import _looks_like_path, make_planner, planner_names
+    from uwloc.planners.calibration import calibrates
     from uwloc.sim.env import LocalizeEnv
 
     names = set(planner_names())

@@ -158,6 +158,16 @@ def robot_model(env_config: Any) -> Any:
                        world_fix=env_config.assumed_fix, filter_motion=None, filter_fix=None)
 
 
+# planner families that calibrate per map when built (minutes a map for sched, then cached)
+CALIBRATING = ("ctp", "sched")
+
+
+def calibrates(spec: str) -> bool:
+    """Does ``spec`` read a curve of its map's imagined episodes when it is built (``ctp``,
+    ``sched``, an RL spec with ``calibrate=map``)?"""
+    return spec.partition(":")[0].strip().lower() in CALIBRATING or "calibrate=" in spec
+
+
 def imagined_curve(env_config: Any, label: str, knobs: Sequence[float],
                    batch_of: Callable[[float, int], PlannerBatch],
                    tasks: int = CALIBRATION_TASKS) -> Curve:

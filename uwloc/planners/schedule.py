@@ -135,12 +135,11 @@ class RouteRisks:
         # the tables whose unfinished rows keep their forks, the most recently grown last
         self._holding: OrderedDict[int, dict[int, RouteRow]] = OrderedDict()
 
-    def row(self, env: Any, cell: int, upto: int, with_chain: bool = False) -> RouteRow:
-        """``cell``'s row, predicted at least ``upto`` moves ahead (or complete); with
-        ``with_chain``, the unfinished rows filled with it and predicted as far grow with it,
-        in the same batched prediction (a price that reads one row further reads its
-        neighbours' further too: grown one by one, a cheap price's rows cost half as much
-        again)."""
+    def row(self, env: Any, cell: int, upto: int) -> RouteRow:
+        """``cell``'s row, predicted at least ``upto`` moves ahead (or complete). The
+        unfinished rows filled with it and predicted as far grow with it, in the same batched
+        prediction (a price that reads one row further reads its neighbours' further too:
+        grown one by one, a cheap price's rows cost half as much again)."""
         table = recent_table(self.tables, env)
         if cell not in table:
             chain, c = [], cell
@@ -156,7 +155,7 @@ class RouteRisks:
             if row.fork is None:  # dropped: the same draws again from the fix
                 row.fork, row.known = self._fork(env, cell), 0
             grow = [row]
-            if with_chain and row.known > 0:
+            if row.known > 0:
                 grow += [r for r in row.siblings if r is not row and r.fork is not None
                          and r.known == row.known and not r.complete]
             self._predict(env, grow, upto)
@@ -252,7 +251,7 @@ class ScheduleCore:
             if c in values:
                 stack.pop()
                 continue
-            row = self.risks.row(env, c, ahead.get(c, ROW_CHUNK), with_chain=True)
+            row = self.risks.row(env, c, ahead.get(c, ROW_CHUNK))
             p, lands = row.p[:row.known], row.lands[:row.known]
             missing = [d for d in lands.tolist() if d not in values and d != c]
             if missing:
