@@ -383,3 +383,42 @@ def test_stratified_propagation_is_refused_where_nothing_is_discrete():
     with pytest.raises(UwlocError, match="gaussian"):
         make_config(propagation="stratified", world_motion="gaussian")
     make_config(propagation="stratified", world_motion="gaussian", filter_motion="paper")
+
+
+@pytest.mark.parametrize("propagation", ["independent", "stratified"])
+def test_a_path_predicted_in_one_call_is_the_moves_predicted_one_by_one(propagation):
+    """``predict_along``'s one compiled call over every move gives each belief what
+    ``assess`` then ``advance`` give move after move, bit for bit: the p_hat of each move,
+    the arrays after it (resampled on the long paths, recovered where every particle hit
+    rock) and the generators' streams; paths of different lengths, a range that starts part
+    way."""
+    from uwloc.estimation.features import Goal
+    from uwloc.estimation.particle_filter import _predict_each, predict_along
+
+    def forks():
+        beliefs, assets = _stepped_beliefs(4)
+        return [b.fork(np.random.default_rng(10 + k), spread=2, propagation=propagation)
+                for k, b in enumerate(beliefs)], assets
+
+    fused, assets = forks()
+    stepped, _ = forks()
+    cs = assets.map.cell_size
+    goal = Goal(assets.map.cell_center(assets.map.goal), 0.6 * cs)
+    paths = []
+    for k, b in enumerate(fused):
+        step = np.array([cs, 0.1 * k * cs])
+        paths.append(b.mean + np.arange(12 + 5 * k)[:, None] * step)
+    paths[1] = fused[1].mean + np.arange(8)[:, None] * np.array([0.0, -3.0 * cs])  # into rock
+    out_fused, out_stepped = np.full((4, 30), -1.0), np.full((4, 30), -1.0)
+    for moves in (range(0, 6), range(6, 30)):
+        predict_along(fused, paths, [goal] * 4, out_fused, moves)
+        _predict_each(stepped, paths, [goal] * 4, out_stepped, moves)
+    assert np.array_equal(out_fused, out_stepped)
+    assert fused[1].recovered and out_fused[1, 0] == 1.0
+    for a, b in zip(fused, stepped, strict=True):
+        for name in ("positions", "weights", "ids", "collided", "reached", "mean"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+        assert a.recovered == b.recovered and a._collapsed == b._collapsed
+        assert a._rng.random() == b._rng.random()
+    with pytest.raises(UwlocError, match="contiguous"):
+        predict_along(fused, paths, [goal] * 4, out_fused, range(0, 6, 2))

@@ -585,3 +585,127 @@ def lower_to_polygon(sdf: np.ndarray, xs: np.ndarray, ys: np.ndarray, poly: np.n
             v = -d if inside else d
             if not sdf[iy, ix] < v:  # np.minimum's choice, signed zeros included
                 sdf[iy, ix] = v
+
+
+@njit(cache=True)
+def predict_batch(field_ints: np.ndarray, field_floats: np.ndarray, positions: np.ndarray,
+                  weights: np.ndarray, ids: np.ndarray, collapsed: np.ndarray,
+                  generators: np.ndarray, disp: np.ndarray, n_out: np.ndarray,
+                  probs: np.ndarray, n_moves: np.ndarray, goal: np.ndarray,
+                  goal_radius: np.ndarray, threshold: float, stratified: bool,
+                  p_out: np.ndarray):
+    """E beliefs (one filter setting) each moved ``n_moves[e]`` times, conditioned on
+    surviving every move: per move, :func:`sweep_batch` (``p_hat`` into ``p_out[e, m]``),
+    :func:`move_batch` with survival, then :func:`resample_batch` (one uniform from the
+    belief's generator) or the recovery (each particle at its last free probe, uniform
+    weights) where the status asks. That is ``assess`` then ``advance`` move after move, the
+    same kernels on the same rows and draws, so the same bits (tested), without a Python
+    round per move (a schedule predicts tens of moves of tens of forks per decision).
+
+    Move m of belief e: its outcomes ``disp[e, m, :n_out[e, m]]`` with ``probs[e, m]``; its
+    field row e of ``field_ints`` / ``field_floats`` (:func:`sweep_batch`; index 7: the probe
+    spacing). Returns the final positions (E, N, 2), weights, lineage ids, collided and
+    reached flags (E, N), and whether the last move recovered (E,); a belief that did not
+    move keeps its inputs (and its ``collapsed`` flag, which a move clears)."""
+    n_env, n = positions.shape[0], positions.shape[1]
+    m_max = disp.shape[2]
+    pos = positions.copy()
+    w = weights.copy()
+    idv = ids.copy()
+    collided = np.zeros((n_env, n), dtype=np.bool_)
+    reached = np.zeros((n_env, n), dtype=np.bool_)
+    recovered = np.zeros(n_env, dtype=np.bool_)
+    col = collapsed.copy()
+    for m in range(disp.shape[1]):
+        count = 0
+        for e in range(n_env):
+            if m < n_moves[e]:
+                count += 1
+        if count == 0:
+            break
+        live = np.empty(count, dtype=np.intp)
+        j = 0
+        for e in range(n_env):
+            if m < n_moves[e]:
+                live[j] = e
+                j += 1
+        fi = np.empty((count, field_ints.shape[1]), dtype=field_ints.dtype)
+        ff = np.empty((count, field_floats.shape[1]))
+        ps = np.empty((count, n, 2))
+        ws = np.empty((count, n))
+        ii = np.empty((count, n), dtype=ids.dtype)
+        cs = np.empty(count, dtype=np.bool_)
+        ds = np.empty((count, m_max, 2))
+        ns = np.empty(count, dtype=n_out.dtype)
+        qs = np.empty((count, m_max))
+        gs = np.empty((count, 2))
+        rs = np.empty(count)
+        gens = np.empty(count, dtype=generators.dtype)
+        for j in range(count):
+            e = live[j]
+            fi[j] = field_ints[e]
+            ff[j] = field_floats[e]
+            ps[j] = pos[e]
+            ws[j] = w[e]
+            ii[j] = idv[e]
+            cs[j] = col[e]
+            ds[j] = disp[e, m]
+            ns[j] = n_out[e, m]
+            qs[j] = probs[e, m]
+            gs[j] = goal[e]
+            rs[j] = goal_radius[e]
+            gens[j] = generators[e]
+        ints, floats, _ = sweep_batch(fi, ff, ps, ws, ii, cs, ds, ns, qs, gs, rs,
+                                      np.zeros(count, dtype=np.bool_))
+        at = floats.shape[0] - count
+        for j in range(count):
+            p_out[live[j], m] = floats[at + j]
+        fbuf, ibuf, flags = move_batch(np.arange(count), ps, ws, ds, ns, qs, ints, floats,
+                                       gens, np.ones(count, dtype=np.bool_), threshold,
+                                       stratified)
+        size = count * n
+        ends = fbuf[: 2 * size].reshape((count, n, 2))
+        new_w = fbuf[2 * size : 3 * size].reshape((count, n))
+        cell = ibuf[:size].reshape((count, n))
+        status = ibuf[size:]
+        hit = flags[:size].reshape((count, n))
+        goal_hit = flags[size:].reshape((count, n))
+        for j in range(count):
+            e = live[j]
+            pos[e] = ends[j]
+            w[e] = new_w[j]
+            idv[e] = cell[j]
+            collided[e] = hit[j]
+            reached[e] = goal_hit[j]
+            col[e] = False
+            recovered[e] = False
+            if status[j] == 3:  # no weight left: ParticleBelief._recover's last free probes
+                _, k, inverse, first_hit, _, _, _, _ = sweep_arrays(ints, floats, count, n,
+                                                                    m_max)
+                spacing = ff[j, 7]
+                for i in range(n):
+                    o = cell[j, i] % ns[j]
+                    f = first_hit[j, inverse[j, i], o]
+                    if f < k[j]:  # field.probe_before: the probe before the first hit
+                        if f > 0:
+                            dx, dy = ds[j, o, 0], ds[j, o, 1]
+                            length = np.sqrt(dx * dx + dy * dy)
+                            frac = min(spacing * f, length) / max(length, 1e-12)
+                            pos[e, i, 0] = ps[j, i, 0] + frac * dx
+                            pos[e, i, 1] = ps[j, i, 1] + frac * dy
+                        else:
+                            pos[e, i, 0] = ps[j, i, 0]
+                            pos[e, i, 1] = ps[j, i, 1]
+                w[e] = 1.0 / n
+                collided[e] = False
+                reached[e] = False
+                recovered[e] = True
+            elif status[j] == 2:  # the effective sample size fell: resample (one uniform)
+                u = np.empty(1)
+                u[0] = next_double(generators[e])
+                out, out_ids, _ = resample_batch(pos[e : e + 1], w[e : e + 1],
+                                                 idv[e : e + 1], u)
+                pos[e] = out[0]
+                idv[e] = out_ids[0]
+                w[e] = 1.0 / n
+    return pos, w, idv, collided, reached, recovered, col

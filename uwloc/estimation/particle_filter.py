@@ -374,6 +374,72 @@ def _advance_discrete(bs: Sequence[ParticleBelief], commands: Sequence[np.ndarra
         _resample(resample)
 
 
+def predict_along(beliefs: Sequence[ParticleBelief], paths: Sequence[np.ndarray],
+                  goals: Sequence[Goal | None], out: np.ndarray, moves: range) -> None:
+    """Each belief along its path (waypoints (k, 2)), conditioned on surviving every move:
+    for each move ``m`` in ``moves`` that its path has (``m + 1 < len(path)``), the ``p_hat``
+    of the command ``path[m + 1] - path[m]`` into ``out[e, m]``, then the move. What
+    :func:`assess` then :func:`advance` (survival) give move after move, bit for bit
+    (tested): beliefs of one filter setting with discrete motion in one compiled call for
+    all the moves (:func:`kernels.predict_batch`), the others a call per move. The beliefs'
+    arrays are replaced (their means recomputed when asked)."""
+    if moves.step != 1:
+        raise UwlocError("predict_along: moves must be a contiguous range")
+    n_moves = [max(0, min(moves.stop, len(w) - 1) - moves.start) for w in paths]
+    if not beliefs or max(n_moves) == 0:
+        return
+    setting = beliefs[0]._setting
+    if not all(b._setting is setting and b.motion.discrete for b in beliefs):
+        _predict_each(beliefs, paths, goals, out, moves)
+        return
+    # every move's outcomes, as assess reads them (the motion model's cache per command)
+    outcomes = []
+    for b, w, k in zip(beliefs, paths, n_moves, strict=True):
+        seg = w[moves.start + 1 : moves.start + 1 + k] - w[moves.start : moves.start + k]
+        outcomes.append([b.motion.outcomes_at((x, y)) for x, y in seg.tolist()])
+    e_n, m_n = len(beliefs), max(n_moves)
+    width = max(len(p) for row in outcomes for _, p in row)
+    disp = np.zeros((e_n, m_n, width, 2))
+    probs = np.zeros((e_n, m_n, width))
+    n_out = np.ones((e_n, m_n), dtype=np.intp)
+    for e, row in enumerate(outcomes):
+        for m, (d, p) in enumerate(row):
+            disp[e, m, : len(p)], probs[e, m, : len(p)], n_out[e, m] = d, p, len(p)
+    first = beliefs[0]
+    pos, weights, ids, collided, reached, recovered, collapsed = kernels.predict_batch(
+        np.array([b.field.sweep_row[0] for b in beliefs], dtype=np.intp),
+        np.array([b._sweep_floats for b in beliefs]), _stack([b.positions for b in beliefs]),
+        _stack([b.weights for b in beliefs]), _stack([b.ids for b in beliefs]),
+        np.array([b._collapsed for b in beliefs]),
+        np.array([b._generator for b in beliefs], dtype=np.intp), disp, n_out, probs,
+        np.array(n_moves, dtype=np.intp),
+        np.array([_NO_GOAL if g is None else g.position for g in goals], dtype=float),
+        np.array([-1.0 if g is None else g.radius for g in goals]),
+        first.config.resample_threshold * first.n, first.config.propagation == "stratified",
+        out[:, moves.start : moves.start + m_n])
+    for e, b in enumerate(beliefs):
+        if n_moves[e]:
+            b.positions, b.weights, b.collided, b.reached = pos[e], weights[e], collided[e], \
+                reached[e]
+            b.recovered = bool(recovered[e])
+            b._set_ids(ids[e], collapsed=bool(collapsed[e]))
+            b._last_move = None  # a recovery follows a move, which sets it again
+
+
+def _predict_each(beliefs: Sequence[ParticleBelief], paths: Sequence[np.ndarray],
+                  goals: Sequence[Goal | None], out: np.ndarray, moves: range) -> None:
+    """:func:`predict_along` a batched call per move (continuous motion, mixed settings)."""
+    for m in moves:
+        live = [j for j, w in enumerate(paths) if m + 1 < len(w)]
+        if not live:
+            break
+        bs = [beliefs[j] for j in live]
+        us = [paths[j][m + 1] - paths[j][m] for j in live]
+        gs = [goals[j] for j in live]
+        out[live, m] = assess(bs, us, gs, [False] * len(live))
+        advance(bs, us, gs, [True] * len(live))
+
+
 def _condition(bs: list[ParticleBelief]) -> None:
     """Condition beliefs whose moves were drawn apart (continuous motion) on survival."""
     weights, status, mean = kernels.condition_batch(

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from uwloc.errors import UwlocError
-from uwloc.estimation.particle_filter import ParticleBelief, advance, assess
+from uwloc.estimation.particle_filter import ParticleBelief, predict_along
 from uwloc.planners.base import LOCALIZE, MOVE, kwarg_number, parse_kwargs, register
 from uwloc.planners.calibration import (
     CALIBRATION_KEYS,
@@ -63,19 +63,12 @@ STRATIFIED = True
 def predicted_moves(beliefs: list[Any], paths: list[np.ndarray], goals: list[Any],
                     out: np.ndarray | None = None, moves: range = range(HORIZON)) -> np.ndarray:
     """(beliefs, :data:`HORIZON`): the predicted ``p_hat`` of each move along each path
-    (waypoints), each belief conditioned on surviving each move; all beliefs in one batched
-    filter call per move. The beliefs advance (pass forks): a later call with the next
-    ``moves`` and the same ``out`` goes on from where the last one stopped."""
+    (waypoints), each belief conditioned on surviving each move
+    (:func:`~uwloc.estimation.particle_filter.predict_along`: the moves of every belief in one
+    compiled call). The beliefs advance (pass forks): a later call with the next ``moves``
+    and the same ``out`` goes on from where the last one stopped."""
     p = np.zeros((len(beliefs), HORIZON)) if out is None else out
-    for m in moves:
-        live = [j for j, w in enumerate(paths) if m + 1 < len(w)]
-        if not live:
-            break
-        bs = [beliefs[j] for j in live]
-        us = [paths[j][m + 1] - paths[j][m] for j in live]
-        gs = [goals[j] for j in live]
-        p[live, m] = assess(bs, us, gs, [False] * len(live))
-        advance(bs, us, gs, [True] * len(live))
+    predict_along(beliefs, paths, goals, p, moves)
     return p
 
 
