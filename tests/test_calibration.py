@@ -11,7 +11,7 @@ import pytest
 
 from uwloc.errors import UwlocError
 from uwloc.planners import calibration
-from uwloc.planners.base import Replicas, make_planner
+from uwloc.planners.base import Replicas, make_batch, make_planner
 from uwloc.planners.calibration import CALIBRATION_SEED, Curve, robot_model, threshold_curve
 from uwloc.planners.episode import run_batched
 from uwloc.planners.heuristics import Threshold
@@ -125,14 +125,57 @@ def test_a_calibrated_threshold_keeps_its_budget_on_episodes_it_never_played(
     monkeypatch.setenv("UWLOC_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(calibration, "THRESHOLDS", (0.0, 0.005, 0.01, 0.02, 0.04, 0.1))
     config = make_config(map="train")
-    planner = make_planner("ctp:c=0.2,tasks=100", env_config=config)
-    assert isinstance(planner, Threshold) and planner.name == "ctp:c=0.2,tasks=100"
-    assert 0.0 < planner.threshold < 0.1
-    venv = LocalizeVectorEnv.of([LocalizeEnv(config) for _ in range(8)])
-    results = run_batched(venv, Replicas([Threshold(planner.threshold) for _ in range(8)]),
-                          list(range(100)))
-    failure = np.mean([bool(r.failure) for r in results])
-    assert 0.06 <= failure <= 0.3, failure
+    for mix in ("1", "0"):  # the two grid thresholds mixed, or one read between them
+        spec = f"ctp:c=0.2,tasks=100,mix={mix}"
+        venv = LocalizeVectorEnv.of([LocalizeEnv(config) for _ in range(8)])
+        results = run_batched(venv, make_batch(spec, 8, env_config=config), list(range(100)))
+        assert {r.planner for r in results} == {spec}
+        failure = np.mean([bool(r.failure) for r in results])
+        assert 0.06 <= failure <= 0.3, (mix, failure)
+    planner = make_planner("ctp:c=0.2,tasks=100,mix=0", env_config=config)
+    assert isinstance(planner, Threshold) and 0.0 < planner.threshold < 0.1
+
+
+def test_a_mixture_plays_each_episode_with_the_knob_its_seed_draws() -> None:
+    """Two knobs mixed (``mix=1``): each episode is the episode of the knob its seed draws,
+    alone or batched, the second drawn in its share of the episodes; the reading between two
+    grid knobs is the linear one's share, a knob the curve meets exactly is played alone."""
+    from uwloc.planners.calibration import CalibrationSpec, calibrated_planner
+    from uwloc.planners.episode import run_episode
+    from uwloc.planners.mixture import Mixed, draws_second
+
+    config = make_config(map="train")
+    seeds = list(range(12))
+    venv = LocalizeVectorEnv.of([LocalizeEnv(config) for _ in range(4)])
+    alone = {t: run_batched(venv, Replicas([Threshold(t) for _ in range(4)]), seeds)
+             for t in (0.0, 0.1)}
+    mixed = Mixed(Threshold(0.0), Threshold(0.1), 0.5, "mixed")
+    batched = run_batched(venv, mixed.batch(4), seeds)
+    drawn = [draws_second(s, 0.5, np.random.default_rng()) for s in seeds]
+    assert 0 < sum(drawn) < len(seeds)
+    env = LocalizeEnv(config)
+    for s, second, r in zip(seeds, drawn, batched, strict=True):
+        ref = alone[0.1 if second else 0.0][s]
+        assert (r.failure, r.localizations, r.steps) == (ref.failure, ref.localizations,
+                                                         ref.steps)
+        one = run_episode(env, mixed, s)
+        assert (one.failure, one.localizations, one.steps) == (r.failure, r.localizations,
+                                                               r.steps)
+    share = np.mean([draws_second(s, 0.3, np.random.default_rng()) for s in range(4000)])
+    assert share == pytest.approx(0.3, abs=0.025)
+    c = curve([0.1, 0.2, 0.4, 0.8])  # knobs 0, 1/30, 2/30, 0.1
+    spec = CalibrationSpec(None, 0.0, 0.0, 100)
+    between = calibrated_planner(c, 0.3, spec, Threshold, "ctp")
+    assert isinstance(between, Mixed) and between.weight == pytest.approx(0.5)
+    assert (between.first.threshold, between.second.threshold) == (c.knobs[1], c.knobs[2])
+    assert between.name == "ctp"
+    exact = calibrated_planner(c, 0.2, spec, Threshold, "ctp")
+    assert isinstance(exact, Threshold) and exact.threshold == c.knobs[1]
+    read = calibrated_planner(c, 0.3, CalibrationSpec(None, 0.0, 0.0, 100, mix=False),
+                              Threshold, "ctp")
+    assert isinstance(read, Threshold) and read.threshold == pytest.approx(c.knob_for(0.3))
+    with pytest.raises(UwlocError, match="weight in"):
+        Mixed(Threshold(0.0), Threshold(0.1), 1.0, "bad")
 
 
 @pytest.mark.parametrize(("spec", "message"), [
@@ -140,7 +183,7 @@ def test_a_calibrated_threshold_keeps_its_budget_on_episodes_it_never_played(
     ("ctp:margin=1", "margin must lie in"), ("ctp:over=-1", "over must lie in"),
     ("ctp:tasks=2.5", "tasks must be a positive integer"), ("ctp:tasks=0", "tasks must be"),
     ("ctp:c=abc", "c must be a number"), ("ctp:0.2", "key=value"),
-    ("ctp:fit=spline", "fit must be one of max, iso")])
+    ("ctp:fit=spline", "fit must be one of max, iso"), ("ctp:mix=2", "mix must be 0 or 1")])
 def test_ctp_spec_errors_are_one_line(spec: str, message: str) -> None:
     with pytest.raises(UwlocError, match=message) as err:
         make_planner(spec, env_config=make_config(map="train"))

@@ -14,6 +14,7 @@ from uwloc.planners.base import LOCALIZE, make_planner
 from uwloc.planners.calibration import Curve
 from uwloc.planners.episode import run_batched
 from uwloc.planners.heuristics import Threshold
+from uwloc.planners.mixture import Mixed
 from uwloc.planners.schedule import (
     HORIZON,
     RouteRisks,
@@ -161,5 +162,11 @@ def test_vs_ctp_plays_whichever_imagined_curve_needs_fewer_fixes_at_the_target(
     floored = Curve(cheap.knobs, np.array([0.35, 0.4, 0.6]), cheap.localizations, np.zeros(3),
                     200)
     monkeypatch.setattr(schedule, "threshold_curve", lambda config, tasks: floored)
-    assert isinstance(make_planner("sched:c=0.2,vs=ctp", env=env, env_config=env.config),
+    mixed = make_planner("sched:c=0.2,vs=ctp", env=env, env_config=env.config)
+    assert isinstance(mixed, Mixed) and mixed.name == "sched:c=0.2,vs=ctp"
+    # the target 0.185 lies between the prices 300 and 30: the two mixed, one route table
+    assert (mixed.first.core.price, mixed.second.core.price) == (300.0, 30.0)
+    assert mixed.weight == pytest.approx(0.425)
+    assert mixed.first.core.risks is mixed.second.core.risks
+    assert isinstance(make_planner("sched:c=0.2,vs=ctp,mix=0", env=env, env_config=env.config),
                       Schedule)

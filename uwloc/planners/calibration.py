@@ -64,6 +64,9 @@ CALIBRATION_ENVS = 16  # envs played side by side in the imagined episodes
 THRESHOLDS = (0.0, 0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.011, 0.015, 0.02, 0.027,
               0.036, 0.05, 0.07, 0.1)
 FITS = ("max", "iso")  # how a curve is made monotone (Curve.rising)
+# a target between two grid knobs: the two mixed episode by episode (default), or one knob
+# read linearly between them (mix=0, as before): BENCHMARKS.md, "Two knobs mixed"
+MIX = True
 CURVE_VERSION = "1"  # bump when the env's episodes change: a curve is played episodes
 
 
@@ -103,15 +106,24 @@ class Curve:
         """The knob whose monotone failure (:meth:`rising`) meets ``target``: the least
         cautious grid knob at or below it, and between that and the next one linearly where
         the curve crosses it."""
+        cautious, next_knob, t = self.mixture_for(target, fit)
+        return float(cautious + t * (next_knob - cautious))
+
+    def mixture_for(self, target: float, fit: str = "max") -> tuple[float, float, float]:
+        """The two neighbouring grid knobs whose monotone failure brackets ``target`` (the
+        more cautious first) and the share of episodes the second plays so that the mixture
+        fails ``target`` on average over the curve's tasks (:mod:`uwloc.planners.mixture`):
+        :meth:`knob_for`'s reading, played as it reads. Share 0 where one knob meets the
+        target, or where the curve does not reach it (its end knob)."""
         rising = self.rising(fit)
         if target < rising[0]:
-            return float(self.knobs[0])
+            return float(self.knobs[0]), float(self.knobs[0]), 0.0
         j = int(np.searchsorted(rising, target, side="right")) - 1  # rising[j] <= target
         if j >= len(self.knobs) - 1:
-            return float(self.knobs[-1])
+            return float(self.knobs[-1]), float(self.knobs[-1]), 0.0
         lo, hi = rising[j], rising[j + 1]
-        t = 0.0 if hi <= lo else (target - lo) / (hi - lo)
-        return float(self.knobs[j] + t * (self.knobs[j + 1] - self.knobs[j]))
+        share = 0.0 if hi <= lo else float((target - lo) / (hi - lo))
+        return float(self.knobs[j]), float(self.knobs[j + 1]), share
 
     def localizations_at(self, failure: float, fit: str = "max") -> float | None:
         """The localizations where the monotone failure (:meth:`rising` by ``fit``) reads
@@ -242,13 +254,14 @@ class CalibrationSpec:
     over: float
     tasks: int
     fit: str = "max"  # how the curve is made monotone (Curve.rising)
+    mix: bool = MIX  # the two grid knobs mixed (calibrated_planner)
 
 
-CALIBRATION_KEYS = ("c", "margin", "over", "tasks", "fit")
+CALIBRATION_KEYS = ("c", "margin", "over", "tasks", "fit", "mix")
 
 
 def parse_calibration(kwargs: dict[str, str], where: str) -> CalibrationSpec:
-    """``c``, ``margin``, ``over``, ``tasks`` and ``fit`` from spec keywords, each
+    """``c``, ``margin``, ``over``, ``tasks``, ``fit`` and ``mix`` from spec keywords, each
     range-checked."""
     def fraction(key: str, default: float) -> float:
         return kwarg_fraction(kwargs, key, where) if key in kwargs else default
@@ -259,7 +272,28 @@ def parse_calibration(kwargs: dict[str, str], where: str) -> CalibrationSpec:
     fit = kwargs.get("fit", "max")
     if fit not in FITS:
         raise UwlocError(f"{where}: fit must be one of {', '.join(FITS)}, got {fit!r}")
-    return CalibrationSpec(c, margin, over, tasks, fit)
+    mix = kwargs.get("mix", "1" if MIX else "0")
+    if mix not in ("0", "1"):
+        raise UwlocError(f"{where}: mix must be 0 or 1, got {mix!r}")
+    return CalibrationSpec(c, margin, over, tasks, fit, mix == "1")
+
+
+def calibrated_planner(curve: Curve, target: float, spec: CalibrationSpec,
+                       make: Callable[[float], Any], name: str) -> Any:
+    """``make(knob)`` for ``target`` on ``curve``: with ``spec.mix`` the two grid knobs that
+    bracket it mixed episode by episode (:class:`~uwloc.planners.mixture.Mixed`: on average
+    over the curve's tasks it fails the target and fixes what the curve reads there), else
+    the one knob read linearly between them."""
+    from uwloc.planners.mixture import Mixed
+
+    if spec.mix:
+        cautious, bolder, share = curve.mixture_for(target, spec.fit)
+        planner = (make(cautious) if share == 0.0
+                   else Mixed(make(cautious), make(bolder), share, name))
+    else:
+        planner = make(curve.knob_for(target, spec.fit))
+    planner.name = name
+    return planner
 
 
 def parse_tasks(kwargs: dict[str, str], where: str) -> int:
@@ -271,10 +305,11 @@ def parse_tasks(kwargs: dict[str, str], where: str) -> int:
 
 
 @register("ctp")
-def _ctp(arg: str | None, ctx: dict[str, Any]) -> Threshold:
-    """``ctp[:c=C,margin=M,over=O,tasks=K,fit=max|iso]``: the threshold planner at the
+def _ctp(arg: str | None, ctx: dict[str, Any]) -> Any:
+    """``ctp[:c=C,margin=M,over=O,tasks=K,fit=max|iso,mix=0|1]``: the threshold planner at the
     threshold its own map's imagined episodes give for budget C (the run's ``--c-hat``, else
-    0.4), the curve made monotone by ``fit`` (:meth:`Curve.rising`)."""
+    0.4), the curve made monotone by ``fit`` (:meth:`Curve.rising`); between two grid
+    thresholds, the two mixed episode by episode (``mix=1``) or one read between them."""
     where = f"planner ctp:{arg or ''}"
     kwargs = parse_kwargs(arg, where)
     unknown = sorted(set(kwargs) - set(CALIBRATION_KEYS))
@@ -284,6 +319,5 @@ def _ctp(arg: str | None, ctx: dict[str, Any]) -> Threshold:
     spec = parse_calibration(kwargs, where)
     c = spec.c if spec.c is not None else check_budget(float(ctx.get("c_hat") or 0.4), where)
     curve = threshold_curve(ctx.get("env_config"), spec.tasks)
-    planner = Threshold(curve.knob_for(curve.target(c, spec.margin, spec.over), spec.fit))
-    planner.name = "ctp" if arg is None else f"ctp:{arg}"
-    return planner
+    return calibrated_planner(curve, curve.target(c, spec.margin, spec.over), spec, Threshold,
+                              "ctp" if arg is None else f"ctp:{arg}")

@@ -33,6 +33,7 @@ from uwloc.estimation.particle_filter import ParticleBelief, predict_along
 from uwloc.planners.base import LOCALIZE, MOVE, kwarg_number, parse_kwargs, register
 from uwloc.planners.calibration import (
     CALIBRATION_KEYS,
+    calibrated_planner,
     imagined_curve,
     parse_calibration,
     threshold_curve,
@@ -382,9 +383,10 @@ SCHED_KEYS = (*CALIBRATION_KEYS, "price", "vs")
 
 
 @register("sched")
-def _sched(arg: str | None, ctx: dict[str, Any]) -> Schedule | Threshold:
-    """``sched[:c=C,margin=M,over=O,tasks=K,fit=max|iso,vs=ctp]``: the schedule at the price
-    its own map's imagined episodes give for budget C (the run's ``--c-hat``, else 0.4);
+def _sched(arg: str | None, ctx: dict[str, Any]) -> Any:
+    """``sched[:c=C,margin=M,over=O,tasks=K,fit=max|iso,mix=0|1,vs=ctp]``: the schedule at the
+    price its own map's imagined episodes give for budget C (the run's ``--c-hat``, else 0.4;
+    between two grid prices, the two mixed episode by episode with ``mix=1``);
     with ``vs=ctp``, the calibrated threshold instead where its imagined curve needs fewer
     localizations at the same target (both curves on the same private tasks, no judged
     episode). ``sched:price=P``: at price P."""
@@ -403,18 +405,19 @@ def _sched(arg: str | None, ctx: dict[str, Any]) -> Schedule | Threshold:
         raise UwlocError(f"{where}: vs takes ctp (the calibrated threshold), got {versus!r}")
     spec = parse_calibration(kwargs, where)
     c = spec.c if spec.c is not None else check_budget(float(ctx.get("c_hat") or 0.4), where)
-    curve = schedule_curve(ctx.get("env_config"), spec.tasks)
+    config = ctx.get("env_config")
+    curve = schedule_curve(config, spec.tasks)
     target = curve.target(c, spec.margin, spec.over)
     if versus is not None:
-        tp = threshold_curve(ctx.get("env_config"), spec.tasks)
+        tp = threshold_curve(config, spec.tasks)
         theirs = tp.target(c, spec.margin, spec.over)
         # where c_hat is infeasible the two aim above their own floors: the lower aim wins
         if (theirs < target if theirs != target
                 else at_target(tp, theirs, spec.fit) < at_target(curve, target, spec.fit)):
-            planner = Threshold(tp.knob_for(tp.target(c, spec.margin, spec.over), spec.fit))
-            planner.name = name
-            return planner
-    return Schedule(ctx.get("env"), curve.knob_for(target, spec.fit), name)
+            return calibrated_planner(tp, theirs, spec, Threshold, name)
+    risks = RouteRisks()  # the two prices of a mixture share one route table
+    return calibrated_planner(curve, target, spec,
+                              lambda price: Schedule(ctx.get("env"), price, name, risks), name)
 
 
 def at_target(curve: Any, target: float, fit: str) -> float:
