@@ -4,7 +4,7 @@
     python scripts/exp_gain_threshold.py --rule lookahead --horizons 1,2,5 --maps gen:1001
     python scripts/exp_gain_threshold.py --rule pacing --budgets 0.2,0.4 --maps gen:1001
     python scripts/exp_gain_threshold.py --rule schedule --maps gen:1006 [--verbose]
-                                         [--at-targets]
+                                         [--at-targets [--own-tasks] [--fresh-tasks 400]]
 
 Two rules, each localizing when what a fix would buy exceeds its knob, never twice in a row:
 
@@ -178,15 +178,17 @@ BUDGETS = (0.1, 0.2, 0.3, 0.4)  # the c_hat of --at-targets
 
 def fresh_minus_target(config: Any, curve: calibration.Curve,
                        batch_of: Callable[[float, int], PlannerBatch],
-                       tasks: int) -> list[float]:
-    """The knobs ``curve`` picks for :data:`BUDGETS`, its family ``batch_of`` replayed at them
-    on ``tasks`` private tasks it was not read on: their failure minus the target (the
-    calibration's own sampling error)."""
+                       tasks: int, first_seed: int = FRESH_SEED) -> list[float]:
+    """The knobs ``curve`` reads for :data:`BUDGETS` (one knob, linearly between grid knobs:
+    ``mix=0``), its family ``batch_of`` replayed at them on ``tasks`` private tasks from
+    ``first_seed``: their failure minus the target. On tasks it was not read on, the
+    calibration's own sampling error; on its own tasks (``CALIBRATION_SEED``), the reading's
+    error alone."""
     margin, over = calibration.CALIBRATION_MARGIN, calibration.CALIBRATION_OVER
     targets = [curve.target(c, margin, over) for c in BUDGETS]
     fresh = calibration.play_knobs(calibration.robot_model(config),
                                    [curve.knob_for(t) for t in targets], batch_of, tasks,
-                                   FRESH_SEED)
+                                   first_seed)
     return [float(f - t) for f, t in zip(fresh.failure, targets, strict=True)]
 
 
@@ -202,13 +204,17 @@ def main() -> None:
     p.add_argument("--fresh-tasks", type=int, default=0,
                    help="with --at-targets: replay each curve's picked knobs on this many "
                         "other private tasks (seeds from 2**41 + 100000) in the robot's model")
+    p.add_argument("--own-tasks", action="store_true",
+                   help="with --at-targets: replay each curve's read knobs on its own 200 "
+                        "tasks (the linear reading's error, no sampling error)")
     p.add_argument("--at-targets", action="store_true",
                    help="per budget 0.1-0.4: each curve's raw failure at the knob its "
                         "calibration picks, minus the target (does the monotone fit err?)")
     args = p.parse_args()
-    if args.fresh_tasks and not (args.at_targets and args.rule == "schedule"):
-        p.error("--fresh-tasks replays the threshold's and the schedule's knobs: it needs "
-                "--at-targets and --rule schedule")
+    if (args.fresh_tasks or args.own_tasks) and not (args.at_targets
+                                                     and args.rule == "schedule"):
+        p.error("--fresh-tasks and --own-tasks replay the threshold's and the schedule's "
+                "knobs: they need --at-targets and --rule schedule")
     failures = [float(f) for f in args.failures.split(",")]
     seeds = [calibration.CALIBRATION_SEED + k for k in range(calibration.CALIBRATION_TASKS)]
     n = calibration.CALIBRATION_ENVS
@@ -244,6 +250,12 @@ def main() -> None:
             for label, curve in (("threshold", tp), *curves):
                 print(f"{name:10s} {label} raw failure - target at c_hat 0.1-0.4: "
                       + " ".join(f"{raw_minus_target(curve, c):+.3f}" for c in BUDGETS))
+                if args.own_tasks:
+                    print(f"{name:10s} {label} on its own {len(seeds)} tasks, failure - "
+                          "target at c_hat 0.1-0.4: " + " ".join(
+                              f"{f:+.3f}" for f in fresh_minus_target(
+                                  config, curve, families[label], len(seeds),
+                                  calibration.CALIBRATION_SEED)), flush=True)
                 if args.fresh_tasks:
                     print(f"{name:10s} {label} on {args.fresh_tasks} fresh tasks, failure - "
                           "target at c_hat 0.1-0.4: " + " ".join(
