@@ -629,32 +629,11 @@ def predict_batch(field_ints: np.ndarray, field_floats: np.ndarray, positions: n
             if m < n_moves[e]:
                 live[j] = e
                 j += 1
-        fi = np.empty((count, field_ints.shape[1]), dtype=field_ints.dtype)
-        ff = np.empty((count, field_floats.shape[1]))
-        ps = np.empty((count, n, 2))
-        ws = np.empty((count, n))
-        ii = np.empty((count, n), dtype=ids.dtype)
-        cs = np.empty(count, dtype=np.bool_)
-        ds = np.empty((count, m_max, 2))
-        ns = np.empty(count, dtype=n_out.dtype)
-        qs = np.empty((count, m_max))
-        gs = np.empty((count, 2))
-        rs = np.empty(count)
-        gens = np.empty(count, dtype=generators.dtype)
-        for j in range(count):
-            e = live[j]
-            fi[j] = field_ints[e]
-            ff[j] = field_floats[e]
-            ps[j] = pos[e]
-            ws[j] = w[e]
-            ii[j] = idv[e]
-            cs[j] = col[e]
-            ds[j] = disp[e, m]
-            ns[j] = n_out[e, m]
-            qs[j] = probs[e, m]
-            gs[j] = goal[e]
-            rs[j] = goal_radius[e]
-            gens[j] = generators[e]
+        # the live beliefs' rows, this move's outcomes (copies: the calls read them whole)
+        fi, ff, ps, ws = field_ints[live], field_floats[live], pos[live], w[live]
+        ii, cs, gs, rs, gens = idv[live], col[live], goal[live], goal_radius[live], \
+            generators[live]
+        ds, ns, qs = disp[live, m], n_out[live, m], probs[live, m]
         ints, floats, _ = sweep_batch(fi, ff, ps, ws, ii, cs, ds, ns, qs, gs, rs,
                                       np.zeros(count, dtype=np.bool_))
         at = floats.shape[0] - count
