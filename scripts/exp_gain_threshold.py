@@ -176,7 +176,7 @@ FRESH_SEED = calibration.CALIBRATION_SEED + 100_000  # other private tasks, neve
 BUDGETS = (0.1, 0.2, 0.3, 0.4)  # the c_hat of --at-targets
 
 
-def fresh_minus_target(config: Any, curve: calibration.Curve,
+def replayed_minus_target(config: Any, curve: calibration.Curve,
                        batch_of: Callable[[float, int], PlannerBatch],
                        tasks: int, first_seed: int = FRESH_SEED) -> list[float]:
     """The knobs ``curve`` reads for :data:`BUDGETS` (one knob, linearly between grid knobs:
@@ -253,13 +253,13 @@ def main() -> None:
                 if args.own_tasks:
                     print(f"{name:10s} {label} on its own {len(seeds)} tasks, failure - "
                           "target at c_hat 0.1-0.4: " + " ".join(
-                              f"{f:+.3f}" for f in fresh_minus_target(
+                              f"{f:+.3f}" for f in replayed_minus_target(
                                   config, curve, families[label], len(seeds),
                                   calibration.CALIBRATION_SEED)), flush=True)
                 if args.fresh_tasks:
                     print(f"{name:10s} {label} on {args.fresh_tasks} fresh tasks, failure - "
                           "target at c_hat 0.1-0.4: " + " ".join(
-                              f"{f:+.3f}" for f in fresh_minus_target(
+                              f"{f:+.3f}" for f in replayed_minus_target(
                                   config, curve, families[label], args.fresh_tasks)),
                           flush=True)
         for label, curve in curves:

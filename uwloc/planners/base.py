@@ -73,13 +73,19 @@ def make_batch(spec: str, n: int, **context: Any) -> PlannerBatch | None:
     """A :class:`PlannerBatch` of ``spec`` for ``n`` envs, or None where the planner does not
     act on ``(obs, info)`` alone and offers no batch that reads the envs it is bound to
     (CC-POMCP: run it episode by episode)."""
-    planner = make_planner(spec, **context)
+    return batch_of(make_planner(spec, **context), n, lambda: make_planner(spec, **context))
+
+
+def batch_of(planner: Planner, n: int, another: Callable[[], Planner]) -> PlannerBatch | None:
+    """``planner`` for ``n`` envs: its own ``batch(n)`` where it has one, else
+    :class:`Replicas` of it and ``n - 1`` planners from ``another()`` where it acts on
+    observations alone, else None."""
     batch = getattr(planner, "batch", None)
     if batch is not None:
         return batch(n)  # type: ignore[no-any-return]
     if not getattr(planner, "acts_on_observations", False):
         return None
-    return Replicas([planner, *(make_planner(spec, **context) for _ in range(n - 1))])
+    return Replicas([planner, *(another() for _ in range(n - 1))])
 
 
 Factory = Callable[[str | None, dict[str, Any]], Planner]

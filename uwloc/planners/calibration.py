@@ -50,6 +50,7 @@ from uwloc.planners.base import (
     register,
 )
 from uwloc.planners.heuristics import Threshold
+from uwloc.planners.mixture import Mixed
 from uwloc.planners.shield import check_budget
 
 CALIBRATION_TASKS = 200  # tasks per knob: a failure rate's standard error about 0.03
@@ -284,8 +285,6 @@ def calibrated_planner(curve: Curve, target: float, spec: CalibrationSpec,
     bracket it mixed episode by episode (:class:`~uwloc.planners.mixture.Mixed`: on average
     over the curve's tasks it fails the target and fixes what the curve reads there), else
     the one knob read linearly between them."""
-    from uwloc.planners.mixture import Mixed
-
     if spec.mix:
         cautious, bolder, share = curve.mixture_for(target, spec.fit)
         planner = (make(cautious) if share == 0.0

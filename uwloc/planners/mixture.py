@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from uwloc.errors import UwlocError
-from uwloc.planners.base import Planner, PlannerBatch, Replicas
+from uwloc.planners.base import Planner, PlannerBatch, batch_of
 
 MIX_STREAM = 0x6D6978  # the episode draw's stream, apart from every other use of the seed
 
@@ -44,8 +44,6 @@ class Mixed:
         if not 0.0 < weight < 1.0:
             raise UwlocError(f"a mixture needs a weight in (0, 1), got {weight}")
         self.first, self.second, self.weight, self.name = first, second, weight, name
-        self.acts_on_observations = all(getattr(p, "acts_on_observations", False)
-                                        for p in (first, second))
         self.current = first
         self._rng = np.random.default_rng()
 
@@ -99,7 +97,7 @@ class MixedBatch:
 
 
 def _batch(planner: Planner, n: int) -> PlannerBatch:
-    make = getattr(planner, "batch", None)
-    if make is not None:
-        return make(n)  # type: ignore[no-any-return]
-    return Replicas([planner, *(copy.deepcopy(planner) for _ in range(n - 1))])
+    batch = batch_of(planner, n, lambda: copy.deepcopy(planner))
+    if batch is None:
+        raise UwlocError(f"{planner.name}: a mixture plays batches, and this planner has none")
+    return batch

@@ -183,8 +183,8 @@ class RouteRisks:
 
     @staticmethod
     def _predict(env: Any, rows: list[RouteRow], upto: int) -> None:
-        """Predict ``rows`` (all ``known`` alike) on to ``upto`` moves, in one batched call
-        per move; a row that completes lets its fork go."""
+        """Predict ``rows`` (all ``known`` alike) on to ``upto`` moves, together
+        (:func:`predicted_moves`); a row that completes lets its fork go."""
         start = rows[0].known
         out = np.stack([r.p for r in rows])
         predicted_moves([r.fork for r in rows], [r.path for r in rows], [env.goal] * len(rows),
