@@ -78,20 +78,27 @@ def test_the_robot_imagines_the_world_with_its_filters_noise() -> None:
 
 
 def test_a_curve_is_deterministic_cached_and_rises_with_the_threshold(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+) -> None:
     monkeypatch.setenv("UWLOC_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(calibration, "THRESHOLDS", (0.0, 0.1))
     config = make_config(map="train")
     first = threshold_curve(config, tasks=16)
     files = list((tmp_path / "calibration").glob("*.json"))
     assert len(files) == 1
+    # off a terminal (no progress bar) the wait is announced, and its end
+    said = capsys.readouterr().err
+    assert "calibrating tp on train: 2 knobs x 16 private tasks" in said
+    assert "calibrated tp on train in" in said
     # the same outcomes played afresh (the cache removed) and read back from the cache
     files[0].unlink()
     again = threshold_curve(config, tasks=16)
     assert np.array_equal(first.failure, again.failure)
     assert np.array_equal(first.localizations, again.localizations)
+    capsys.readouterr()
     cached = threshold_curve(config, tasks=16)
     assert np.array_equal(cached.failure, first.failure)
+    assert capsys.readouterr().err == ""  # a cached curve costs nothing to say
     # a fix before every move that risks anything fails far less, and fixes far more
     assert first.failure[0] + 0.2 < first.failure[1]
     assert first.localizations[0] > 3 * first.localizations[1]

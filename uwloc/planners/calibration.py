@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -201,9 +202,19 @@ def imagined_curve(env_config: Any, label: str, knobs: Sequence[float],
     path = cache_dir() / "calibration" / f"{key}.json"
     if path.is_file():
         return Curve.from_json(path.read_text())
+    # off a terminal (headless runs, logs) the progress bar is off: say what the wait is
+    quiet = not sys.stderr.isatty()
+    if quiet:
+        print(f"calibrating {label.partition(':')[0]} on {model.map}: {len(knobs)} knobs x "
+              f"{tasks} private tasks, once per map (cached in {path.parent})",
+              file=sys.stderr, flush=True)
+    tic = time.perf_counter()
     curve = play_knobs(model, knobs, batch_of, tasks)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, curve.to_json())
+    if quiet:
+        print(f"calibrated {label.partition(':')[0]} on {model.map} in "
+              f"{time.perf_counter() - tic:.0f} s", file=sys.stderr, flush=True)
     return curve
 
 
