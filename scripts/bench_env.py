@@ -161,20 +161,28 @@ def world_cuts(name: str, num_envs: int, steps: int) -> dict[str, tuple[float, f
             for k in labels}
 
 
-def timed_runs(name: str, num_envs: int, steps: int,
-               patches: list[tuple[object, str, str]]) -> tuple[float, dict[str, float]]:
+Label = str | Callable[[tuple], str]  # a phase's label, or one read from its call's arguments
+
+
+def timed_runs(name: str, num_envs: int, steps: int, patches: list[tuple[object, str, Label]],
+               calls: dict[str, int] | None = None) -> tuple[float, dict[str, float]]:
     """Wall us per env step of the whole vector env step and of each patched function
-    (``(owner, attribute, label)``; one wrapper per function object, so a function bound
-    under two names counts once a call), best of three runs; the originals are restored."""
+    (``(owner, attribute, label)``, the label a string or a function of the call's arguments;
+    one wrapper per function object, so a function bound under two names counts once a call),
+    best of three runs; the originals are restored. ``calls``: filled with each label's calls
+    in the best run."""
     spent: dict[str, float] = {}
+    counted: dict[str, int] = {}
     wrappers: dict[int, Callable] = {}
 
-    def wrap(label: str, fn: Callable) -> Callable:
+    def wrap(label: Label, fn: Callable) -> Callable:
         if id(fn) not in wrappers:
             def run(*args, **kwargs):  # type: ignore[no-untyped-def]
                 tic = time.perf_counter()
                 out = fn(*args, **kwargs)
-                spent[label] = spent.get(label, 0.0) + time.perf_counter() - tic
+                key = label if isinstance(label, str) else label(args)
+                spent[key] = spent.get(key, 0.0) + time.perf_counter() - tic
+                counted[key] = counted.get(key, 0) + 1
                 return out
             wrappers[id(fn)] = run
         return wrappers[id(fn)]
@@ -186,11 +194,15 @@ def timed_runs(name: str, num_envs: int, steps: int,
         best: tuple[float, dict[str, float]] | None = None
         for _ in range(3):
             spent.clear()
+            counted.clear()
             tic = time.perf_counter()
             vector_steps_per_second(name, 100, num_envs, steps, "P(loc)=0.1")
             total = time.perf_counter() - tic
             if best is None or total < best[0]:
                 best = (total, dict(spent))
+                if calls is not None:
+                    calls.clear()
+                    calls.update(counted)
     finally:
         for owner, attr, fn in originals:
             setattr(owner, attr, fn)
@@ -199,10 +211,12 @@ def timed_runs(name: str, num_envs: int, steps: int,
     return best[0] * per_step, {k: v * per_step for k, v in best[1].items()}
 
 
-def phases(name: str, num_envs: int, steps: int) -> tuple[float, dict[str, float]]:
+def phases(name: str, num_envs: int, steps: int,
+           calls: dict[str, int] | None = None) -> tuple[float, dict[str, float]]:
     """Wall us per env step of the whole step and of each timed phase (best of three runs):
     the batched phases once per step (the worlds' moves among them), the per-env ones
-    (resets, route searches, moves near rocks, the new routes' floors) once per call."""
+    (resets, route searches, moves near rocks, the new routes' floors, a MOVE's and a
+    LOCALIZE's ``_begin_step`` apart) once per call; ``calls``: each phase's calls."""
     import uwloc.sim.env as env_module
     import uwloc.sim.navigation as navigation
     import uwloc.sim.vector_env as vector_env
@@ -220,11 +234,17 @@ def phases(name: str, num_envs: int, steps: int) -> tuple[float, dict[str, float
     # observe_next: the filter's assess, the next commands, and d_hat with a new route's
     # floor. Part of the worlds' moves: those near rocks. Per env: _begin_step, with a
     # LOCALIZE's surfacing, fix and replan, and _settle.)
-    patches = [(owner, attr, f"{owner.__name__}.{attr}" if isinstance(owner, type) else attr)
-               for owner, attr in timed]
+    patches: list[tuple[object, str, Label]] = [
+        (owner, attr, f"{owner.__name__}.{attr}" if isinstance(owner, type) else attr)
+        for owner, attr in timed]
+    begin = "LocalizeEnv._begin_step"
+    patches = [(o, a, (lambda args: f"{begin}, {'MOVE' if args[1] == 0 else 'LOCALIZE'}")
+                if label == begin else label) for o, a, label in patches]
     vector_steps_per_second(name, 100, num_envs, 1000, "P(loc)=0.1")  # warm caches
-    total, parts = timed_runs(name, num_envs, steps, patches)
-    return total, {label: parts.get(label, 0.0) for _, _, label in patches}
+    total, parts = timed_runs(name, num_envs, steps, patches, calls)
+    labels = [label for _, _, label in patches if isinstance(label, str)]
+    labels += [f"{begin}, MOVE", f"{begin}, LOCALIZE"]
+    return total, {label: parts.get(label, 0.0) for label in labels}
 
 
 def compiled_share(name: str, num_envs: int, steps: int) -> tuple[float, float, dict[str, float]]:
@@ -348,11 +368,16 @@ def main() -> None:
     if args.phases:
         print(f"vector env, {args.vector_envs} envs, 100 particles, P(loc)=0.1: wall us per "
               "env step (timing wrappers included, best of 3)")
+        print(f"{'':<12}{'':>34}  us/env step  calls/env step  us/call")
         for name in ("train", "chesapeake"):
-            total, parts = phases(name, args.vector_envs, args.steps)
-            print(f"{name:<12}{'whole step':>26}: {total:6.1f}")
+            calls: dict[str, int] = {}
+            total, parts = phases(name, args.vector_envs, args.steps, calls)
+            print(f"{name:<12}{'whole step':>34}: {total:6.1f}")
+            env_steps = max(1, args.steps // args.vector_envs) * args.vector_envs
             for label, us in parts.items():
-                print(f"{'':<12}{label:>26}: {us:6.1f}", flush=True)
+                n = calls.get(label, 0) / env_steps
+                per_call = f"{us / n:8.1f}" if n else ""
+                print(f"{'':<12}{label:>34}: {us:6.1f}  {n:12.3f}  {per_call}", flush=True)
         return
     if args.without_floor:
         import numpy as np
