@@ -15,6 +15,7 @@ from uwloc.planners.base import Replicas, make_batch, make_planner
 from uwloc.planners.calibration import CALIBRATION_SEED, Curve, robot_model, threshold_curve
 from uwloc.planners.episode import run_batched
 from uwloc.planners.heuristics import Threshold
+from uwloc.planners.mixture import Mixed
 from uwloc.planners.rl_policy import Spec, parse_spec
 from uwloc.sim.env import LocalizeEnv, make_config
 from uwloc.sim.vector_env import LocalizeVectorEnv
@@ -149,7 +150,7 @@ def test_a_mixture_plays_each_episode_with_the_knob_its_seed_draws() -> None:
     grid knobs is the linear one's share, a knob the curve meets exactly is played alone."""
     from uwloc.planners.calibration import CalibrationSpec, calibrated_planner
     from uwloc.planners.episode import run_episode
-    from uwloc.planners.mixture import Mixed, draws_second
+    from uwloc.planners.mixture import draws_second
 
     config = make_config(map="train")
     seeds = list(range(12))
@@ -253,15 +254,28 @@ def test_a_priced_policy_is_calibrated_on_its_map(tmp_path: Path,
     monkeypatch.setattr(calibration, "CALIBRATION_TASKS", 24)
     monkeypatch.setattr(rl_policy, "CALIBRATION_BUDGETS", (0.05, 0.5))
     config = make_config(map="train")
-    planner = make_planner("riskrl:name=priced,c=0.2,calibrate=map", env_config=config)
+    planner = make_planner("riskrl:name=priced,c=0.2,calibrate=map,mix=0", env_config=config)
     (path,) = (tmp_path / "calibration").glob("*.json")
     curve = Curve.from_json(path.read_text())
     assert curve.tasks == 24 and curve.failure[0] < curve.failure[1]
     margin = calibration.CALIBRATION_MARGIN  # the default aim below c
-    assert planner.c_hat == pytest.approx(curve.knob_for(curve.target(0.2, margin, 0.01)))
-    assert 0.05 <= planner.c_hat <= 0.5
+    target = curve.target(0.2, margin, 0.01)
+    assert planner.c_hat == pytest.approx(curve.knob_for(target))
+    assert 0.05 < planner.c_hat < 0.5
+    # mix=1 (the default): the two grid inputs around the target, mixed episode by episode
+    # in the share that fails the target on the curve's tasks (the same curve, cached)
+    mixed = make_planner("riskrl:name=priced,c=0.2,calibrate=map", env_config=config)
+    cautious, bolder, share = curve.mixture_for(target)
+    assert isinstance(mixed, Mixed) and mixed.weight == share
+    assert (mixed.first.c_hat, mixed.second.c_hat) == (cautious, bolder) == (0.05, 0.5)
+    assert mixed.name == "riskrl:name=priced,c=0.2,calibrate=map"
+    with pytest.raises(UwlocError, match="mix must be 0 or 1"):
+        make_planner("riskrl:name=priced,c=0.2,calibrate=map,mix=2", env_config=config)
+    with pytest.raises(UwlocError, match="mix is the calibration's"):
+        make_planner("riskrl:name=priced,c=0.2,mix=1", env_config=config)
     # tasks=K: its own curve on K tasks, cached beside the default's
-    fewer = make_planner("riskrl:name=priced,c=0.2,calibrate=map,tasks=12", env_config=config)
+    fewer = make_planner("riskrl:name=priced,c=0.2,calibrate=map,tasks=12,mix=0",
+                         env_config=config)
     curves = [Curve.from_json(p.read_text()) for p in (tmp_path / "calibration").glob("*.json")]
     assert sorted(c.tasks for c in curves) == [12, 24]
     small = next(c for c in curves if c.tasks == 12)

@@ -58,7 +58,7 @@ POLICIES_DIR = Path(__file__).resolve().parent.parent / "assets" / "policies"
 POLICY_FILE = "policy.pt"
 DEFAULT_C = 0.4  # plain ``riskrl``: the paper's c_hat
 SPEC_KEYS = ("name", "c", "shield", "split", "margin", "threshold", "skip", "calibrate", "over",
-             "tasks")
+             "tasks", "mix")
 SPLITS = ("0", "map")
 
 
@@ -266,12 +266,14 @@ class Spec(NamedTuple):
     calibrate: bool = False  # the budget input set on the map's imagined episodes
     over: float | None = None  # calibrate's aim above an infeasible map's floor (None: default)
     tasks: int | None = None  # calibrate's private tasks per knob (None: the default)
+    mix: bool = calibration.MIX  # calibrate's two grid inputs mixed (calibrated_planner)
 
 
 def parse_spec(algo: str, arg: str | None) -> Spec:
     """The :class:`Spec` of ``NAME`` or
     ``name=NAME,c=C,shield=0|1|floor|lm,split=0|map,calibrate=0|map,margin=M,over=O,tasks=K,
-    threshold=T,skip=S``; one clear error for an unknown key or a value out of range."""
+    mix=0|1,threshold=T,skip=S``; one clear error for an unknown key or a value out of
+    range."""
     where = f"planner {algo}:{arg}"
     if not arg or "=" not in arg:
         return Spec(arg or None, None, "", False, None)
@@ -308,6 +310,13 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
         if calibrate != "map":
             raise UwlocError(f"{where}: tasks is the calibration's; add calibrate=map")
         tasks = calibration.parse_tasks(kwargs, where)
+    mix = calibration.MIX
+    if "mix" in kwargs:
+        if calibrate != "map":
+            raise UwlocError(f"{where}: mix is the calibration's; add calibrate=map")
+        if kwargs["mix"] not in ("0", "1"):
+            raise UwlocError(f"{where}: mix must be 0 or 1, got {kwargs['mix']!r}")
+        mix = kwargs["mix"] == "1"
     threshold = None
     if "threshold" in kwargs:
         threshold = kwarg_number(kwargs, "threshold", where)
@@ -317,7 +326,7 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
     if "skip" in kwargs:
         skip = kwarg_fraction(kwargs, "skip", where)
     return Spec(kwargs.get("name") or None, c, SHIELDS[shield], split == "map", margin,
-                threshold, skip, calibrate == "map", over, tasks)
+                threshold, skip, calibrate == "map", over, tasks, mix)
 
 
 def _context_c_hat(ctx: dict[str, Any]) -> float | None:
@@ -325,9 +334,9 @@ def _context_c_hat(ctx: dict[str, Any]) -> float | None:
     return None if c is None else check_budget(float(c), "c_hat")
 
 
-def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
-    name, c, shield, split, margin, threshold, skip, calibrate, over, tasks = parse_spec(algo,
-                                                                                         arg)
+def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> Any:
+    name, c, shield, split, margin, threshold, skip, calibrate, over, tasks, mix = parse_spec(
+        algo, arg)
     config = ctx.get("env_config")
     check_env_gives(shield, config, f"planner {algo}:{arg}")
     if split:
@@ -351,33 +360,29 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
         if shield:
             raise UwlocError(f"planner {label!r}: a shield keeps a budget per episode, and this "
                              "policy's input is a price (--preset priced); drop the shield")
-    if calibrate:
-        c = calibrated_budget(path, label, c if c is not None else _context_c_hat(ctx), shield,
-                              skip, threshold, config, margin, over, tasks)
-    planner = planner_from_checkpoint(path, label, c, shield, _context_c_hat(ctx), split, config,
-                                      margin, skip)
-    if threshold is not None:  # the policy's trade-off moved: more (lower) or fewer fixes
-        planner.policy.threshold = threshold
-    return planner
+
+    def make(budget: float | None) -> RLPlanner:
+        planner = planner_from_checkpoint(path, label, budget, shield, _context_c_hat(ctx),
+                                          split, config, margin, skip)
+        if threshold is not None:  # the policy's trade-off moved: more (lower) or fewer fixes
+            planner.policy.threshold = threshold
+        return planner
+
+    if not calibrate:
+        return make(c)
+    curve = policy_curve(path, label, shield, skip, threshold, config, tasks)
+    c_hat = c if c is not None else _context_c_hat(ctx)
+    spec = calibration.CalibrationSpec(
+        DEFAULT_C if c_hat is None else c_hat,
+        calibration.CALIBRATION_MARGIN if margin is None else margin,
+        calibration.CALIBRATION_OVER if over is None else over,
+        calibration.CALIBRATION_TASKS if tasks is None else tasks, mix=mix)
+    return calibration.calibrated_planner(curve, curve.target(spec.c, spec.margin, spec.over),
+                                          spec, make, label)
 
 
 # the budget inputs the calibration plays: the budget-aware preset's training range
 CALIBRATION_BUDGETS = (0.05, 0.08, 0.11, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
-
-
-def calibrated_budget(path: Path, label: str, c_hat: float | None, shield: str,
-                      skip: float | None, threshold: float | None, env_config: Any,
-                      margin: float | None, over: float | None,
-                      tasks: int | None = None) -> float:
-    """The budget input at which the policy in ``path`` (with its shield, skip and
-    threshold) fails ``c_hat`` on average over its map's imagined episodes (``tasks`` per
-    knob), less the margin (:mod:`uwloc.planners.calibration`): one knob for the whole map,
-    in place of a budget kept episode by episode."""
-    curve = policy_curve(path, label, shield, skip, threshold, env_config, tasks)
-    c_hat = DEFAULT_C if c_hat is None else c_hat
-    margin = calibration.CALIBRATION_MARGIN if margin is None else margin
-    over = calibration.CALIBRATION_OVER if over is None else over
-    return curve.knob_for(curve.target(c_hat, margin, over))
 
 
 def policy_curve(path: Path, label: str, shield: str, skip: float | None,
@@ -400,12 +405,12 @@ def policy_curve(path: Path, label: str, shield: str, skip: float | None,
 
 
 @register("riskrl")
-def _riskrl(arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
+def _riskrl(arg: str | None, ctx: dict[str, Any]) -> Any:
     return _shipped("riskrl", arg, ctx)
 
 
 @register("baserl")
-def _baserl(arg: str | None, ctx: dict[str, Any]) -> RLPlanner:
+def _baserl(arg: str | None, ctx: dict[str, Any]) -> Any:
     return _shipped("baserl", arg, ctx)
 
 
