@@ -335,6 +335,11 @@ def _context_c_hat(ctx: dict[str, Any]) -> float | None:
 
 
 def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> Any:
+    """The shipped policy of ``algo:arg``. With ``calibrate=map`` its budget (or price) input
+    is set where its map's imagined curve fails c_hat less the margin
+    (:mod:`uwloc.planners.calibration`): one knob for the whole map in place of a budget kept
+    episode by episode, the two grid inputs around it mixed episode by episode (``mix=0``:
+    one input read between them)."""
     name, c, shield, split, margin, threshold, skip, calibrate, over, tasks, mix = parse_spec(
         algo, arg)
     config = ctx.get("env_config")
