@@ -177,8 +177,8 @@ BUDGETS = (0.1, 0.2, 0.3, 0.4)  # the c_hat of --at-targets
 
 
 def replayed_minus_target(config: Any, curve: calibration.Curve,
-                       batch_of: Callable[[float, int], PlannerBatch],
-                       tasks: int, first_seed: int = FRESH_SEED) -> list[float]:
+                          batch_of: Callable[[float, int], PlannerBatch],
+                          tasks: int, first_seed: int = FRESH_SEED) -> list[float]:
     """The knobs ``curve`` reads for :data:`BUDGETS` (one knob, linearly between grid knobs:
     ``mix=0``), its family ``batch_of`` replayed at them on ``tasks`` private tasks from
     ``first_seed``: their failure minus the target. On tasks it was not read on, the

@@ -284,10 +284,7 @@ def parse_calibration(kwargs: dict[str, str], where: str) -> CalibrationSpec:
     fit = kwargs.get("fit", "max")
     if fit not in FITS:
         raise UwlocError(f"{where}: fit must be one of {', '.join(FITS)}, got {fit!r}")
-    mix = kwargs.get("mix", "1" if MIX else "0")
-    if mix not in ("0", "1"):
-        raise UwlocError(f"{where}: mix must be 0 or 1, got {mix!r}")
-    return CalibrationSpec(c, margin, over, tasks, fit, mix == "1")
+    return CalibrationSpec(c, margin, over, tasks, fit, parse_mix(kwargs, where))
 
 
 def calibrated_planner(curve: Curve, target: float, spec: CalibrationSpec,
@@ -304,6 +301,14 @@ def calibrated_planner(curve: Curve, target: float, spec: CalibrationSpec,
         planner = make(curve.knob_for(target, spec.fit))
     planner.name = name
     return planner
+
+
+def parse_mix(kwargs: dict[str, str], where: str) -> bool:
+    """The ``mix`` keyword of a calibrated spec (0 or 1; absent: :data:`MIX`)."""
+    mix = kwargs.get("mix", "1" if MIX else "0")
+    if mix not in ("0", "1"):
+        raise UwlocError(f"{where}: mix must be 0 or 1, got {mix!r}")
+    return mix == "1"
 
 
 def parse_tasks(kwargs: dict[str, str], where: str) -> int:

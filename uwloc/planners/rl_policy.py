@@ -310,13 +310,9 @@ def parse_spec(algo: str, arg: str | None) -> Spec:
         if calibrate != "map":
             raise UwlocError(f"{where}: tasks is the calibration's; add calibrate=map")
         tasks = calibration.parse_tasks(kwargs, where)
-    mix = calibration.MIX
-    if "mix" in kwargs:
-        if calibrate != "map":
-            raise UwlocError(f"{where}: mix is the calibration's; add calibrate=map")
-        if kwargs["mix"] not in ("0", "1"):
-            raise UwlocError(f"{where}: mix must be 0 or 1, got {kwargs['mix']!r}")
-        mix = kwargs["mix"] == "1"
+    if "mix" in kwargs and calibrate != "map":
+        raise UwlocError(f"{where}: mix is the calibration's; add calibrate=map")
+    mix = calibration.parse_mix(kwargs, where)
     threshold = None
     if "threshold" in kwargs:
         threshold = kwarg_number(kwargs, "threshold", where)
