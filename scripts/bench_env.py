@@ -1,7 +1,7 @@
 """Env steps per second on one core under realistic action mixes, resets included.
 
     python scripts/bench_env.py [--steps 20000] [--profile] [--vector-envs 16] [--vector-only]
-                                [--world-cuts] [--phases] [--particles 100 ...]
+                                [--world-cuts] [--phases] [--scaling] [--particles 100 ...]
 
 Through ``gym.make`` (the wrappers users get), for train and chesapeake with 100 and 10,000
 particles, under three action mixes: random play with P(localize) = 0.1 (a trained planner
@@ -22,7 +22,10 @@ step spent in compiled code (every numba kernel called from Python, MuJoCo's col
 kinematics passes), against the whole: what a rewrite of the per-env Python as
 arrays across envs would keep, its floor. ``--mixed-maps``: 8 envs each on its own map
 (``train``, ``gen:1-7``: training's slots) against 8 on one map, through the explicit
-interface training's collection uses.
+interface training's collection uses. ``--scaling``: CPU microseconds per vector step at 1 to
+64 envs (P(localize) = 0.1, 100 particles, best of three runs each) and the line through them
+(Theil-Sen: the median of the pairwise slopes, so one disturbed reading does not tilt it): what
+a step costs once per batch, whatever the number of envs, and what each env adds.
 Targets (issue 13): >= 6,000 steps/s (100 particles), >= 1,500 (10,000), >= 25,000 (16 envs).
 """
 
@@ -290,6 +293,26 @@ def _print_profile(label: str, run: Callable[[], float], steps: int) -> None:
     stats.sort_stats("tottime").print_stats(15)
 
 
+SCALING_ENVS = (1, 2, 4, 8, 16, 32, 64)
+
+
+def scaling(name: str, steps: int) -> tuple[dict[int, float], float, float]:
+    """CPU us per vector step at each of :data:`SCALING_ENVS` envs (best of three runs of about
+    ``steps`` env steps, at least 200 vector steps), and the line ``fixed + per_env * n``
+    through them (Theil-Sen): (the readings, fixed, per_env)."""
+    from scipy.stats import theilslopes
+
+    vector_steps_per_second(name, 100, 4, 400, "P(loc)=0.1")  # compile, warm caches
+    readings = {}
+    for n in SCALING_ENVS:
+        env_steps = max(steps, 200 * n)
+        rate = max(vector_steps_per_second(name, 100, n, env_steps, "P(loc)=0.1")
+                   for _ in range(3))
+        readings[n] = 1e6 * n / rate
+    per_env, fixed, _, _ = theilslopes(list(readings.values()), list(readings))
+    return readings, float(fixed), float(per_env)
+
+
 MIXED_MAPS = ["train", *[f"gen:{i}" for i in range(1, 8)]]  # one per env, as training's slots
 
 
@@ -346,7 +369,20 @@ def main() -> None:
     parser.add_argument("--mixed-maps", action="store_true",
                         help="only the vector env with one env per map (train, gen:1-7), as "
                         "training's collection steps it, against the same on one map")
+    parser.add_argument("--scaling", action="store_true",
+                        help="only the vector env's CPU us per step at 1-64 envs, split into "
+                        "a cost per batch and a cost per env")
     args = parser.parse_args()
+    if args.scaling:
+        print("vector env, 100 particles, P(loc)=0.1: CPU us per vector step (best of 3); "
+              "25,000 steps/s at 16 envs allows 640")
+        print(f"{'map':<12}" + "".join(f"{n:>9}" for n in SCALING_ENVS)
+              + "   fit: per batch + per env")
+        for name in ("train", "chesapeake"):
+            readings, fixed, per_env = scaling(name, args.steps)
+            print(f"{name:<12}" + "".join(f"{us:9.0f}" for us in readings.values())
+                  + f"   {fixed:6.0f} + {per_env:5.1f} n", flush=True)
+        return
     if args.mixed_maps:
         print("vector env, 8 envs, 100 particles, P(loc)=0.1, explicit interface: env steps "
               "per CPU second")
