@@ -10,9 +10,10 @@ import pytest
 PKG = Path(__file__).resolve().parent.parent / "uwloc"
 # top-level leaves every room may use; they import no room (uwloc.seeds: the map seed
 # ranges, which uwloc.rl guards its configs with and uwloc.sim.maps reads names with;
-# uwloc.bitgen: generators drawn in compiled code, by the filter's kernels and the world's)
+# uwloc.bitgen: generators drawn in compiled code, by the filter's kernels and the world's;
+# uwloc.progress: the progress bars of long work, readable in logs)
 SHARED = {"uwloc.errors", "uwloc.config", "uwloc.cache", "uwloc.atomic", "uwloc.stats",
-          "uwloc.seeds", "uwloc.bitgen"}
+          "uwloc.seeds", "uwloc.bitgen", "uwloc.progress"}
 
 
 def _imports(path: Path) -> set[str]:

@@ -49,6 +49,7 @@ def test_rollout_json_differs_between_runs_only_in_timing(capsys):
 def test_the_rollout_progress_bar_counts_finished_episodes(monkeypatch):
     from tqdm import tqdm
 
+    from uwloc import progress
     from uwloc.eval import rollout
     from uwloc.planners.base import make_planner
     from uwloc.sim.env import LocalizeEnv
@@ -60,7 +61,7 @@ def test_the_rollout_progress_bar_counts_finished_episodes(monkeypatch):
             seen.append(self.n)  # the count beside the rates of the episodes finished so far
             super().set_postfix(*args, **kwargs)
 
-    monkeypatch.setattr(rollout, "tqdm", Watched)
+    monkeypatch.setattr(progress, "tqdm", Watched)  # the bar every long job's progress makes
     env = LocalizeEnv(map="train")
     rollout.run_episodes(env, make_planner("m3xl", env_config=env.config), range(3))
     assert seen == [1, 2, 3], "the bar shows one episode fewer than its rates cover"

@@ -14,8 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tqdm import tqdm
-
 from uwloc.atomic import atomic_write_text
 from uwloc.errors import UwlocError
 from uwloc.eval.backends import import_ray, prepare_in_pool, run_chunks
@@ -31,6 +29,7 @@ from uwloc.eval.metrics import (
 from uwloc.eval.plan import Cell, EvalPlan, chunked
 from uwloc.eval.store import ResultStore, csv_text
 from uwloc.eval.table import TABLE_NOTE, markdown_table
+from uwloc.progress import progress as progress_bar
 
 
 @dataclass
@@ -113,8 +112,8 @@ def evaluate(plan: EvalPlan, out: str | Path, workers: int = 1, backend: str = "
     wanted = {t.key for t in plan.tasks()}
     rows = {_key(r): r for r in store.open(plan, resume, overwrite) if _key(r) in wanted}
     todo = [t for t in plan.tasks() if t.key not in rows]
-    bar = tqdm(total=len(wanted), initial=len(rows), desc="eval", unit="ep",
-               disable=not progress or not todo, mininterval=0.5, dynamic_ncols=True)
+    bar = progress_bar(total=len(wanted), initial=len(rows), desc="eval", unit="ep",
+                       disable=not progress or not todo, mininterval=0.5, dynamic_ncols=True)
 
     def on_rows(new: list[dict[str, Any]]) -> None:
         store.append(new)

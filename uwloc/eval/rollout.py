@@ -13,10 +13,10 @@ from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from uwloc.planners.base import Planner, PlannerBatch
 from uwloc.planners.episode import EpisodeResult, run_batched, run_episode
+from uwloc.progress import progress as progress_bar
 from uwloc.sim.env import LocalizeEnv
 from uwloc.sim.vector_env import LocalizeVectorEnv
 
@@ -36,8 +36,8 @@ def run_episodes(env: LocalizeEnv, planner: Planner, seeds: Iterable[int],
         venv = LocalizeVectorEnv.of([env, *(LocalizeEnv(env.config)
                                             for _ in range(min(batch.n, len(seeds)) - 1))])
     step = venv.num_envs if venv is not None else 1
-    with tqdm(total=len(seeds), desc=desc or planner.name, disable=not progress, leave=False,
-              unit="ep", mininterval=0.5) as bar:
+    with progress_bar(total=len(seeds), desc=desc or planner.name, disable=not progress,
+                      leave=False, unit="ep", mininterval=0.5) as bar:
         for i in range(0, len(seeds), step):
             if venv is not None and batch is not None:
                 results += run_batched(venv, batch, seeds[i: i + step])

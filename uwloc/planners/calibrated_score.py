@@ -28,7 +28,6 @@ threshold the Lagrangian prefers (0.5) cost some runs the reach that 0.45 keeps.
 from __future__ import annotations
 
 import math
-import sys
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -36,12 +35,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from uwloc.config import to_dict
 from uwloc.errors import UwlocError
 from uwloc.planners import calibration
 from uwloc.planners.calibration import Curve
+from uwloc.progress import progress as progress_bar
 from uwloc.rl import checkpoint
 from uwloc.rl.config import RunConfig
 from uwloc.rl.selection import Candidate, write_rows
@@ -176,8 +175,8 @@ class CalibratedChoice:
         print(f"choosing among {len(points)} points by calibrated score on "
               f"{', '.join(self.maps)} ...", flush=True)
         with tempfile.TemporaryDirectory(dir=self.run_dir, prefix=".calibrated") as scratch:
-            for k, point in enumerate(tqdm(points, desc="calibrated score", unit="point",
-                                           leave=False, disable=not sys.stderr.isatty())):
+            for k, point in enumerate(progress_bar(points, desc="calibrated score",
+                                                   unit="point", leave=False)):
                 path = Path(scratch) / f"point{k}.pt"
                 checkpoint.save(path, "policy", {
                     "config": to_dict(self.config), "actor": point.actor,

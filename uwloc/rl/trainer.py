@@ -33,6 +33,7 @@ from tqdm import tqdm
 from uwloc.atomic import atomic_write_text
 from uwloc.config import to_dict
 from uwloc.errors import UwlocError
+from uwloc.progress import progress as progress_bar
 from uwloc.rl import checkpoint
 from uwloc.rl.collect import BatchEnv, EnvLike, EnvList, collect
 from uwloc.rl.config import RESUMABLE, RunConfig, run_config_from_dict
@@ -148,24 +149,27 @@ class Trainer:
         next_checkpoint = session + tc.checkpoint_first_s
         interrupted = worked = False  # worked: a round ran in this session
         try:
-            with self._stop_on_signals(), self._bar() as bar:
-                while not self._budget_spent(start):
-                    before = c.env_steps
-                    self._collect(start)
-                    self._update(start)
-                    c.rounds += 1
-                    c.wall_time = time.perf_counter() - start
-                    worked = True
-                    if _crossed(before, c.env_steps, tc.eval_every_steps):
-                        self._evaluate()
-                    if time.perf_counter() >= next_checkpoint:
-                        self._save_trainer()
-                        next_checkpoint = time.perf_counter() + tc.checkpoint_every_s
-                    bar.update(min(self._bar_position(start), bar.total) - bar.n)
-                    bar.set_postfix(self._postfix(), refresh=False)
-                    if self._stop_requested:
-                        interrupted = True
-                        break
+            with self._stop_on_signals():
+                # the bar covers the budget only: its last line's rate is training's, not
+                # that of the closing screening and selection after it
+                with self._bar() as bar:
+                    while not self._budget_spent(start):
+                        before = c.env_steps
+                        self._collect(start)
+                        self._update(start)
+                        c.rounds += 1
+                        c.wall_time = time.perf_counter() - start
+                        worked = True
+                        if _crossed(before, c.env_steps, tc.eval_every_steps):
+                            self._evaluate()
+                        if time.perf_counter() >= next_checkpoint:
+                            self._save_trainer()
+                            next_checkpoint = time.perf_counter() + tc.checkpoint_every_s
+                        bar.update(min(self._bar_position(start), bar.total) - bar.n)
+                        bar.set_postfix(self._postfix(), refresh=False)
+                        if self._stop_requested:
+                            interrupted = True
+                            break
                 if not interrupted:
                     self._finish(start)
                 elif worked:
@@ -432,9 +436,9 @@ class Trainer:
         """Progress in env steps, or in seconds of a minutes budget."""
         tc = self.config.train
         total = tc.steps if tc.steps is not None else int(tc.minutes * 60)  # type: ignore[operator]
-        return tqdm(total=total, unit="step" if tc.steps is not None else "s",
-                    desc=self.config.algo, disable=not self.progress, mininterval=1.0,
-                    dynamic_ncols=True)
+        return progress_bar(total=total, unit="step" if tc.steps is not None else "s",
+                            desc=self.config.algo, disable=not self.progress, mininterval=1.0,
+                            dynamic_ncols=True)
 
     def _bar_position(self, start: float) -> int:
         if self.config.train.steps is not None:
