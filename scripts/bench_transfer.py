@@ -29,6 +29,16 @@ the spec plays as given, so any planner is scored that way, e.g. the calibrated 
     python scripts/bench_transfer.py --shields-only --shields '' --riskrl "ctp:c={c}" \
         --maps gen:1000,gen:1001 --episodes 100 --against results/valfull --out results/v_ctp
 
+``--target-error RUN=DIR ...`` plays nothing: for a calibrated planner's judged runs (each a
+``--shields-only --shields ''`` run RUN scored against the whole run DIR), how far each cell's
+judged failure lies from the target its calibration aimed at, ``max(c_hat - margin, floor +
+over)`` (the calibration's defaults; the judged floor standing in for the imagined one),
+against the spread two independent samples of the cell's episodes would make, and which bars
+the kept cells miss:
+
+    python scripts/bench_transfer.py --riskrl "ctp:c={c}" --target-error \
+        results/test200_ctpmix=results/test200 results/fresh200_ctpmix=results/fresh200
+
 ``--ceiling-seed SEED`` (with ``--against DIR``) scores no policy but what the bars leave to
 a fixed threshold: per map and budget the grid threshold that meets the bound with the fewest
 localizations on ``--ceiling-episodes`` fresh seeds from SEED, judged on DIR's seeds:
@@ -268,6 +278,44 @@ def run_ceiling(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
     print(bar_counts(rows))
 
 
+def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes: int) -> None:
+    """:func:`against` of each judged run ``RUN=DIR`` (``--target-error``), pooled: the judged
+    failure minus the calibration's target per cell, its spread beside the one two samples of
+    ``episodes`` episodes make at the cell's failure, and the kept cells' misses."""
+    import numpy as np
+
+    from uwloc.planners.calibration import CALIBRATION_MARGIN, CALIBRATION_OVER
+
+    rows: list[dict[str, Any]] = []
+    for pair in pairs:
+        run, sep, full = pair.partition("=")
+        if not sep:
+            raise SystemExit(f"--target-error takes RUN=DIR pairs, got {pair!r}")
+        aggs = json.loads((Path(run) / "shields" / "results.json").read_text())["aggregates"]
+        rows += against(aggs, "", Path(full), rl, budgets, episodes)
+    error = np.array([r["failure"] - max(r["c_hat"] - CALIBRATION_MARGIN,
+                                         r["floor"] + CALIBRATION_OVER) for r in rows])
+    sampling = np.sqrt(np.mean([2 * r["failure"] * (1 - r["failure"]) / episodes
+                                for r in rows]))
+    kept = [r for r in rows if r["budget_kept"]]
+    beaten: dict[str, int] = {}
+    for r in kept:
+        for spec in r["beaten_by"]:
+            name = ("bp:2" if spec.startswith("bp:") else
+                    "the validation maps' threshold" if spec.startswith("tp:") else spec)
+            beaten[name] = beaten.get(name, 0) + 1
+    ratio = np.array([r["localizations"] / r["oracle_localizations"] for r in kept
+                      if r["oracle_localizations"]])
+    print(f"{rl}: {len(rows)} cells; judged failure minus target: mean {error.mean():+.4f}, "
+          f"median {np.median(error):+.4f}, sd {error.std(ddof=1):.4f} (two independent "
+          f"samples of {episodes} episodes at each cell's failure: sd {sampling:.4f})")
+    print(f"  budget kept in {len(kept)}; among those, beaten on localizations by "
+          + (", ".join(f"{k} in {v}" for k, v in sorted(beaten.items())) or "none")
+          + f"; localizations over the oracle's: median {np.median(ratio):.3f}, quartiles "
+          f"{np.percentile(ratio, 25):.3f}-{np.percentile(ratio, 75):.3f}, "
+          f"within 1.1 in {int((ratio <= 1.1).sum())} of {len(ratio)}")
+
+
 def bar_counts(rows: list[dict[str, Any]]) -> str:
     """How many cells meet the bars: the budget kept, and with it fewer localizations than
     every baseline that keeps it, within 10 % of the oracle, and both."""
@@ -336,6 +384,9 @@ def main() -> None:
                    "leave to a fixed threshold)")
     p.add_argument("--ceiling-episodes", type=int, default=1000,
                    help="with --ceiling-seed: the fresh episodes per threshold and map")
+    p.add_argument("--target-error", nargs="+", default=None, metavar="RUN=DIR",
+                   help="play nothing: the judged runs RUN (scored against DIR) of a "
+                   "calibrated --riskrl spec, their failure against the calibration's target")
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
     p.add_argument("--plot", type=Path, default=None,
                    help="where the failure-against-c_hat plot goes (default: in --out; the "
@@ -344,6 +395,9 @@ def main() -> None:
                    help="with --shields-only and one mode: plot its failure against c_hat")
     args = p.parse_args()
     budgets = tuple(float(c) for c in args.budgets.split(","))
+    if args.target_error is not None:
+        target_error(args.target_error, args.riskrl, budgets, args.episodes)
+        return
     if args.ceiling_seed is not None:
         if args.against is None:
             p.error("--ceiling-seed scores against a whole run's judged seeds; add --against")
