@@ -203,12 +203,15 @@ def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
     shields = shields or ("",)  # --shields "": the spec as given
     cells = [(m, shielded_spec(spec, mode), c) for m in maps for mode in shields
              for spec, c in budget_specs(args.riskrl, budgets)]
-    aggs = run_cells(cells, args.episodes, args.out / "shields", args.workers, env_kwargs(args))
+    aggs = run_cells(cells, args.episodes, args.out / "shields", args.workers, env_kwargs(args),
+                     first_seed=args.first_seed)
     rows = shield_rows(aggs, args.riskrl, budgets, shields)
     table = shield_markdown(rows)
     print(table)
     (args.out / "shields_summary.json").write_text(json.dumps(
-        {"episodes": args.episodes, "seeds": f"0..{args.episodes - 1}", "rows": rows}, indent=1))
+        {"episodes": args.episodes, "first_seed": args.first_seed,
+         "seeds": f"{args.first_seed}..{args.first_seed + args.episodes - 1}", "rows": rows},
+        indent=1))
     (args.out / "shields_summary.md").write_text(table + "\n")
     if len(shields) == 1 and args.plot_shields is not None:
         plot(rows, args.plot_shields, title=args.riskrl.replace("{c}", "X"))
@@ -220,15 +223,19 @@ def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
               f"upper bound within {UCB_SLACK:g} of it")
         if args.against is not None:
             print(bar_counts(against(aggs, mode, args.against, args.riskrl, budgets,
-                                     args.episodes)))
+                                     args.episodes, args.first_seed)))
 
 
 def against(aggs: list[dict[str, Any]], mode: str, full: Path, rl: str,
-            budgets: tuple[float, ...], episodes: int) -> list[dict[str, Any]]:
+            budgets: tuple[float, ...], episodes: int,
+            first_seed: int = 0) -> list[dict[str, Any]]:
     """The verdicts of this run's ``shield=mode`` cells against the baselines, the threshold
     grid (the oracle) and the chosen thresholds of a whole benchmark run ``full`` on the same
     maps, seeds and episodes: a variant scored by the issue's bars without rerunning them."""
     summary = json.loads((full / "summary.json").read_text())
+    if summary.get("first_seed", 0) != first_seed:
+        raise SystemExit(f"--against {full}: its episodes start at seed "
+                         f"{summary.get('first_seed', 0)}, these at {first_seed}")
     if summary["episodes"] != episodes:
         raise SystemExit(f"--against {full}: {summary['episodes']} episodes per cell, not "
                          f"{episodes}")
@@ -270,15 +277,17 @@ def run_ceiling(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
                     else tps[0])  # none within: the most cautious
             picks.append({**theirs[m, pick], "spec": spec})
             print(f"{m} c_hat {c:g}: {pick} (fresh failure {by[m, pick]['failure_rate']:.3f})")
-    rows = against(picks, "", args.against, rl, budgets, args.episodes)
+    rows = against(picks, "", args.against, rl, budgets, args.episodes, args.first_seed)
     within = sum(r["failure"] <= r["bound"] for r in rows)
     print(f"ceiling (thresholds chosen on seeds {args.ceiling_seed}.."
-          f"{args.ceiling_seed + args.ceiling_episodes - 1}, judged on 0..{args.episodes - 1}): "
+          f"{args.ceiling_seed + args.ceiling_episodes - 1}, judged on {args.first_seed}.."
+          f"{args.first_seed + args.episodes - 1}): "
           f"within the bound in {within} of {len(rows)}")
     print(bar_counts(rows))
 
 
-def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes: int) -> None:
+def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes: int,
+                 first_seed: int = 0) -> None:
     """:func:`against` of each judged run ``RUN=DIR`` (``--target-error``), pooled: the judged
     failure minus the calibration's target per cell, its spread beside the one two samples of
     ``episodes`` episodes make at the cell's failure, and the kept cells' misses."""
@@ -292,7 +301,7 @@ def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes
         if not sep:
             raise SystemExit(f"--target-error takes RUN=DIR pairs, got {pair!r}")
         aggs = json.loads((Path(run) / "shields" / "results.json").read_text())["aggregates"]
-        rows += against(aggs, "", Path(full), rl, budgets, episodes)
+        rows += against(aggs, "", Path(full), rl, budgets, episodes, first_seed)
     error = np.array([r["failure"] - max(r["c_hat"] - CALIBRATION_MARGIN,
                                          r["floor"] + CALIBRATION_OVER) for r in rows])
     sampling = np.sqrt(np.mean([2 * r["failure"] * (1 - r["failure"]) / episodes
@@ -309,6 +318,13 @@ def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes
     print(f"{rl}: {len(rows)} cells; judged failure minus target: mean {error.mean():+.4f}, "
           f"median {np.median(error):+.4f}, sd {error.std(ddof=1):.4f} (two independent "
           f"samples of {episodes} episodes at each cell's failure: sd {sampling:.4f})")
+    budgeted = np.array([r["c_hat"] - CALIBRATION_MARGIN > r["floor"] + CALIBRATION_OVER
+                         for r in rows])
+    for label, part in (("c_hat - margin", error[budgeted]), ("floor + over", error[~budgeted])):
+        if len(part) > 1:
+            print(f"  where the target is {label}: {len(part)} cells, mean {part.mean():+.4f} "
+                  f"(se {part.std(ddof=1) / np.sqrt(len(part)):.4f}), sd "
+                  f"{part.std(ddof=1):.4f}")
     print(f"  budget kept in {len(kept)}; among those, beaten on localizations by "
           + (", ".join(f"{k} in {v}" for k, v in sorted(beaten.items())) or "none")
           + f"; localizations over the oracle's: median {np.median(ratio):.3f}, quartiles "
@@ -384,6 +400,11 @@ def main() -> None:
                    "leave to a fixed threshold)")
     p.add_argument("--ceiling-episodes", type=int, default=1000,
                    help="with --ceiling-seed: the fresh episodes per threshold and map")
+    p.add_argument("--first-seed", type=int, default=0, metavar="SEED",
+                   help="the judged episodes' first seed (test stage and --shields-only; the "
+                   "validation stage, which chooses the baseline threshold, keeps seeds from "
+                   "0): a seed's motion draws are the same on every map, so judging on the "
+                   "seeds a choice was made on shares its luck")
     p.add_argument("--target-error", nargs="+", default=None, metavar="RUN=DIR",
                    help="play nothing: the judged runs RUN (scored against DIR) of a "
                    "calibrated --riskrl spec, their failure against the calibration's target")
@@ -396,13 +417,16 @@ def main() -> None:
     args = p.parse_args()
     budgets = tuple(float(c) for c in args.budgets.split(","))
     if args.target_error is not None:
-        target_error(args.target_error, args.riskrl, budgets, args.episodes)
+        target_error(args.target_error, args.riskrl, budgets, args.episodes, args.first_seed)
         return
     if args.ceiling_seed is not None:
         if args.against is None:
             p.error("--ceiling-seed scores against a whole run's judged seeds; add --against")
-        if args.ceiling_seed < args.episodes:
-            p.error(f"--ceiling-seed must leave the judged seeds 0..{args.episodes - 1} alone")
+        judged = range(args.first_seed, args.first_seed + args.episodes)
+        fresh = range(args.ceiling_seed, args.ceiling_seed + args.ceiling_episodes)
+        if fresh.start < judged.stop and judged.start < fresh.stop:
+            p.error(f"--ceiling-seed must leave the judged seeds {judged.start}.."
+                    f"{judged.stop - 1} alone")
         run_ceiling(args, budgets)
         return
     if args.against is not None and not args.shields_only:
@@ -424,16 +448,18 @@ def main() -> None:
         for spec, c in budget_specs(args.riskrl, budgets):
             cells += [(m, spec, c), (m, f"bp:2,c={c:g}", c)]
         cells += [(m, s, 0.4) for s in ("m2xl", "m3xl", *tps)]
-    test = run_cells(cells, args.episodes, args.out / "test", args.workers, env_kwargs(args))
+    test = run_cells(cells, args.episodes, args.out / "test", args.workers, env_kwargs(args),
+                     first_seed=args.first_seed)
     for mode in shields:  # one folder each, so a new mode does not void the runs before it
         shielded = [(m, f"{spec},shield={mode}", c) for m in maps
                     for spec, c in budget_specs(args.riskrl, budgets)]
         test += run_cells(shielded, args.episodes, args.out / f"shield_{mode}", args.workers,
-                          env_kwargs(args), floor=False)
+                          env_kwargs(args), floor=False, first_seed=args.first_seed)
     rows = verdicts(test, chosen, args.riskrl, budgets, shields)
     table = markdown(rows, shields)
     print(table)
-    summary = {"episodes": args.episodes, "seeds": f"0..{args.episodes - 1}",
+    summary = {"episodes": args.episodes, "first_seed": args.first_seed,
+               "seeds": f"{args.first_seed}..{args.first_seed + args.episodes - 1}",
                "validation": args.validation, "chosen_thresholds": chosen, "rows": rows,
                "all_kept": all(r["budget_kept"] for r in rows)}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
