@@ -32,7 +32,8 @@ the spec plays as given, so any planner is scored that way, e.g. the calibrated 
 ``--target-error RUN=DIR ...`` plays nothing: for a calibrated planner's judged runs (each a
 ``--shields-only --shields ''`` run RUN scored against the whole run DIR), how far each cell's
 judged failure lies from the target its calibration aimed at, ``max(c_hat - margin, floor +
-over)`` (the calibration's defaults; the judged floor standing in for the imagined one),
+over)`` (the spec's ``margin`` and ``over``, else the calibration's defaults; the judged floor
+standing in for the imagined one),
 against the spread two independent samples of the cell's episodes would make, and which bars
 the kept cells miss:
 
@@ -287,7 +288,7 @@ def run_ceiling(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
 
 
 def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes: int,
-                 first_seed: int = 0) -> None:
+                 first_seed: int = 0, margin: float | None = None) -> None:
     """:func:`against` of each judged run ``RUN=DIR`` (``--target-error``), pooled: the judged
     failure minus the calibration's target per cell, its spread beside the one two samples of
     ``episodes`` episodes make at the cell's failure, and the kept cells' misses."""
@@ -295,6 +296,10 @@ def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes
 
     from uwloc.planners.calibration import CALIBRATION_MARGIN, CALIBRATION_OVER
 
+    keys = dict(kv.split("=", 1) for kv in rl.partition(":")[2].split(",") if "=" in kv)
+    if margin is None:  # the spec's own, else the default
+        margin = float(keys.get("margin", CALIBRATION_MARGIN))
+    over = float(keys.get("over", CALIBRATION_OVER))
     rows: list[dict[str, Any]] = []
     for pair in pairs:
         run, sep, full = pair.partition("=")
@@ -302,8 +307,8 @@ def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes
             raise SystemExit(f"--target-error takes RUN=DIR pairs, got {pair!r}")
         aggs = json.loads((Path(run) / "shields" / "results.json").read_text())["aggregates"]
         rows += against(aggs, "", Path(full), rl, budgets, episodes, first_seed)
-    error = np.array([r["failure"] - max(r["c_hat"] - CALIBRATION_MARGIN,
-                                         r["floor"] + CALIBRATION_OVER) for r in rows])
+    error = np.array([r["failure"] - max(r["c_hat"] - margin, r["floor"] + over)
+                      for r in rows])
     sampling = np.sqrt(np.mean([2 * r["failure"] * (1 - r["failure"]) / episodes
                                 for r in rows]))
     kept = [r for r in rows if r["budget_kept"]]
@@ -318,8 +323,7 @@ def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes
     print(f"{rl}: {len(rows)} cells; judged failure minus target: mean {error.mean():+.4f}, "
           f"median {np.median(error):+.4f}, sd {error.std(ddof=1):.4f} (two independent "
           f"samples of {episodes} episodes at each cell's failure: sd {sampling:.4f})")
-    budgeted = np.array([r["c_hat"] - CALIBRATION_MARGIN > r["floor"] + CALIBRATION_OVER
-                         for r in rows])
+    budgeted = np.array([r["c_hat"] - margin > r["floor"] + over for r in rows])
     for label, part in (("c_hat - margin", error[budgeted]), ("floor + over", error[~budgeted])):
         if len(part) > 1:
             print(f"  where the target is {label}: {len(part)} cells, mean {part.mean():+.4f} "
@@ -408,6 +412,9 @@ def main() -> None:
     p.add_argument("--target-error", nargs="+", default=None, metavar="RUN=DIR",
                    help="play nothing: the judged runs RUN (scored against DIR) of a "
                    "calibrated --riskrl spec, their failure against the calibration's target")
+    p.add_argument("--target-margin", type=float, default=None, metavar="M",
+                   help="with --target-error: the margin the runs were played at (default: "
+                   "the spec's margin=, else today's default)")
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
     p.add_argument("--plot", type=Path, default=None,
                    help="where the failure-against-c_hat plot goes (default: in --out; the "
@@ -417,7 +424,8 @@ def main() -> None:
     args = p.parse_args()
     budgets = tuple(float(c) for c in args.budgets.split(","))
     if args.target_error is not None:
-        target_error(args.target_error, args.riskrl, budgets, args.episodes, args.first_seed)
+        target_error(args.target_error, args.riskrl, budgets, args.episodes, args.first_seed,
+                     args.target_margin)
         return
     if args.ceiling_seed is not None:
         if args.against is None:

@@ -57,9 +57,10 @@ from uwloc.planners.shield import check_budget
 CALIBRATION_TASKS = 200  # tasks per knob: a failure rate's standard error about 0.03
 CALIBRATION_SEED = 1 << 41  # the private episode seeds: CALIBRATION_SEED + k
 # how far below c_hat to aim (default): chosen on the validation maps gen:1000-1015 under the
-# judge of the test maps (200 episodes per cell), as the margin meeting the most cells on every
-# bar for both ctp and the priced policy (BENCHMARKS.md, issue 16)
-CALIBRATION_MARGIN = 0.015
+# judge of the test maps (200 episodes per cell, seeds 30000..30199: seeds 0..199 are a lucky
+# draw on every map), as the margin meeting the most cells on every bar for ctp and the priced
+# policy together (BENCHMARKS.md, issue 16, "The judged seeds' own luck")
+CALIBRATION_MARGIN = 0.03
 CALIBRATION_OVER = 0.01  # where c_hat is infeasible: how far above the floor to aim (default)
 CALIBRATION_ENVS = 16  # envs played side by side in the imagined episodes
 # the threshold planner's grid: 0 (a fix before every move that risks anything) to 0.12
