@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from uwloc.errors import UwlocError
-from uwloc.planners import schedule
+from uwloc.planners import calibration, schedule
 from uwloc.planners.base import LOCALIZE, make_planner
 from uwloc.planners.calibration import Curve
 from uwloc.planners.episode import run_batched
@@ -146,27 +146,32 @@ def test_bad_specs_fail_clearly() -> None:
 def test_vs_ctp_plays_whichever_imagined_curve_needs_fewer_fixes_at_the_target(
         monkeypatch: pytest.MonkeyPatch) -> None:
     env = LocalizeEnv(map="train")
+    margin = calibration.CALIBRATION_MARGIN  # the default aim below c
+    c = round(0.3 + margin, 6)
+    spec = f"sched:c={c:g},vs=ctp"
+    aim = c - margin  # the curves' middle knobs fail exactly the target
     # prices from dear to cheap (the schedule's), thresholds from low to high (ctp's)
-    sched = Curve(np.array([300.0, 30.0, 3.0]), np.array([0.1, 0.3, 0.6]),
+    sched = Curve(np.array([300.0, 30.0, 3.0]), np.array([0.1, aim, 0.6]),
                   np.array([20.0, 8.0, 2.0]), np.zeros(3), 200)
-    cheap = Curve(np.array([0.0, 0.02, 0.1]), np.array([0.1, 0.3, 0.6]),
+    cheap = Curve(np.array([0.0, 0.02, 0.1]), np.array([0.1, aim, 0.6]),
                   np.array([15.0, 6.0, 1.0]), np.zeros(3), 200)
     dear = Curve(cheap.knobs, cheap.failure, np.array([25.0, 10.0, 3.0]), np.zeros(3), 200)
     monkeypatch.setattr(schedule, "schedule_curve", lambda config, tasks: sched)
     for tp, kind in ((cheap, Threshold), (dear, Schedule)):
         monkeypatch.setattr(schedule, "threshold_curve", lambda config, tasks, tp=tp: tp)
-        planner = make_planner("sched:c=0.315,vs=ctp", env=env, env_config=env.config)
-        assert isinstance(planner, kind) and planner.name == "sched:c=0.315,vs=ctp"
-    assert planner.core.price == pytest.approx(30.0)  # the knob at failure 0.3
+        planner = make_planner(spec, env=env, env_config=env.config)
+        assert isinstance(planner, kind) and planner.name == spec
+    assert planner.core.price == pytest.approx(30.0)  # the knob at the target
     # where the two aim differently (c_hat below a floor), the lower aim wins
     floored = Curve(cheap.knobs, np.array([0.35, 0.4, 0.6]), cheap.localizations, np.zeros(3),
                     200)
     monkeypatch.setattr(schedule, "threshold_curve", lambda config, tasks: floored)
     mixed = make_planner("sched:c=0.2,vs=ctp", env=env, env_config=env.config)
     assert isinstance(mixed, Mixed) and mixed.name == "sched:c=0.2,vs=ctp"
-    # the target 0.185 lies between the prices 300 and 30: the two mixed, one route table
+    # the target 0.2 - margin lies between the prices 300 and 30: the two mixed, one route
+    # table, the second in the share that makes the mixture fail the target
     assert (mixed.first.core.price, mixed.second.core.price) == (300.0, 30.0)
-    assert mixed.weight == pytest.approx(0.425)
+    assert mixed.weight == pytest.approx((0.2 - margin - 0.1) / (aim - 0.1))
     assert mixed.first.core.risks is mixed.second.core.risks
     assert isinstance(make_planner("sched:c=0.2,vs=ctp,mix=0", env=env, env_config=env.config),
                       Schedule)
