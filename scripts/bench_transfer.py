@@ -33,9 +33,8 @@ the spec plays as given, so any planner is scored that way, e.g. the calibrated 
 ``--shields-only --shields ''`` run RUN scored against the whole run DIR), how far each cell's
 judged failure lies from the target its calibration aimed at, ``max(c_hat - margin, floor +
 over)`` (the spec's ``margin`` and ``over``, else the calibration's defaults; the judged floor
-standing in for the imagined one),
-against the spread two independent samples of the cell's episodes would make, and which bars
-the kept cells miss:
+standing in for the imagined one), against the spread two independent samples of the cell's
+episodes would make, and which bars the kept cells miss:
 
     python scripts/bench_transfer.py --riskrl "ctp:c={c}" --target-error \
         results/test200_ctpmix=results/test200 results/fresh200_ctpmix=results/fresh200
@@ -79,6 +78,13 @@ def budget_specs(template: str, budgets: tuple[float, ...]) -> list[tuple[str, f
 def shielded_spec(spec: str, mode: str) -> str:
     """``spec`` with shield ``mode`` (``""``: the spec as given, any planner)."""
     return f"{spec},shield={mode}" if mode else spec
+
+
+def seed_fields(args: argparse.Namespace) -> dict[str, Any]:
+    """The judged seeds, as a run's summary records them (``--against`` checks the first)."""
+    last = args.first_seed + args.episodes - 1
+    return {"episodes": args.episodes, "first_seed": args.first_seed,
+            "seeds": f"{args.first_seed}..{last}"}
 
 
 def run_cells(cells: list[tuple[str, str, float]], episodes: int, out: Path, workers: int,
@@ -210,9 +216,7 @@ def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
     table = shield_markdown(rows)
     print(table)
     (args.out / "shields_summary.json").write_text(json.dumps(
-        {"episodes": args.episodes, "first_seed": args.first_seed,
-         "seeds": f"{args.first_seed}..{args.first_seed + args.episodes - 1}", "rows": rows},
-        indent=1))
+        {**seed_fields(args), "rows": rows}, indent=1))
     (args.out / "shields_summary.md").write_text(table + "\n")
     if len(shields) == 1 and args.plot_shields is not None:
         plot(rows, args.plot_shields, title=args.riskrl.replace("{c}", "X"))
@@ -294,9 +298,10 @@ def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes
     ``episodes`` episodes make at the cell's failure, and the kept cells' misses."""
     import numpy as np
 
+    from uwloc.planners.base import parse_args
     from uwloc.planners.calibration import CALIBRATION_MARGIN, CALIBRATION_OVER
 
-    keys = dict(kv.split("=", 1) for kv in rl.partition(":")[2].split(",") if "=" in kv)
+    _, keys = parse_args(rl.partition(":")[2] or None, rl)
     if margin is None:  # the spec's own, else the default
         margin = float(keys.get("margin", CALIBRATION_MARGIN))
     over = float(keys.get("over", CALIBRATION_OVER))
@@ -466,10 +471,8 @@ def main() -> None:
     rows = verdicts(test, chosen, args.riskrl, budgets, shields)
     table = markdown(rows, shields)
     print(table)
-    summary = {"episodes": args.episodes, "first_seed": args.first_seed,
-               "seeds": f"{args.first_seed}..{args.first_seed + args.episodes - 1}",
-               "validation": args.validation, "chosen_thresholds": chosen, "rows": rows,
-               "all_kept": all(r["budget_kept"] for r in rows)}
+    summary = {**seed_fields(args), "validation": args.validation, "chosen_thresholds": chosen,
+               "rows": rows, "all_kept": all(r["budget_kept"] for r in rows)}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     (args.out / "summary.md").write_text(table + "\n")
     plot(rows, args.plot or args.out / "failure_vs_budget.png")
