@@ -426,8 +426,22 @@ def main() -> None:
                    "README's figures are written with an explicit path into docs/images)")
     p.add_argument("--plot-shields", type=Path, default=None, metavar="PNG",
                    help="with --shields-only and one mode: plot its failure against c_hat")
+    p.add_argument("--replot", type=Path, default=None, metavar="DIR",
+                   help="play nothing: draw the rows of the --shields-only run in DIR on "
+                   "--maps only into --plot-shields, titled by --riskrl (the README's figures "
+                   "show the default maps of the 68-cell runs)")
     args = p.parse_args()
     budgets = tuple(float(c) for c in args.budgets.split(","))
+    if args.replot is not None:
+        if args.plot_shields is None:
+            p.error("--replot draws into --plot-shields; add it")
+        maps = set(args.maps.split(","))
+        rows = json.loads((args.replot / "shields_summary.json").read_text())["rows"]
+        rows = [r for r in rows if r["map"] in maps]
+        if not rows:
+            p.error(f"--replot: {args.replot} has no rows on {args.maps}")
+        plot(rows, args.plot_shields, title=args.riskrl.replace("{c}", "X"))
+        return
     if args.target_error is not None:
         target_error(args.target_error, args.riskrl, budgets, args.episodes, args.first_seed,
                      args.target_margin)

@@ -172,7 +172,7 @@ def test_a_mixture_plays_each_episode_with_the_knob_its_seed_draws() -> None:
     share = np.mean([draws_second(s, 0.3, np.random.default_rng()) for s in range(4000)])
     assert share == pytest.approx(0.3, abs=0.025)
     c = curve([0.1, 0.2, 0.4, 0.8])  # knobs 0, 1/30, 2/30, 0.1
-    spec = CalibrationSpec(None, 0.0, 0.0, 100)
+    spec = CalibrationSpec(None, 0.0, 0.0, 100, mix=True)
     between = calibrated_planner(c, 0.3, spec, Threshold, "ctp")
     assert isinstance(between, Mixed) and between.weight == pytest.approx(0.5)
     assert (between.first.threshold, between.second.threshold) == (c.knobs[1], c.knobs[2])
@@ -262,13 +262,16 @@ def test_a_priced_policy_is_calibrated_on_its_map(tmp_path: Path,
     target = curve.target(0.2, margin, 0.01)
     assert planner.c_hat == pytest.approx(curve.knob_for(target))
     assert 0.05 < planner.c_hat < 0.5
-    # mix=1 (the default): the two grid inputs around the target, mixed episode by episode
-    # in the share that fails the target on the curve's tasks (the same curve, cached)
-    mixed = make_planner("riskrl:name=priced,c=0.2,calibrate=map", env_config=config)
+    # the default is mix=0: the one input read between the grid inputs
+    default = make_planner("riskrl:name=priced,c=0.2,calibrate=map", env_config=config)
+    assert not isinstance(default, Mixed) and default.c_hat == planner.c_hat
+    # mix=1: the two grid inputs around the target, mixed episode by episode in the share
+    # that fails the target on the curve's tasks (the same curve, cached)
+    mixed = make_planner("riskrl:name=priced,c=0.2,calibrate=map,mix=1", env_config=config)
     cautious, bolder, share = curve.mixture_for(target)
     assert isinstance(mixed, Mixed) and mixed.weight == share
     assert (mixed.first.c_hat, mixed.second.c_hat) == (cautious, bolder) == (0.05, 0.5)
-    assert mixed.name == "riskrl:name=priced,c=0.2,calibrate=map"
+    assert mixed.name == "riskrl:name=priced,c=0.2,calibrate=map,mix=1"
     with pytest.raises(UwlocError, match="mix must be 0 or 1"):
         make_planner("riskrl:name=priced,c=0.2,calibrate=map,mix=2", env_config=config)
     with pytest.raises(UwlocError, match="mix is the calibration's"):

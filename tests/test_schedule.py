@@ -166,12 +166,12 @@ def test_vs_ctp_plays_whichever_imagined_curve_needs_fewer_fixes_at_the_target(
     floored = Curve(cheap.knobs, np.array([0.35, 0.4, 0.6]), cheap.localizations, np.zeros(3),
                     200)
     monkeypatch.setattr(schedule, "threshold_curve", lambda config, tasks: floored)
-    mixed = make_planner("sched:c=0.2,vs=ctp", env=env, env_config=env.config)
-    assert isinstance(mixed, Mixed) and mixed.name == "sched:c=0.2,vs=ctp"
+    mixed = make_planner("sched:c=0.2,vs=ctp,mix=1", env=env, env_config=env.config)
+    assert isinstance(mixed, Mixed) and mixed.name == "sched:c=0.2,vs=ctp,mix=1"
     # the target 0.2 - margin lies between the prices 300 and 30: the two mixed, one route
     # table, the second in the share that makes the mixture fail the target
     assert (mixed.first.core.price, mixed.second.core.price) == (300.0, 30.0)
     assert mixed.weight == pytest.approx((0.2 - margin - 0.1) / (aim - 0.1))
     assert mixed.first.core.risks is mixed.second.core.risks
-    assert isinstance(make_planner("sched:c=0.2,vs=ctp,mix=0", env=env, env_config=env.config),
-                      Schedule)
+    for one in ("sched:c=0.2,vs=ctp,mix=0", "sched:c=0.2,vs=ctp"):  # one price (the default)
+        assert isinstance(make_planner(one, env=env, env_config=env.config), Schedule)

@@ -32,7 +32,9 @@ from uwloc.errors import UwlocError
 
 SPLIT_TASKS = 200  # tasks drawn per map: the level's standard error is about 0.01 on a harbour
 SPLIT_SEED = 1 << 40  # the private task seeds: SPLIT_SEED + k, k < SPLIT_TASKS
-SPLIT_MARGIN = 0.04  # the mean budget aims this far below c_hat (chosen on validation maps)
+# the mean budget aims this far below c_hat: chosen on the validation maps judged on seeds
+# 30000..30199 (0.04 before, chosen on the lucky seeds 0..99; BENCHMARKS.md, issue 16)
+SPLIT_MARGIN = 0.06
 
 
 def split_level(floors: np.ndarray, target: float) -> float:

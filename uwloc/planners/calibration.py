@@ -56,20 +56,22 @@ from uwloc.planners.shield import check_budget
 
 CALIBRATION_TASKS = 200  # tasks per knob: a failure rate's standard error about 0.03
 CALIBRATION_SEED = 1 << 41  # the private episode seeds: CALIBRATION_SEED + k
-# how far below c_hat to aim (default): chosen on the validation maps gen:1000-1015 under the
-# judge of the test maps (200 episodes per cell, seeds 30000..30199: seeds 0..199 are a lucky
-# draw on every map), as the margin meeting the most cells on every bar for ctp and the priced
-# policy together (BENCHMARKS.md, issue 16, "The judged seeds' own luck")
-CALIBRATION_MARGIN = 0.03
+# how far below c_hat to aim (default) and how a target between two grid knobs is played:
+# chosen together on the validation maps gen:1000-1015 under the judge of the test maps (200
+# episodes per cell, seeds 30000..30199: seeds 0..199 are a lucky draw on every map), as the
+# pair meeting the most cells on every bar for ctp and the priced policy together, ties to
+# the most cells kept (BENCHMARKS.md, issue 16, "The margin and the mixture chosen together")
+CALIBRATION_MARGIN = 0.045
 CALIBRATION_OVER = 0.01  # where c_hat is infeasible: how far above the floor to aim (default)
 CALIBRATION_ENVS = 16  # envs played side by side in the imagined episodes
 # the threshold planner's grid: 0 (a fix before every move that risks anything) to 0.12
 THRESHOLDS = (0.0, 0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.011, 0.015, 0.02, 0.027,
               0.036, 0.05, 0.07, 0.1)
 FITS = ("max", "iso")  # how a curve is made monotone (Curve.rising)
-# a target between two grid knobs: the two mixed episode by episode (default), or one knob
-# read linearly between them (mix=0, as before): BENCHMARKS.md, "Two knobs mixed"
-MIX = True
+# a target between two grid knobs: one knob read linearly between them (default), or the
+# two mixed episode by episode (mix=1; BENCHMARKS.md, "Two knobs mixed"): chosen with the
+# margin above
+MIX = False
 CURVE_VERSION = "1"  # bump when the env's episodes change: a curve is played episodes
 
 
@@ -267,7 +269,7 @@ class CalibrationSpec:
     over: float
     tasks: int
     fit: str = "max"  # how the curve is made monotone (Curve.rising)
-    mix: bool = MIX  # the two grid knobs mixed (calibrated_planner)
+    mix: bool = MIX  # the two grid knobs mixed, or one read between them (calibrated_planner)
 
 
 CALIBRATION_KEYS = ("c", "margin", "over", "tasks", "fit", "mix")
@@ -325,7 +327,8 @@ def _ctp(arg: str | None, ctx: dict[str, Any]) -> Any:
     """``ctp[:c=C,margin=M,over=O,tasks=K,fit=max|iso,mix=0|1]``: the threshold planner at the
     threshold its own map's imagined episodes give for budget C (the run's ``--c-hat``, else
     0.4), the curve made monotone by ``fit`` (:meth:`Curve.rising`); between two grid
-    thresholds, the two mixed episode by episode (``mix=1``) or one read between them."""
+    thresholds, one read between them (the default) or the two mixed episode by episode
+    (``mix=1``)."""
     where = f"planner ctp:{arg or ''}"
     kwargs = parse_kwargs(arg, where)
     unknown = sorted(set(kwargs) - set(CALIBRATION_KEYS))

@@ -266,7 +266,7 @@ class Spec(NamedTuple):
     calibrate: bool = False  # the budget input set on the map's imagined episodes
     over: float | None = None  # calibrate's aim above an infeasible map's floor (None: default)
     tasks: int | None = None  # calibrate's private tasks per knob (None: the default)
-    mix: bool = calibration.MIX  # calibrate's two grid inputs mixed (calibrated_planner)
+    mix: bool = calibration.MIX  # calibrate's two grid inputs mixed, or one read between
 
 
 def parse_spec(algo: str, arg: str | None) -> Spec:
@@ -334,8 +334,8 @@ def _shipped(algo: str, arg: str | None, ctx: dict[str, Any]) -> Any:
     """The shipped policy of ``algo:arg``. With ``calibrate=map`` its budget (or price) input
     is set where its map's imagined curve fails c_hat less the margin
     (:mod:`uwloc.planners.calibration`): one knob for the whole map in place of a budget kept
-    episode by episode, the two grid inputs around it mixed episode by episode (``mix=0``:
-    one input read between them)."""
+    episode by episode; between the two grid inputs around it, one input read between them
+    (``mix=1``: the two mixed episode by episode)."""
     name, c, shield, split, margin, threshold, skip, calibrate, over, tasks, mix = parse_spec(
         algo, arg)
     config = ctx.get("env_config")

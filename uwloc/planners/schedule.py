@@ -386,7 +386,8 @@ SCHED_KEYS = (*CALIBRATION_KEYS, "price", "vs")
 def _sched(arg: str | None, ctx: dict[str, Any]) -> Any:
     """``sched[:c=C,margin=M,over=O,tasks=K,fit=max|iso,mix=0|1,vs=ctp]``: the schedule at the
     price its own map's imagined episodes give for budget C (the run's ``--c-hat``, else 0.4;
-    between two grid prices, the two mixed episode by episode with ``mix=1``);
+    between two grid prices, one read between them, or the two mixed episode by episode with
+    ``mix=1``);
     with ``vs=ctp``, the calibrated threshold instead where its imagined curve needs fewer
     localizations at the same target (both curves on the same private tasks, no judged
     episode). ``sched:price=P``: at price P."""
