@@ -227,8 +227,15 @@ def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
               f"{sum(r['budget_kept'] for r in mine)} with the 95 % "
               f"upper bound within {UCB_SLACK:g} of it")
         if args.against is not None:
-            print(bar_counts(against(aggs, mode, args.against, args.riskrl, budgets,
-                                     args.episodes, args.first_seed)))
+            verdict = against(aggs, mode, args.against, args.riskrl, budgets, args.episodes,
+                              args.first_seed)
+            print(bar_counts(verdict))
+            for group in args.by_maps or ():  # the same verdicts over a subset of the maps
+                name, _, members = group.partition("=")
+                part = [r for r in verdict if r["map"] in members.split(",")]
+                within = sum(r["failure"] <= r["bound"] for r in part)
+                print(f"  {name}: within the bound in {within} of {len(part)};"
+                      + bar_counts(part).removeprefix("  against the whole run:"))
 
 
 def against(aggs: list[dict[str, Any]], mode: str, full: Path, rl: str,
@@ -426,6 +433,9 @@ def main() -> None:
                    "README's figures are written with an explicit path into docs/images)")
     p.add_argument("--plot-shields", type=Path, default=None, metavar="PNG",
                    help="with --shields-only and one mode: plot its failure against c_hat")
+    p.add_argument("--by-maps", nargs="+", default=None, metavar="NAME=MAP,MAP",
+                   help="with --shields-only --against: the bars counted again over each "
+                   "named subset of the maps (a resumed run plays nothing)")
     p.add_argument("--replot", type=Path, default=None, metavar="DIR",
                    help="play nothing: draw the rows of the --shields-only run in DIR on "
                    "--maps only into --plot-shields, titled by --riskrl (the README's figures "
