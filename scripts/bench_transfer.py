@@ -307,11 +307,13 @@ def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes
 
     from uwloc.planners.base import parse_args
     from uwloc.planners.calibration import CALIBRATION_MARGIN, CALIBRATION_OVER
+    from uwloc.planners.schedule import SCHED_MARGIN, SCHED_OVER
 
     _, keys = parse_args(rl.partition(":")[2] or None, rl)
-    if margin is None:  # the spec's own, else the default
-        margin = float(keys.get("margin", CALIBRATION_MARGIN))
-    over = float(keys.get("over", CALIBRATION_OVER))
+    sched = rl.startswith("sched")  # the spec's own keys, else its planner's defaults
+    if margin is None:
+        margin = float(keys.get("margin", SCHED_MARGIN if sched else CALIBRATION_MARGIN))
+    over = float(keys.get("over", SCHED_OVER if sched else CALIBRATION_OVER))
     rows: list[dict[str, Any]] = []
     for pair in pairs:
         run, sep, full = pair.partition("=")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from uwloc.errors import UwlocError
-from uwloc.planners import calibration, schedule
+from uwloc.planners import schedule
 from uwloc.planners.base import LOCALIZE, make_planner
 from uwloc.planners.calibration import Curve
 from uwloc.planners.episode import run_batched
@@ -146,7 +146,7 @@ def test_bad_specs_fail_clearly() -> None:
 def test_vs_ctp_plays_whichever_imagined_curve_needs_fewer_fixes_at_the_target(
         monkeypatch: pytest.MonkeyPatch) -> None:
     env = LocalizeEnv(map="train")
-    margin = calibration.CALIBRATION_MARGIN  # the default aim below c
+    margin = schedule.SCHED_MARGIN  # the default aim below c: sched's own, not ctp's
     c = round(0.3 + margin, 6)
     spec = f"sched:c={c:g},vs=ctp"
     aim = c - margin  # the curves' middle knobs fail exactly the target

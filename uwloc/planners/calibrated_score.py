@@ -54,6 +54,7 @@ SKIP = 0.002  # the shipped calibrated spec's skip (riskrl:...,calibrate=map,ski
 # where the score reads the curves below c: the calibration's margin when this score was
 # measured and chosen with (0.03), kept apart from the planners' own aim (which moved since)
 SCORE_MARGIN = 0.03
+SCORE_OVER = 0.01  # likewise the aim above an infeasible cell's floor it was measured with
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,7 @@ def _read(curve: Curve, failure: float) -> float:
 def score_curves(curves: Sequence[tuple[str, Curve, Curve]],
                  budgets: Sequence[float] = BUDGETS,
                  margin: float = SCORE_MARGIN,
-                 over: float = calibration.CALIBRATION_OVER,
+                 over: float = SCORE_OVER,
                  tolerance: float = REACH_TOLERANCE) -> CalibratedScore:
     """The score of a policy from ``(map, policy curve, threshold curve)`` per map."""
     if not curves or not budgets:

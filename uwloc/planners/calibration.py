@@ -62,7 +62,10 @@ CALIBRATION_SEED = 1 << 41  # the private episode seeds: CALIBRATION_SEED + k
 # pair meeting the most cells on every bar for ctp and the priced policy together, ties to
 # the most cells kept (BENCHMARKS.md, issue 16, "The margin and the mixture chosen together")
 CALIBRATION_MARGIN = 0.045
-CALIBRATION_OVER = 0.01  # where c_hat is infeasible: how far above the floor to aim (default)
+# where c_hat is infeasible, how far above the imagined floor to aim (default): chosen again
+# on the same validation cells by the same rule from 0, 0.01 and 0.02 (BENCHMARKS.md, issue 16,
+# "sched's own margin ..."; 0.01 had been chosen on the lucky seeds 0..199)
+CALIBRATION_OVER = 0.02
 CALIBRATION_ENVS = 16  # envs played side by side in the imagined episodes
 # the threshold planner's grid: 0 (a fix before every move that risks anything) to 0.12
 THRESHOLDS = (0.0, 0.001, 0.002, 0.003, 0.004, 0.006, 0.008, 0.011, 0.015, 0.02, 0.027,
@@ -275,14 +278,16 @@ class CalibrationSpec:
 CALIBRATION_KEYS = ("c", "margin", "over", "tasks", "fit", "mix")
 
 
-def parse_calibration(kwargs: dict[str, str], where: str) -> CalibrationSpec:
+def parse_calibration(kwargs: dict[str, str], where: str, margin: float = CALIBRATION_MARGIN,
+                      over: float = CALIBRATION_OVER) -> CalibrationSpec:
     """``c``, ``margin``, ``over``, ``tasks``, ``fit`` and ``mix`` from spec keywords, each
-    range-checked."""
+    range-checked; ``margin`` and ``over`` where the spec has none (``sched`` passes its own,
+    chosen apart)."""
     def fraction(key: str, default: float) -> float:
         return kwarg_fraction(kwargs, key, where) if key in kwargs else default
 
     c = None if "c" not in kwargs else check_budget(kwarg_number(kwargs, "c", where), where)
-    margin, over = fraction("margin", CALIBRATION_MARGIN), fraction("over", CALIBRATION_OVER)
+    margin, over = fraction("margin", margin), fraction("over", over)
     tasks = parse_tasks(kwargs, where) if "tasks" in kwargs else CALIBRATION_TASKS
     fit = kwargs.get("fit", "max")
     if fit not in FITS:

@@ -59,6 +59,12 @@ VERSION = "1"  # in the calibration cache's key: bump when the schedule's episod
 # few fixes (BENCHMARKS.md, "sched's predictions").
 SPREAD = 4
 STRATIFIED = True
+# how far below c_hat the schedule aims where the spec has no margin key: chosen apart from
+# ctp's (CALIBRATION_MARGIN) by the same rule on the same validation cells (gen:1000-1015,
+# seeds 30000..30199) from 0.03 and 0.045, one knob read or two mixed: 0.03 read tied 0.03
+# mixed on both bars and kept more cells (BENCHMARKS.md, issue 16, "sched's own margin")
+SCHED_MARGIN = 0.03
+SCHED_OVER = 0.01  # where c_hat is infeasible: above the floor, as validated (not ctp's 0.02)
 
 
 def predicted_moves(beliefs: list[Any], paths: list[np.ndarray], goals: list[Any],
@@ -387,10 +393,11 @@ def _sched(arg: str | None, ctx: dict[str, Any]) -> Any:
     """``sched[:c=C,margin=M,over=O,tasks=K,fit=max|iso,mix=0|1,vs=ctp]``: the schedule at the
     price its own map's imagined episodes give for budget C (the run's ``--c-hat``, else 0.4;
     between two grid prices, one read between them, or the two mixed episode by episode with
-    ``mix=1``);
-    with ``vs=ctp``, the calibrated threshold instead where its imagined curve needs fewer
-    localizations at the same target (both curves on the same private tasks, no judged
-    episode). ``sched:price=P``: at price P."""
+    ``mix=1``), aimed :data:`SCHED_MARGIN` below C (:data:`SCHED_OVER` above the floor where
+    C is infeasible) unless ``margin`` (``over``) says otherwise; with
+    ``vs=ctp``, the calibrated threshold instead (at the same aim) where its imagined curve
+    needs fewer localizations at the target (both curves on the same private tasks, no
+    judged episode). ``sched:price=P``: at price P."""
     where = f"planner sched:{arg or ''}"
     kwargs = parse_kwargs(arg, where)
     unknown = sorted(set(kwargs) - set(SCHED_KEYS))
@@ -404,7 +411,7 @@ def _sched(arg: str | None, ctx: dict[str, Any]) -> Any:
     versus = kwargs.pop("vs", None)
     if versus not in (None, "ctp"):
         raise UwlocError(f"{where}: vs takes ctp (the calibrated threshold), got {versus!r}")
-    spec = parse_calibration(kwargs, where)
+    spec = parse_calibration(kwargs, where, SCHED_MARGIN, SCHED_OVER)
     c = spec.c if spec.c is not None else check_budget(float(ctx.get("c_hat") or 0.4), where)
     config = ctx.get("env_config")
     curve = schedule_curve(config, spec.tasks)
