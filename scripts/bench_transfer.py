@@ -428,7 +428,7 @@ def main() -> None:
                    "calibrated --riskrl spec, their failure against the calibration's target")
     p.add_argument("--target-margin", type=float, default=None, metavar="M",
                    help="with --target-error: the margin the runs were played at (default: "
-                   "the spec's margin=, else today's default)")
+                   "the spec's margin=, else its planner's default)")
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
     p.add_argument("--plot", type=Path, default=None,
                    help="where the failure-against-c_hat plot goes (default: in --out; the "

@@ -394,10 +394,10 @@ def _sched(arg: str | None, ctx: dict[str, Any]) -> Any:
     price its own map's imagined episodes give for budget C (the run's ``--c-hat``, else 0.4;
     between two grid prices, one read between them, or the two mixed episode by episode with
     ``mix=1``), aimed :data:`SCHED_MARGIN` below C (:data:`SCHED_OVER` above the floor where
-    C is infeasible) unless ``margin`` (``over``) says otherwise; with
-    ``vs=ctp``, the calibrated threshold instead (at the same aim) where its imagined curve
-    needs fewer localizations at the target (both curves on the same private tasks, no
-    judged episode). ``sched:price=P``: at price P."""
+    C is infeasible) unless ``margin`` (``over``) says otherwise; with ``vs=ctp``, the
+    calibrated threshold instead (at the same aim) where its imagined curve needs fewer
+    localizations at the target (both curves on the same private tasks, no judged episode).
+    ``sched:price=P``: at price P."""
     where = f"planner sched:{arg or ''}"
     kwargs = parse_kwargs(arg, where)
     unknown = sorted(set(kwargs) - set(SCHED_KEYS))
