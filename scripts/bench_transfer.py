@@ -45,6 +45,18 @@ localizations on ``--ceiling-episodes`` fresh seeds from SEED, judged on DIR's s
 
     python scripts/bench_transfer.py --ceiling-seed 200 --ceiling-episodes 1000 \
         --episodes 200 --against results/transfer_final --out results/ceiling_test
+
+``--ceiling-specs SPEC ...`` picks from other specs instead (``sched:price=P`` at a few
+prices; with the thresholds among them, a ceiling per planner, one over all, and each
+planner's localizations against the threshold's at matched failure on the fresh episodes).
+
+``--bar-odds DRAWS`` (with ``--against DIR``) plays nothing: it judges every cell again on
+bootstrap draws of the judged seeds, for the ``--riskrl`` planner (its episodes in DIR or in
+``--odds-runs RUN ...``) and for each grid threshold as if it were the planner, so a count of
+cells on the bars comes with its spread under the judge's luck:
+
+    python scripts/bench_transfer.py --bar-odds 2000 --maps gen:2000,gen:2001 \
+        --against results/seed20k --odds-runs results/seed20k_ctp --riskrl "ctp:c={c}"
 """
 
 from __future__ import annotations
@@ -55,30 +67,27 @@ from pathlib import Path
 from typing import Any
 
 from uwloc.commands.common import env_kwargs
+from uwloc.eval.bars import (
+    FLOOR_MARGIN,
+    UCB_SLACK,
+    bar_counts,
+    budget_kept,
+    budget_specs,
+    choose_threshold,
+    drawn_bars,
+    drawn_table,
+    judge_draws,
+    read_episodes,
+    shielded_spec,
+    spread,
+    verdicts,
+)
 from uwloc.seeds import family
 
 BUDGETS = (0.1, 0.2, 0.3, 0.4)
 TEST_MAPS = ("chesapeake", "st_thomas", "gen:2000", "gen:2001", "gen:2002", "gen:2003",
              "gen:2004")
 THRESHOLDS = (0.002, 0.004, 0.008, 0.012, 0.02, 0.03, 0.05)
-FLOOR_MARGIN = 0.03  # the issue's bar: failure <= max(c_hat, floor + 0.03)
-UCB_SLACK = 0.05  # ... and its 95 % upper bound at most this above that
-
-
-def budget_kept(agg: dict[str, Any], bound: float) -> bool:
-    """The issue's bar on one cell: failure within ``bound``, its 95 % upper bound within
-    ``UCB_SLACK`` of it."""
-    return bool(agg["failure_rate"] <= bound and agg["failure_ucb95"] <= bound + UCB_SLACK)
-
-
-def budget_specs(template: str, budgets: tuple[float, ...]) -> list[tuple[str, float]]:
-    return [(template.format(c=f"{c:g}"), c) for c in budgets]
-
-
-def shielded_spec(spec: str, mode: str) -> str:
-    """``spec`` with shield ``mode`` (``""``: the spec as given, any planner)."""
-    return f"{spec},shield={mode}" if mode else spec
-
 
 def seed_fields(args: argparse.Namespace) -> dict[str, Any]:
     """The judged seeds, as a run's summary records them (``--against`` checks the first)."""
@@ -106,51 +115,6 @@ def run_cells(cells: list[tuple[str, str, float]], episodes: int, out: Path, wor
     report = evaluate(plan, out, workers=workers, resume=(out / "plan.json").exists(),
                       plots=False, floor=floor)
     return report.aggregates
-
-
-def choose_threshold(aggs: list[dict[str, Any]], c_hat: float) -> str:
-    """The threshold spec with the fewest localizations within ``c_hat`` (else the safest)."""
-    tps = [a for a in aggs if a["spec"].startswith("tp:")]
-    within = [a for a in tps if a["failure_rate"] <= c_hat]
-    if within:
-        return min(within, key=lambda a: a["mean_localizations"])["spec"]
-    return min(tps, key=lambda a: a["failure_rate"])["spec"]
-
-
-def verdicts(test: list[dict[str, Any]], chosen: dict[float, str], rl: str,
-             budgets: tuple[float, ...], shields: tuple[str, ...]) -> list[dict[str, Any]]:
-    """Per map and budget: the policy against the bars of issue 16, and each shield's
-    failure and localizations."""
-    by = {(a["map"], a["spec"]): a for a in test}
-    rows = []
-    for m in dict.fromkeys(a["map"] for a in test):
-        floor = by[m, "static:1"]["failure_rate"]
-        for spec, c in budget_specs(rl, budgets):
-            a = by[m, spec]
-            bound = max(c, floor + FLOOR_MARGIN)
-            meets = lambda x, b=bound: x["failure_rate"] <= b  # noqa: E731
-            rivals = {s: by[m, s] for s in ("m2xl", "m3xl", f"bp:2,c={c:g}", chosen[c])}
-            beaten = [s for s, x in rivals.items()
-                      if meets(x) and x["mean_localizations"] < a["mean_localizations"]]
-            oracle = [x for (mm, s), x in by.items()
-                      if mm == m and s.startswith("tp:") and meets(x)]
-            best = min(oracle, key=lambda x: x["mean_localizations"]) if oracle else None
-            rows.append({
-                "map": m, "c_hat": c, "floor": floor, "bound": bound, "spec": spec,
-                "failure": a["failure_rate"], "failure_ucb95": a["failure_ucb95"],
-                "localizations": a["mean_localizations"], "ledger": a["predicted_failure_rate"],
-                **{f"shield_{mode}": by[m, f"{spec},shield={mode}"]["failure_rate"]
-                   for mode in shields},
-                **{f"shield_{mode}_localizations":
-                   by[m, f"{spec},shield={mode}"]["mean_localizations"] for mode in shields},
-                "budget_kept": budget_kept(a, bound),
-                "fewer_than_baselines": not beaten, "beaten_by": beaten,
-                "oracle": best["spec"] if best else None,
-                "oracle_localizations": best["mean_localizations"] if best else None,
-                "within_10pct_of_oracle": bool(best is None or a["mean_localizations"]
-                                               <= 1.1 * best["mean_localizations"]),
-            })
-    return rows
 
 
 def markdown(rows: list[dict[str, Any]], shields: tuple[str, ...]) -> str:
@@ -230,12 +194,17 @@ def run_shields_only(args: argparse.Namespace, budgets: tuple[float, ...],
             verdict = against(aggs, mode, args.against, args.riskrl, budgets, args.episodes,
                               args.first_seed)
             print(bar_counts(verdict))
-            for group in args.by_maps or ():  # the same verdicts over a subset of the maps
-                name, _, members = group.partition("=")
-                part = [r for r in verdict if r["map"] in members.split(",")]
-                within = sum(r["failure"] <= r["bound"] for r in part)
-                print(f"  {name}: within the bound in {within} of {len(part)};"
-                      + bar_counts(part).removeprefix("  against the whole run:"))
+            by_maps(verdict, args.by_maps or ())
+
+
+def by_maps(rows: list[dict[str, Any]], groups: list[str] | tuple[str, ...]) -> None:
+    """The bars counted again over each named subset of the maps (``NAME=MAP,MAP``)."""
+    for group in groups:
+        name, _, members = group.partition("=")
+        part = [r for r in rows if r["map"] in members.split(",")]
+        within = sum(r["failure"] <= r["bound"] for r in part)
+        print(f"  {name}: within the bound in {within} of {len(part)};"
+              + bar_counts(part).removeprefix("  against the whole run:"))
 
 
 def against(aggs: list[dict[str, Any]], mode: str, full: Path, rl: str,
@@ -266,36 +235,156 @@ def against(aggs: list[dict[str, Any]], mode: str, full: Path, rl: str,
 
 
 def run_ceiling(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
-    """What the bars leave to any planner that localizes as a fixed threshold: per map and
-    budget the grid threshold with the fewest localizations within the bound on fresh seeds
-    (``--ceiling-seed``, ``--ceiling-episodes``), scored on the judged seeds of ``--against``
-    by the same verdicts, its oracle picked on those judged seeds as for every planner."""
+    """What the bars leave to any planner that localizes as one of ``--ceiling-specs`` (by
+    default the grid of fixed thresholds): per map and budget the spec with the fewest
+    localizations within the bound on fresh seeds (``--ceiling-seed``,
+    ``--ceiling-episodes``), scored on the judged seeds of ``--against`` by the same verdicts,
+    its oracle picked on those judged seeds as for every planner. Specs that the whole run did
+    not judge (``sched:price=P``) are played on the judged seeds too, in ``OUT/judged``. Specs
+    of several planners give a ceiling per planner and one over all of them, from the same
+    episodes."""
     maps = args.maps.split(",")
-    tps = [f"tp:{t:g}" for t in THRESHOLDS]
-    fresh = run_cells([(m, s, 0.4) for m in maps for s in tps], args.ceiling_episodes,
+    specs = args.ceiling_specs or [f"tp:{t:g}" for t in THRESHOLDS]
+    fresh = run_cells([(m, s, 0.4) for m in maps for s in specs], args.ceiling_episodes,
                       args.out / "ceiling", args.workers, env_kwargs(args),
                       first_seed=args.ceiling_seed)
     by = {(a["map"], a["spec"]): a for a in fresh}
     judged = json.loads((args.against / "test" / "results.json").read_text())["aggregates"]
     theirs = {(a["map"], a["spec"]): a for a in judged}
+    families = list(dict.fromkeys(s.partition(":")[0] for s in specs))
+    groups = {"all": specs} if len(families) == 1 else {
+        **{f: [s for s in specs if s.partition(":")[0] == f] for f in families}, "all": specs}
     rl = "ceiling:c={c}"
+    picks = {name: ceiling_picks(maps, group, by, rl, budgets) for name, group in groups.items()}
+    unjudged = sorted({(m, s) for group in picks.values() for m, s, _ in group
+                       if (m, s) not in theirs})
+    if unjudged:
+        theirs.update({(a["map"], a["spec"]): a for a in run_cells(
+            [(m, s, 0.4) for m, s in unjudged], args.episodes, args.out / "judged",
+            args.workers, env_kwargs(args), floor=False, first_seed=args.first_seed)})
+    if "tp" in groups and len(groups) > 2:
+        for name, group in groups.items():
+            if name not in ("tp", "all"):
+                frontier_ratios(maps, groups["tp"], group, by, name)
+    for name, group in picks.items():
+        rows = against([{**theirs[m, s], "spec": spec} for m, s, spec in group], "",
+                       args.against, rl, budgets, args.episodes, args.first_seed)
+        within = sum(r["failure"] <= r["bound"] for r in rows)
+        print(f"ceiling over {len(groups[name])} specs"
+              f"{'' if name == 'all' else f' of {name}'} (chosen on seeds {args.ceiling_seed}.."
+              f"{args.ceiling_seed + args.ceiling_episodes - 1}, judged on {args.first_seed}.."
+              f"{args.first_seed + args.episodes - 1}): "
+              f"within the bound in {within} of {len(rows)}")
+        print(bar_counts(rows))
+        by_maps(rows, args.by_maps or ())
+
+
+def frontier_ratios(maps: list[str], tps: list[str], specs: list[str],
+                    by: dict[tuple[str, str], dict[str, Any]], name: str) -> None:
+    """Per map, ``specs``' localizations over the thresholds' at each threshold's failure on
+    the fresh episodes (read linearly along ``specs``' curve, its failure made monotone in
+    the localizations), and their median: below 1, a family below the threshold's frontier."""
+    import numpy as np
+
+    ratios = []
+    for m in maps:
+        curve = sorted(((by[m, s]["failure_rate"], by[m, s]["mean_localizations"])
+                        for s in specs), key=lambda p: -p[1])  # the most fixes first
+        fail = np.maximum.accumulate([f for f, _ in curve])
+        locs = np.array([lo for _, lo in curve])
+        mine = [float(np.interp(by[m, t]["failure_rate"], fail, locs))
+                / by[m, t]["mean_localizations"] for t in tps
+                if fail[0] <= by[m, t]["failure_rate"] <= fail[-1]]
+        ratios += mine
+        print(f"{m}: {name}'s localizations / the threshold's at matched failure: "
+              + " ".join(f"{r:.2f}" for r in mine))
+    if ratios:
+        print(f"{name} at matched failure: median {np.median(ratios):.2f} of the threshold's "
+              f"localizations, below 1 at {sum(r < 1 for r in ratios)} of {len(ratios)} points")
+
+
+def ceiling_picks(maps: list[str], specs: list[str], by: dict[tuple[str, str], dict[str, Any]],
+                  rl: str, budgets: tuple[float, ...]) -> list[tuple[str, str, str]]:
+    """Per map and budget: (map, the spec with the fewest fresh localizations within the
+    bound, else the first of ``specs``, the cell's name)."""
     picks = []
     for m in maps:
         floor = by[m, "static:1"]["failure_rate"]  # the fresh seeds' floor: all it knows
-        for spec, c in budget_specs(rl, budgets):
+        for name, c in budget_specs(rl, budgets):
             bound = max(c, floor + FLOOR_MARGIN)
-            within = [s for s in tps if by[m, s]["failure_rate"] <= bound]
+            within = [s for s in specs if by[m, s]["failure_rate"] <= bound]
             pick = (min(within, key=lambda s: by[m, s]["mean_localizations"]) if within
-                    else tps[0])  # none within: the most cautious
-            picks.append({**theirs[m, pick], "spec": spec})
-            print(f"{m} c_hat {c:g}: {pick} (fresh failure {by[m, pick]['failure_rate']:.3f})")
-    rows = against(picks, "", args.against, rl, budgets, args.episodes, args.first_seed)
-    within = sum(r["failure"] <= r["bound"] for r in rows)
-    print(f"ceiling (thresholds chosen on seeds {args.ceiling_seed}.."
-          f"{args.ceiling_seed + args.ceiling_episodes - 1}, judged on {args.first_seed}.."
-          f"{args.first_seed + args.episodes - 1}): "
-          f"within the bound in {within} of {len(rows)}")
-    print(bar_counts(rows))
+                    else specs[0])  # none within: the first, the most cautious
+            picks.append((m, pick, name))
+            print(f"{m} c_hat {c:g}: {pick} (fresh failure {by[m, pick]['failure_rate']:.3f}, "
+                  f"{by[m, pick]['mean_localizations']:.1f} localizations)")
+    return picks
+
+
+def bar_odds(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
+    """How much of a cell's verdict is the judged seeds' luck: the bars of every cell judged
+    again on ``--bar-odds`` bootstrap draws of the judged seeds (:mod:`uwloc.eval.bars`), for
+    the ``--riskrl`` planner (its episodes in the whole run or in ``--odds-runs``) and for
+    each grid threshold as if it were the planner. A cell's odds are the share of draws on
+    which it meets the bars; draw 0, the judged seeds, must give the verdicts (checked)."""
+    import numpy as np
+
+    summary = json.loads((args.against / "summary.json").read_text())
+    seeds = list(range(summary["first_seed"], summary["first_seed"] + summary["episodes"]))
+    chosen = {float(c): spec for c, spec in summary["chosen_thresholds"].items()}
+    logs = [args.against / "test" / "episodes.jsonl"]
+    logs += [p for run in args.odds_runs or () if (p := run / "shields" / "episodes.jsonl")
+             .is_file()]
+    episodes = read_episodes(logs)
+    weights = judge_draws(len(seeds), args.bar_odds, args.odds_seed)
+    tps = [f"tp:{t:g}" for t in THRESHOLDS]
+    maps = args.maps.split(",")
+    mine, kept_counts, grid_counts = [], [], []
+    print(f"the bars' odds over {args.bar_odds} draws of the judged seeds {seeds[0]}.."
+          f"{seeds[-1]} (draw seed {args.odds_seed}): the planner's, and the best grid "
+          "threshold's as if it were the planner, chosen with hindsight per cell")
+    for m in maps:
+        table = drawn_table({s: rows for (mm, s), rows in episodes.items() if mm == m}, seeds,
+                            weights)
+        for spec, c in budget_specs(args.riskrl, budgets):
+            bound = max(c, table["static:1"].failure[0] + FLOOR_MARGIN)
+            line = f"{m} c_hat {c:g} (bound {bound:.3f}): "
+            if spec in table:
+                kept, ok = drawn_bars(table, spec, c, chosen)
+                mine.append(ok)
+                kept_counts.append(kept)
+                line += (f"planner kept {kept[1:].mean():.2f}, both bars {ok[1:].mean():.2f} "
+                         f"(judged: {'yes' if ok[0] else 'no'}); ")
+            grid = {t: drawn_bars(table, t, c, chosen)[1] for t in tps}
+            pick = max(tps, key=lambda t: grid[t][1:].mean())
+            grid_counts.append(grid[pick])
+            print(line + f"best grid threshold {pick}: both bars {grid[pick][1:].mean():.2f}")
+    if mine:
+        counts, kept = np.sum(mine, axis=0), np.sum(kept_counts, axis=0)
+        aggs = [{"map": m, "spec": s, **a} for (m, s), rows in episodes.items()
+                if m in maps and s in {sc for sc, _ in budget_specs(args.riskrl, budgets)}
+                for a in [_aggregate(rows, seeds)]]
+        verdict = against(aggs, "", args.against, args.riskrl, budgets, len(seeds), seeds[0])
+        judged = sum(r["budget_kept"] and r["fewer_than_baselines"]
+                     and r["within_10pct_of_oracle"] for r in verdict)
+        if judged != counts[0]:
+            raise SystemExit(f"--bar-odds: draw 0 counts {counts[0]} cells on both bars, the "
+                             f"verdicts {judged}")
+        print(f"{args.riskrl}: both bars in {counts[0]} of {len(mine)} cells on the judged "
+              f"seeds; over the draws {spread(counts[1:])}; kept {spread(kept[1:])}")
+    print(f"best grid threshold per cell, with hindsight: both bars over the draws "
+          f"{spread(np.sum(grid_counts, axis=0)[1:])}")
+
+
+def _aggregate(rows: dict[int, tuple[bool, int]], seeds: list[int]) -> dict[str, Any]:
+    """The fields of an aggregate that ``verdicts`` reads, from one spec's episodes."""
+    from uwloc.stats import upper_bound
+
+    failures = sum(rows[e][0] for e in seeds)
+    return {"failure_rate": failures / len(seeds),
+            "failure_ucb95": upper_bound(failures, len(seeds)),
+            "mean_localizations": sum(rows[e][1] for e in seeds) / len(seeds),
+            "predicted_failure_rate": float("nan")}
 
 
 def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes: int,
@@ -348,19 +437,6 @@ def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes
           + f"; localizations over the oracle's: median {np.median(ratio):.3f}, quartiles "
           f"{np.percentile(ratio, 25):.3f}-{np.percentile(ratio, 75):.3f}, "
           f"within 1.1 in {int((ratio <= 1.1).sum())} of {len(ratio)}")
-
-
-def bar_counts(rows: list[dict[str, Any]]) -> str:
-    """How many cells meet the bars: the budget kept, and with it fewer localizations than
-    every baseline that keeps it, within 10 % of the oracle, and both."""
-    kept = [r for r in rows if r["budget_kept"]]
-    fewer = sum(r["fewer_than_baselines"] for r in kept)
-    oracle = sum(r["within_10pct_of_oracle"] for r in kept)
-    both = sum(r["fewer_than_baselines"] and r["within_10pct_of_oracle"] for r in kept)
-    mean = sum(r["localizations"] for r in rows) / len(rows)
-    return (f"  against the whole run: budget kept in {len(kept)} of {len(rows)}; with it fewer "
-            f"localizations than every baseline that keeps it in {fewer}, within 10 % of the "
-            f"oracle in {oracle}, both in {both}; mean localizations {mean:.1f}")
 
 
 def plot(rows: list[dict[str, Any]], out: Path,
@@ -418,6 +494,11 @@ def main() -> None:
                    "leave to a fixed threshold)")
     p.add_argument("--ceiling-episodes", type=int, default=1000,
                    help="with --ceiling-seed: the fresh episodes per threshold and map")
+    p.add_argument("--ceiling-specs", nargs="+", default=None, metavar="SPEC",
+                   help="with --ceiling-seed: the planners the ceiling picks from per map and "
+                   "budget, the most cautious first (default: the fixed thresholds' grid; e.g. "
+                   "sched:price=P at a few prices: what the bars leave to a schedule at its "
+                   "best price)")
     p.add_argument("--first-seed", type=int, default=0, metavar="SEED",
                    help="the judged episodes' first seed (test stage and --shields-only; the "
                    "validation stage, which chooses the baseline threshold, keeps seeds from "
@@ -429,6 +510,15 @@ def main() -> None:
     p.add_argument("--target-margin", type=float, default=None, metavar="M",
                    help="with --target-error: the margin the runs were played at (default: "
                    "the spec's margin=, else its planner's default)")
+    p.add_argument("--bar-odds", type=int, default=None, metavar="DRAWS",
+                   help="play nothing: with --against, the bars judged again on DRAWS "
+                   "bootstrap draws of the judged seeds, for --riskrl's cells (episodes in the "
+                   "whole run or --odds-runs) and each grid threshold as the planner")
+    p.add_argument("--odds-runs", nargs="+", type=Path, default=None, metavar="RUN",
+                   help="with --bar-odds: --shields-only runs whose episodes hold --riskrl's "
+                   "cells")
+    p.add_argument("--odds-seed", type=int, default=0,
+                   help="with --bar-odds: the seed of the draws")
     p.add_argument("--out", type=Path, default=Path("results/transfer"))
     p.add_argument("--plot", type=Path, default=None,
                    help="where the failure-against-c_hat plot goes (default: in --out; the "
@@ -453,6 +543,11 @@ def main() -> None:
         if not rows:
             p.error(f"--replot: {args.replot} has no rows on {args.maps}")
         plot(rows, args.plot_shields, title=args.riskrl.replace("{c}", "X"))
+        return
+    if args.bar_odds is not None:
+        if args.against is None or args.bar_odds < 1:
+            p.error("--bar-odds needs --against (the whole run) and at least one draw")
+        bar_odds(args, budgets)
         return
     if args.target_error is not None:
         target_error(args.target_error, args.riskrl, budgets, args.episodes, args.first_seed,
