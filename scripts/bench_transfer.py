@@ -340,6 +340,8 @@ def bar_odds(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
     tps = [f"tp:{t:g}" for t in THRESHOLDS]
     maps = args.maps.split(",")
     mine, kept_counts, grid_counts = [], [], []
+    scales = args.odds_frontiers or []
+    scaled_counts: dict[float, list[Any]] = {f: [] for f in scales}
     print(f"the bars' odds over {args.bar_odds} draws of the judged seeds {seeds[0]}.."
           f"{seeds[-1]} (draw seed {args.odds_seed}): the planner's, and the best grid "
           "threshold's as if it were the planner, chosen with hindsight per cell")
@@ -358,7 +360,18 @@ def bar_odds(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
             grid = {t: drawn_bars(table, t, c, chosen)[1] for t in tps}
             pick = max(tps, key=lambda t: grid[t][1:].mean())
             grid_counts.append(grid[pick])
-            print(line + f"best grid threshold {pick}: both bars {grid[pick][1:].mean():.2f}")
+            line += f"best grid threshold {pick}: both bars {grid[pick][1:].mean():.2f}"
+            for factor in scales:  # a frontier below the threshold's: fewer fixes, same risk
+                bars = {}
+                for t in tps:
+                    table["frontier"] = table[t].fewer_fixes(factor)
+                    bars[t] = drawn_bars(table, "frontier", c, chosen)
+                best = max(tps, key=lambda t: bars[t][1][1:].mean())
+                scaled_counts[factor].append(bars[best][1])
+                line += (f"; at {factor:g} times its fixes {bars[best][1][1:].mean():.2f} (kept "
+                         f"{bars[best][0][1:].mean():.2f})")
+                del table["frontier"]
+            print(line)
     if mine:
         counts, kept = np.sum(mine, axis=0), np.sum(kept_counts, axis=0)
         aggs = [{"map": m, "spec": s, **a} for (m, s), rows in episodes.items()
@@ -374,6 +387,9 @@ def bar_odds(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
               f"seeds; over the draws {spread(counts[1:])}; kept {spread(kept[1:])}")
     print(f"best grid threshold per cell, with hindsight: both bars over the draws "
           f"{spread(np.sum(grid_counts, axis=0)[1:])}")
+    for factor, counts in scaled_counts.items():
+        print(f"  the same at {factor:g} times its localizations (a frontier that much below "
+              f"the threshold's): {spread(np.sum(counts, axis=0)[1:])}")
 
 
 def _aggregate(rows: dict[int, tuple[bool, int]], seeds: list[int]) -> dict[str, Any]:
@@ -517,6 +533,10 @@ def main() -> None:
     p.add_argument("--odds-runs", nargs="+", type=Path, default=None, metavar="RUN",
                    help="with --bar-odds: --shields-only runs whose episodes hold --riskrl's "
                    "cells")
+    p.add_argument("--odds-frontiers", nargs="+", type=float, default=None, metavar="F",
+                   help="with --bar-odds: also the best grid threshold per cell as if it "
+                   "needed F times its localizations at the same failure (how far below "
+                   "the threshold's frontier a planner must lie to meet the bars)")
     p.add_argument("--odds-seed", type=int, default=0,
                    help="with --bar-odds: the seed of the draws")
     p.add_argument("--out", type=Path, default=Path("results/transfer"))

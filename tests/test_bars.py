@@ -118,3 +118,17 @@ def test_ties_and_the_oracle_margin() -> None:
     assert bars(episodes, "tie:c=0.4")
     episodes["m2xl"] = constant(True, 10)  # now the rival needs fewer
     assert not bars(episodes, "tie:c=0.4")
+
+
+def test_a_frontier_below_the_thresholds_passes_where_they_tie() -> None:
+    rng = np.random.default_rng(11)
+    rates = _cell_specs(rng)
+    rates["static:1"] = (0.02, 60.0)
+    rates["bp:2,c=0.4"] = (0.3, 20.0)
+    episodes = _episodes(rng, rates)
+    table = drawn_table(episodes, SEEDS, judge_draws(len(SEEDS), 200, 2))
+    chosen = CHOSEN[0.4]
+    table["half"] = table[chosen].fewer_fixes(0.5)  # the chosen threshold's risk, half its fixes
+    kept, both = drawn_bars(table, "half", 0.4, CHOSEN)
+    assert (kept == drawn_bars(table, chosen, 0.4, CHOSEN)[0]).all()  # the same failures
+    assert (both == kept).all()  # and always fewer fixes than every rival, the oracle included

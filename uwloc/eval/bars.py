@@ -143,6 +143,12 @@ class Drawn:
                    weights @ np.asarray(localizations, np.float64) / n)
 
 
+    def fewer_fixes(self, factor: float) -> Drawn:
+        """The same failures with ``factor`` times the localizations: a planner on a
+        frontier that much below this one's."""
+        return Drawn(self.failure, self.ucb95, self.localizations * factor)
+
+
 @cache
 def _upper_bounds(n: int) -> np.ndarray:
     """The 95 % upper bound of a failure rate, for 0..n failures out of n."""
