@@ -23,6 +23,7 @@ from uwloc.stats import upper_bound
 
 FLOOR_MARGIN = 0.03  # the issue's bar: failure <= max(c_hat, floor + 0.03)
 UCB_SLACK = 0.05  # ... and its 95 % upper bound at most this above that
+ORACLE_RATIO = 1.1  # at most this times the oracle threshold's localizations
 
 
 def budget_kept(agg: dict[str, Any], bound: float) -> bool:
@@ -32,6 +33,7 @@ def budget_kept(agg: dict[str, Any], bound: float) -> bool:
 
 
 def budget_specs(template: str, budgets: tuple[float, ...]) -> list[tuple[str, float]]:
+    """``template`` (``{c}`` for the budget) at each budget: (spec, c_hat) pairs."""
     return [(template.format(c=f"{c:g}"), c) for c in budgets]
 
 
@@ -80,7 +82,7 @@ def verdicts(test: list[dict[str, Any]], chosen: dict[float, str], rl: str,
                 "oracle": best["spec"] if best else None,
                 "oracle_localizations": best["mean_localizations"] if best else None,
                 "within_10pct_of_oracle": bool(best is None or a["mean_localizations"]
-                                               <= 1.1 * best["mean_localizations"]),
+                                               <= ORACLE_RATIO * best["mean_localizations"]),
             })
     return rows
 
@@ -142,7 +144,6 @@ class Drawn:
         return cls(k / n, _upper_bounds(n)[k],
                    weights @ np.asarray(localizations, np.float64) / n)
 
-
     def fewer_fixes(self, factor: float) -> Drawn:
         """The same failures with ``factor`` times the localizations: a planner on a
         frontier that much below this one's."""
@@ -181,7 +182,7 @@ def drawn_bars(table: dict[str, Drawn], spec: str, c_hat: float,
     for s, x in table.items():
         if s.startswith("tp:"):
             oracle = np.minimum(oracle, np.where(x.failure <= bound, x.localizations, np.inf))
-    return kept, kept & ~beaten & (a.localizations <= 1.1 * oracle)
+    return kept, kept & ~beaten & (a.localizations <= ORACLE_RATIO * oracle)
 
 
 def spread(counts: np.ndarray) -> str:
