@@ -68,11 +68,11 @@ from typing import Any
 
 from uwloc.commands.common import env_kwargs
 from uwloc.eval.bars import (
-    FLOOR_MARGIN,
     UCB_SLACK,
     bar_counts,
     budget_kept,
     budget_specs,
+    cell_bound,
     choose_threshold,
     drawn_bars,
     drawn_table,
@@ -145,7 +145,7 @@ def shield_rows(aggs: list[dict[str, Any]], rl: str, budgets: tuple[float, ...],
     for m in dict.fromkeys(a["map"] for a in aggs):
         floor = by[m, "static:1"]["failure_rate"]
         for spec, c in budget_specs(rl, budgets):
-            bound = max(c, floor + FLOOR_MARGIN)
+            bound = cell_bound(c, floor)
             for mode in shields:
                 a = by[m, shielded_spec(spec, mode)]
                 rows.append({"map": m, "c_hat": c, "floor": floor, "bound": bound,
@@ -311,7 +311,7 @@ def ceiling_picks(maps: list[str], specs: list[str], by: dict[tuple[str, str], d
     for m in maps:
         floor = by[m, "static:1"]["failure_rate"]  # the fresh seeds' floor: all it knows
         for name, c in budget_specs(rl, budgets):
-            bound = max(c, floor + FLOOR_MARGIN)
+            bound = cell_bound(c, floor)
             within = [s for s in specs if by[m, s]["failure_rate"] <= bound]
             pick = (min(within, key=lambda s: by[m, s]["mean_localizations"]) if within
                     else specs[0])  # none within: the first, the most cautious
@@ -349,34 +349,32 @@ def bar_odds(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
         table = drawn_table({s: rows for (mm, s), rows in episodes.items() if mm == m}, seeds,
                             weights)
         for spec, c in budget_specs(args.riskrl, budgets):
-            bound = max(c, table["static:1"].failure[0] + FLOOR_MARGIN)
+            bound = cell_bound(c, float(table["static:1"].failure[0]))
             line = f"{m} c_hat {c:g} (bound {bound:.3f}): "
             if spec in table:
-                kept, ok = drawn_bars(table, spec, c, chosen)
+                kept, ok = drawn_bars(table, table[spec], c, chosen)
                 mine.append(ok)
                 kept_counts.append(kept)
                 line += (f"planner kept {kept[1:].mean():.2f}, both bars {ok[1:].mean():.2f} "
                          f"(judged: {'yes' if ok[0] else 'no'}); ")
-            grid = {t: drawn_bars(table, t, c, chosen)[1] for t in tps}
+            grid = {t: drawn_bars(table, table[t], c, chosen)[1] for t in tps}
             pick = max(tps, key=lambda t: grid[t][1:].mean())
             grid_counts.append(grid[pick])
             line += f"best grid threshold {pick}: both bars {grid[pick][1:].mean():.2f}"
             for factor in scales:  # a frontier below the threshold's: fewer fixes, same risk
-                bars = {}
-                for t in tps:
-                    table["frontier"] = table[t].fewer_fixes(factor)
-                    bars[t] = drawn_bars(table, "frontier", c, chosen)
+                bars = {t: drawn_bars(table, table[t].fewer_fixes(factor), c, chosen)
+                        for t in tps}
                 best = max(tps, key=lambda t: bars[t][1][1:].mean())
                 scaled_counts[factor].append(bars[best][1])
                 line += (f"; at {factor:g} times its fixes {bars[best][1][1:].mean():.2f} (kept "
                          f"{bars[best][0][1:].mean():.2f})")
-                del table["frontier"]
             print(line)
     if mine:
         counts, kept = np.sum(mine, axis=0), np.sum(kept_counts, axis=0)
-        aggs = [{"map": m, "spec": s, **a} for (m, s), rows in episodes.items()
-                if m in maps and s in {sc for sc, _ in budget_specs(args.riskrl, budgets)}
-                for a in [_aggregate(rows, seeds)]]
+        ours = {sc for sc, _ in budget_specs(args.riskrl, budgets)}
+        aggs = [a for log in logs  # the runs' own aggregates, beside their episode logs
+                for a in json.loads((log.parent / "results.json").read_text())["aggregates"]
+                if a["map"] in maps and a["spec"] in ours]
         verdict = against(aggs, "", args.against, args.riskrl, budgets, len(seeds), seeds[0])
         judged = sum(r["budget_kept"] and r["fewer_than_baselines"]
                      and r["within_10pct_of_oracle"] for r in verdict)
@@ -390,17 +388,6 @@ def bar_odds(args: argparse.Namespace, budgets: tuple[float, ...]) -> None:
     for factor, counts in scaled_counts.items():
         print(f"  the same at {factor:g} times its localizations (a frontier that much below "
               f"the threshold's): {spread(np.sum(counts, axis=0)[1:])}")
-
-
-def _aggregate(rows: dict[int, tuple[bool, int]], seeds: list[int]) -> dict[str, Any]:
-    """The fields of an aggregate that ``verdicts`` reads, from one spec's episodes."""
-    from uwloc.stats import upper_bound
-
-    failures = sum(rows[e][0] for e in seeds)
-    return {"failure_rate": failures / len(seeds),
-            "failure_ucb95": upper_bound(failures, len(seeds)),
-            "mean_localizations": sum(rows[e][1] for e in seeds) / len(seeds),
-            "predicted_failure_rate": float("nan")}
 
 
 def target_error(pairs: list[str], rl: str, budgets: tuple[float, ...], episodes: int,

@@ -51,7 +51,7 @@ def test_draw_zero_is_the_verdict(seed: int) -> None:
     rows = verdicts(_aggregates(episodes), CHOSEN, "plan:c={c}", tuple(CHOSEN), ())
     table = drawn_table(episodes, SEEDS, judge_draws(len(SEEDS), 5, seed))
     for row in rows:
-        kept, both = drawn_bars(table, row["spec"], row["c_hat"], CHOSEN)
+        kept, both = drawn_bars(table, table[row["spec"]], row["c_hat"], CHOSEN)
         assert kept[0] == row["budget_kept"]
         assert both[0] == (row["budget_kept"] and row["fewer_than_baselines"]
                            and row["within_10pct_of_oracle"])
@@ -69,10 +69,10 @@ def test_luck_moves_only_the_borderline_cells() -> None:
     episodes["edge:c=0.4"] = {e: (i < 80, 3) for i, e in enumerate(SEEDS)}  # 0.40 exactly
     episodes["over:c=0.4"] = {e: (i < 120, 3) for i, e in enumerate(SEEDS)}  # 0.60
     table = drawn_table(episodes, SEEDS, judge_draws(len(SEEDS), 400, 0))
-    safe = drawn_bars(table, "plan:c=0.4", 0.4, CHOSEN)[1][1:].mean()
-    kept, both = drawn_bars(table, "edge:c=0.4", 0.4, CHOSEN)
+    safe = drawn_bars(table, table["plan:c=0.4"], 0.4, CHOSEN)[1][1:].mean()
+    kept, both = drawn_bars(table, table["edge:c=0.4"], 0.4, CHOSEN)
     assert safe > 0.99
-    assert drawn_bars(table, "over:c=0.4", 0.4, CHOSEN)[0][1:].mean() < 0.01
+    assert drawn_bars(table, table["over:c=0.4"], 0.4, CHOSEN)[0][1:].mean() < 0.01
     assert not kept[0]  # its 95 % upper bound lies more than 0.05 above the bound
     assert 0.15 < kept[1:].mean() < 0.6  # a coin flip of the judged seeds
     assert (both <= kept).all()
@@ -98,7 +98,7 @@ def test_ties_and_the_oracle_margin() -> None:
 
     def bars(episodes: dict, spec: str) -> bool:
         table = drawn_table(episodes, SEEDS, judge_draws(len(SEEDS), 3, 1))
-        kept, both = drawn_bars(table, spec, 0.4, CHOSEN)
+        kept, both = drawn_bars(table, table[spec], 0.4, CHOSEN)
         assert kept.all() and (both == both[0]).all()
         name = spec.partition(":")[0]
         row, = verdicts(_aggregates(episodes), CHOSEN, f"{name}:c={{c}}", (0.4,), ())
@@ -128,7 +128,7 @@ def test_a_frontier_below_the_thresholds_passes_where_they_tie() -> None:
     episodes = _episodes(rng, rates)
     table = drawn_table(episodes, SEEDS, judge_draws(len(SEEDS), 200, 2))
     chosen = CHOSEN[0.4]
-    table["half"] = table[chosen].fewer_fixes(0.5)  # the chosen threshold's risk, half its fixes
-    kept, both = drawn_bars(table, "half", 0.4, CHOSEN)
-    assert (kept == drawn_bars(table, chosen, 0.4, CHOSEN)[0]).all()  # the same failures
+    half = table[chosen].fewer_fixes(0.5)  # the chosen threshold's risk, half its fixes
+    kept, both = drawn_bars(table, half, 0.4, CHOSEN)
+    assert (kept == drawn_bars(table, table[chosen], 0.4, CHOSEN)[0]).all()  # the same failures
     assert (both == kept).all()  # and always fewer fixes than every rival, the oracle included

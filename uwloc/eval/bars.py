@@ -26,6 +26,13 @@ UCB_SLACK = 0.05  # ... and its 95 % upper bound at most this above that
 ORACLE_RATIO = 1.1  # at most this times the oracle threshold's localizations
 
 
+def cell_bound(c_hat: Any, floor: Any) -> Any:
+    """The failure a cell allows: c_hat, or its floor plus :data:`FLOOR_MARGIN` where that is
+    higher (scalars, or arrays over draws)."""
+    return np.maximum(c_hat, floor + FLOOR_MARGIN) if isinstance(floor, np.ndarray) else max(
+        c_hat, floor + FLOOR_MARGIN)
+
+
 def budget_kept(agg: dict[str, Any], bound: float) -> bool:
     """The issue's bar on one cell: failure within ``bound``, its 95 % upper bound within
     ``UCB_SLACK`` of it."""
@@ -61,7 +68,7 @@ def verdicts(test: list[dict[str, Any]], chosen: dict[float, str], rl: str,
         floor = by[m, "static:1"]["failure_rate"]
         for spec, c in budget_specs(rl, budgets):
             a = by[m, spec]
-            bound = max(c, floor + FLOOR_MARGIN)
+            bound = cell_bound(c, floor)
             meets = lambda x, b=bound: x["failure_rate"] <= b  # noqa: E731
             rivals = {s: by[m, s] for s in rivals_of(c, chosen)}
             beaten = [s for s, x in rivals.items()
@@ -167,13 +174,13 @@ def drawn_table(episodes: dict[str, dict[int, tuple[bool, int]]], seeds: list[in
     return table
 
 
-def drawn_bars(table: dict[str, Drawn], spec: str, c_hat: float,
+def drawn_bars(table: dict[str, Drawn], a: Drawn, c_hat: float,
                chosen: dict[float, str]) -> tuple[np.ndarray, np.ndarray]:
-    """Per draw: is ``spec``'s budget kept at ``c_hat``, and does it meet every bar (kept,
-    fewer localizations than every rival that keeps the bound, within 10 % of the oracle)?
-    What :func:`verdicts` says of draw 0, the judged seeds (tested)."""
-    a = table[spec]
-    bound = np.maximum(c_hat, table["static:1"].failure + FLOOR_MARGIN)
+    """Per draw: is planner ``a``'s budget kept at ``c_hat`` on the map of ``table``, and does
+    it meet every bar (kept, fewer localizations than every rival that keeps the bound,
+    within 10 % of the oracle)? What :func:`verdicts` says of draw 0, the judged seeds
+    (tested)."""
+    bound = cell_bound(c_hat, table["static:1"].failure)
     kept = (a.failure <= bound) & (a.ucb95 <= bound + UCB_SLACK)
     beaten = np.zeros_like(kept)
     for r in rivals_of(c_hat, chosen):
